@@ -1,0 +1,162 @@
+#include "src/util/npy.h"
+
+#include <cstring>
+#include <fstream>
+#include <regex>
+#include <sstream>
+
+#include "src/util/error.h"
+#include "src/util/files.h"
+
+namespace ms {
+namespace {
+
+struct Header {
+  std::string descr;
+  bool fortran_order = false;
+  std::vector<int64_t> shape;
+  size_t data_offset = 0;
+};
+
+[[noreturn]] void fail(const std::filesystem::path& path, const std::string& what) {
+  throw DataError(path.string() + ": not a valid .npy file: " + what);
+}
+
+Header parse_header(const std::filesystem::path& path, const std::string& bytes) {
+  static const char kMagic[] = "\x93NUMPY";
+  if (bytes.size() < 10 || bytes.compare(0, 6, kMagic, 6) != 0) fail(path, "missing magic");
+  const int major = static_cast<unsigned char>(bytes[6]);
+  size_t header_len = 0, prefix = 0;
+  if (major == 1) {
+    header_len = static_cast<unsigned char>(bytes[8]) | (static_cast<unsigned char>(bytes[9]) << 8);
+    prefix = 10;
+  } else if (major == 2 || major == 3) {
+    if (bytes.size() < 12) fail(path, "truncated header");
+    for (int i = 0; i < 4; ++i) header_len |= size_t(static_cast<unsigned char>(bytes[8 + i])) << (8 * i);
+    prefix = 12;
+  } else {
+    fail(path, "unsupported format version " + std::to_string(major));
+  }
+  if (bytes.size() < prefix + header_len) fail(path, "truncated header");
+  const std::string dict = bytes.substr(prefix, header_len);
+  Header h;
+  h.data_offset = prefix + header_len;
+  std::smatch m;
+  if (!std::regex_search(dict, m, std::regex(R"('descr'\s*:\s*'([^']*)')"))) fail(path, "no descr");
+  h.descr = m[1];
+  if (!std::regex_search(dict, m, std::regex(R"('fortran_order'\s*:\s*(True|False))")))
+    fail(path, "no fortran_order");
+  h.fortran_order = m[1] == "True";
+  if (!std::regex_search(dict, m, std::regex(R"('shape'\s*:\s*\(([^)]*)\))"))) fail(path, "no shape");
+  std::string dims = m[1];
+  std::regex number(R"(\d+)");
+  for (auto it = std::sregex_iterator(dims.begin(), dims.end(), number); it != std::sregex_iterator(); ++it)
+    h.shape.push_back(std::stoll(it->str()));
+  return h;
+}
+
+template <typename Src, typename T>
+void convert(const char* src, size_t count, std::vector<T>& out) {
+  out.resize(count);
+  for (size_t i = 0; i < count; ++i) {
+    Src value;
+    std::memcpy(&value, src + i * sizeof(Src), sizeof(Src));
+    out[i] = static_cast<T>(value);
+  }
+}
+
+// Fortran order -> C order, for any rank.
+template <typename T>
+std::vector<T> to_c_order(const std::vector<T>& f, const std::vector<int64_t>& shape) {
+  std::vector<T> c(f.size());
+  std::vector<int64_t> index(shape.size(), 0);
+  for (size_t flat_f = 0; flat_f < f.size(); ++flat_f) {
+    int64_t flat_c = 0;
+    for (size_t d = 0; d < shape.size(); ++d) flat_c = flat_c * shape[d] + index[d];
+    c[flat_c] = f[flat_f];
+    for (size_t d = 0; d < shape.size(); ++d) {  // Fortran order: first index fastest
+      if (++index[d] < shape[d]) break;
+      index[d] = 0;
+    }
+  }
+  return c;
+}
+
+template <typename T>
+const char* descr_of();
+template <>
+const char* descr_of<float>() { return "<f4"; }
+template <>
+const char* descr_of<int64_t>() { return "<i8"; }
+
+}  // namespace
+
+template <typename T>
+std::string Array<T>::shape_string() const {
+  std::string s = "(";
+  for (size_t i = 0; i < shape.size(); ++i) s += (i ? ", " : "") + std::to_string(shape[i]);
+  return s + (shape.size() == 1 ? ",)" : ")");
+}
+
+template <typename T>
+Array<T> read_npy(const std::filesystem::path& path) {
+  const std::string bytes = read_file(path);
+  const Header h = parse_header(path, bytes);
+  size_t count = 1;
+  for (int64_t d : h.shape) count *= static_cast<size_t>(d);
+  std::string type = h.descr;
+  if (!type.empty() && (type[0] == '<' || type[0] == '|' || type[0] == '=')) type = type.substr(1);
+  else if (!type.empty() && type[0] == '>') fail(path, "big-endian dtype '" + h.descr + "' is not supported");
+  size_t item = 0;
+  if (type == "f4" || type == "i4") item = 4;
+  else if (type == "f8" || type == "i8") item = 8;
+  else fail(path, "dtype '" + h.descr + "' is not supported (float32, float64, int32, int64)");
+  if (bytes.size() - h.data_offset < count * item)
+    fail(path, "data truncated: expected " + std::to_string(count * item) + " bytes, found " +
+                   std::to_string(bytes.size() - h.data_offset));
+  Array<T> array;
+  array.shape = h.shape;
+  const char* src = bytes.data() + h.data_offset;
+  if (type == "f4") convert<float>(src, count, array.data);
+  else if (type == "f8") convert<double>(src, count, array.data);
+  else if (type == "i4") convert<int32_t>(src, count, array.data);
+  else convert<int64_t>(src, count, array.data);
+  if (h.fortran_order && h.shape.size() > 1) array.data = to_c_order(array.data, h.shape);
+  return array;
+}
+
+template <typename T>
+void write_npy(const std::filesystem::path& path, const std::vector<int64_t>& shape, const T* data) {
+  std::string dims;
+  size_t count = 1;
+  for (size_t i = 0; i < shape.size(); ++i) {
+    dims += std::to_string(shape[i]) + (shape.size() == 1 || i + 1 < shape.size() ? "," : "");
+    if (i + 1 < shape.size()) dims += " ";
+    count *= static_cast<size_t>(shape[i]);
+  }
+  std::string dict = std::string("{'descr': '") + descr_of<T>() + "', 'fortran_order': False, 'shape': (" +
+                     dims + "), }";
+  // Version 1.0 header padded so the data starts on a 64-byte boundary, ending in '\n'.
+  size_t total = 10 + dict.size() + 1;
+  dict.append((64 - total % 64) % 64, ' ');
+  dict += '\n';
+  write_file_atomic(path, [&](std::ostream& out) {
+    out.write("\x93NUMPY\x01\x00", 8);
+    const uint16_t len = static_cast<uint16_t>(dict.size());
+    const char len_bytes[2] = {static_cast<char>(len & 0xff), static_cast<char>(len >> 8)};
+    out.write(len_bytes, 2);
+    out.write(dict.data(), static_cast<std::streamsize>(dict.size()));
+    out.write(reinterpret_cast<const char*>(data), static_cast<std::streamsize>(count * sizeof(T)));
+  });
+}
+
+template struct Array<float>;
+template struct Array<double>;
+template struct Array<int64_t>;
+template Array<float> read_npy<float>(const std::filesystem::path&);
+template Array<double> read_npy<double>(const std::filesystem::path&);
+template Array<int64_t> read_npy<int64_t>(const std::filesystem::path&);
+template void write_npy<float>(const std::filesystem::path&, const std::vector<int64_t>&, const float*);
+template void write_npy<int64_t>(const std::filesystem::path&, const std::vector<int64_t>&, const int64_t*);
+
+}  // namespace ms

@@ -1,0 +1,37 @@
+// NumPy .npy files (format versions 1.0, 2.0 and 3.0): the array format of HumanML3D
+// and of every tensor the CLI reads or writes.
+#pragma once
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace ms {
+
+// A dense C-order array with its shape.
+template <typename T>
+struct Array {
+  std::vector<int64_t> shape;
+  std::vector<T> data;
+
+  int64_t dim(size_t i) const { return shape.at(i); }
+  std::string shape_string() const;
+};
+
+// Reads a little-endian float32/float64/int32/int64 array (C or Fortran order) and
+// converts it to T. Any other dtype, a truncated file or a malformed header is a
+// DataError that names the file.
+template <typename T>
+Array<T> read_npy(const std::filesystem::path& path);
+
+// Writes float32 (T = float) or int64 (T = int64_t) arrays, atomically.
+template <typename T>
+void write_npy(const std::filesystem::path& path, const std::vector<int64_t>& shape,
+               const T* data);
+
+template <typename T>
+void write_npy(const std::filesystem::path& path, const Array<T>& array) {
+  write_npy(path, array.shape, array.data.data());
+}
+
+}  // namespace ms

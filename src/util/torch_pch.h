@@ -1,0 +1,3 @@
+// Precompiled header: the heavy third-party headers most translation units need.
+#pragma once
+#include <torch/torch.h>

@@ -1,0 +1,59 @@
+// Helpers shared by the tests: where the real sample data lives, scratch folders, and
+// running the CLI binary.
+#pragma once
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <string>
+
+namespace ms::test {
+
+// ../shared/data (SOURCES.md), or $MS_SHARED_DATA. Tests that need it fail loudly
+// when it is missing instead of passing silently.
+inline std::filesystem::path shared_data() {
+  namespace fs = std::filesystem;
+  if (const char* env = std::getenv("MS_SHARED_DATA"); env && *env) return env;
+  for (fs::path p : {fs::path(MS_SOURCE_DIR) / ".." / "shared" / "data", fs::path("/work/shared/data")})
+    if (fs::exists(p / "SOURCES.md")) return fs::canonical(p);
+  ADD_FAILURE() << "real sample data not found: set MS_SHARED_DATA to the shared/data folder";
+  return {};
+}
+
+// A fresh empty directory under the system temp dir, removed at scope exit.
+class ScratchDir {
+ public:
+  explicit ScratchDir(const std::string& name) {
+    path_ = std::filesystem::temp_directory_path() /
+            ("ms_test_" + name + "_" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()) +
+             "_" + std::to_string(std::rand()));
+    std::filesystem::remove_all(path_);
+    std::filesystem::create_directories(path_);
+  }
+  ~ScratchDir() { std::filesystem::remove_all(path_); }
+  const std::filesystem::path& path() const { return path_; }
+  std::filesystem::path operator/(const std::string& s) const { return path_ / s; }
+
+ private:
+  std::filesystem::path path_;
+};
+
+struct CommandResult {
+  int exit_code;
+  std::string output;  // stdout and stderr together
+};
+
+// Runs the motionstream binary with `args` (a shell-quoted string).
+inline CommandResult run_cli(const std::string& args) {
+  std::string cmd = std::string(MS_BINARY) + " " + args + " 2>&1";
+  CommandResult r{0, {}};
+  FILE* pipe = popen(cmd.c_str(), "r");
+  char buf[4096];
+  size_t n;
+  while ((n = fread(buf, 1, sizeof buf, pipe)) > 0) r.output.append(buf, n);
+  int status = pclose(pipe);
+  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+
+}  // namespace ms::test
