@@ -30,7 +30,11 @@ find_path(CXXOPTS_INCLUDE_DIR cxxopts.hpp REQUIRED)
 file(GLOB_RECURSE MS_LIB_SOURCES CONFIGURE_DEPENDS
   ${PROJECT_SOURCE_DIR}/src/*.cpp ${PROJECT_SOURCE_DIR}/train/*.cpp ${PROJECT_SOURCE_DIR}/eval/*.cpp)
 list(FILTER MS_LIB_SOURCES EXCLUDE REGEX "/src/cli/")
-add_library(motionstream_lib STATIC ${MS_LIB_SOURCES})
+# configs/tiny.yaml is compiled in: the config used when a command gets no --config.
+file(READ ${PROJECT_SOURCE_DIR}/configs/tiny.yaml MS_TINY_YAML)
+configure_file(src/config/embedded_config.cpp.in ${PROJECT_BINARY_DIR}/generated/embedded_config.cpp @ONLY)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/configs/tiny.yaml)
+add_library(motionstream_lib STATIC ${MS_LIB_SOURCES} ${PROJECT_BINARY_DIR}/generated/embedded_config.cpp)
 target_include_directories(motionstream_lib PUBLIC ${PROJECT_SOURCE_DIR} ${CXXOPTS_INCLUDE_DIR}
   ${HDF5_INCLUDE_DIRS})
 target_link_libraries(motionstream_lib PUBLIC ${TORCH_LIBRARIES} Eigen3::Eigen yaml-cpp

@@ -1,0 +1,9 @@
+# MotionStream on BABEL (composition). Same models as HumanML3D; BABEL features are the
+# user's preprocessing of AMASS into the HumanML3D layout at 30 fps (DESIGN.md §6).
+base: ../humanml3d/paper.yaml
+run_dir: runs/babel/paper
+
+data:
+  root: data/BABEL/HumanML3D      # per-segment clips in HumanML3D layout
+  sequences: data/BABEL/sequences # train.json / val.json (BABEL v1.0) + features/<sid>.npy
+  fps: 30.0

@@ -1,0 +1,20 @@
+# The embedded default: synthetic data and every stage small enough for 2 CPU cores.
+# Used whenever a command gets no --config. `motionstream config --keys` lists every key.
+run_dir: runs/tiny
+device: cpu
+threads: 1
+seed: 1234
+
+data:
+  root: runs/tiny/synthetic        # written by `motionstream synth` (scripts/run_tiny.sh)
+  sequences: runs/tiny/synthetic/sequences
+  min_frames: 40
+  max_frames: 196
+  fps: 20.0
+
+train:
+  tokenizer: {steps: 1500, batch_size: 32, lr: 2.0e-4, checkpoint_every: 500}
+  mask: {steps: 1500, batch_size: 32, lr: 2.0e-4, checkpoint_every: 500}
+  residual: {steps: 1500, batch_size: 32, lr: 2.0e-4, checkpoint_every: 500}
+  length: {steps: 500, batch_size: 64, lr: 1.0e-3, checkpoint_every: 500}
+  evaluator: {steps: 1500, batch_size: 32, lr: 1.0e-4, checkpoint_every: 500}

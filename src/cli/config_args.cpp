@@ -1,0 +1,20 @@
+#include "src/cli/config_args.h"
+
+namespace ms::cli {
+
+void add_config_options(cxxopts::Options& options) {
+  options.add_options("config")
+      ("c,config", "Config file (default: the embedded configs/tiny.yaml)", cxxopts::value<std::string>())
+      ("set", "Override one key: --set section.key=value (repeatable)", cxxopts::value<std::vector<std::string>>())
+      ("run-dir", "Run directory (same as --set run_dir=DIR)", cxxopts::value<std::string>());
+}
+
+config::Resolved load_config(const cxxopts::ParseResult& args) {
+  std::vector<std::string> overrides;
+  if (args.count("set")) overrides = args["set"].as<std::vector<std::string>>();
+  if (args.count("run-dir")) overrides.push_back("run_dir=" + args["run-dir"].as<std::string>());
+  const std::string file = args.count("config") ? args["config"].as<std::string>() : "";
+  return config::load(file, overrides);
+}
+
+}  // namespace ms::cli

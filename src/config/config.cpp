@@ -1,0 +1,138 @@
+#include "src/config/config.h"
+
+#include <set>
+#include <sstream>
+
+#include "src/config/schema.h"
+#include "src/util/error.h"
+#include "src/util/files.h"
+
+namespace ms::config {
+namespace fs = std::filesystem;
+namespace {
+
+void declare_stage(Schema& s, const std::string& name, TrainStage& stage, int64_t steps, int64_t batch,
+                   double lr) {
+  const std::string p = "train." + name + ".";
+  s.add<int64_t>(p + "steps", &stage.steps, steps, "Optimisation steps of the " + name + " stage.", {{1}, {}});
+  s.add<int64_t>(p + "batch_size", &stage.batch_size, batch, "Samples per step (summed over all ranks).",
+                 {{1}, {}});
+  s.add<double>(p + "lr", &stage.lr, lr, "Peak learning rate (AdamW).", {{0.0}, {1.0}});
+  s.add<int64_t>(p + "checkpoint_every", &stage.checkpoint_every, 1000,
+                 "Steps between checkpoints; the last step always saves.", {{1}, {}});
+}
+
+// THE declaration of every option: key, field, default, help, constraint.
+void declare(Config& c, Schema& s) {
+  s.add<std::string>("run_dir", &c.run_dir, "runs/humanml3d",
+                     "Directory of this run: resolved config, logs, checkpoints, evaluations.");
+  s.add<std::string>("device", &c.device, "auto", "Compute device: auto (CUDA when available), cpu, cuda or cuda:N.",
+                     {{}, {}, {}, "auto|cpu|cuda(:[0-9]+)?", "auto, cpu, cuda or cuda:N"});
+  s.add<int64_t>("threads", &c.threads, 1,
+                 "Intra-op CPU threads. 1 is fastest on 2 cores (more oversubscribe with OpenBLAS's own).",
+                 {{1}, {1024}});
+  s.add<int64_t>("seed", &c.seed, 1234, "Seed of every random number generator of the run.", {{0}, {}});
+
+  s.add<std::string>("data.root", &c.data.root, "data/HumanML3D",
+                     "A HumanML3D-layout folder or a file packed by `motionstream data pack` (.h5).");
+  s.add<std::string>("data.sequences", &c.data.sequences, "",
+                     "Composition sequences: a folder holding <split>.json (BABEL v1.0 format) and "
+                     "features/<sid>.npy; empty for none.");
+  s.add<int64_t>("data.min_frames", &c.data.min_frames, 40, "Shortest motion (frames) used.", {{1}, {}});
+  s.add<int64_t>("data.max_frames", &c.data.max_frames, 196, "Longest motion (frames) used.", {{1}, {}});
+  s.add<double>("data.fps", &c.data.fps, 20.0, "Frame rate of the features (HumanML3D 20, BABEL 30).",
+                {{1.0}, {1000.0}});
+  s.add<std::string>("data.on_bad_clip", &c.data.on_bad_clip, "fail",
+                     "A clip that cannot be read: fail (stop, naming it) or skip (count and go on).",
+                     {{}, {}, {"fail", "skip"}});
+  s.add<double>("data.feat_bias", &c.data.feat_bias, 1.0,
+                "Std divisor for the root (0..3) and foot-contact dims before normalising (1 = none).",
+                {{1e-6}, {1e6}});
+
+  declare_stage(s, "tokenizer", c.train.tokenizer, 200000, 256, 2e-4);
+  declare_stage(s, "mask", c.train.mask, 150000, 64, 2e-4);
+  declare_stage(s, "residual", c.train.residual, 150000, 64, 2e-4);
+  declare_stage(s, "length", c.train.length, 20000, 64, 1e-3);
+  declare_stage(s, "evaluator", c.train.evaluator, 100000, 32, 1e-4);
+}
+
+YAML::Node parse_yaml(const std::string& text, const std::string& source) {
+  try {
+    return YAML::Load(text);
+  } catch (const YAML::ParserException& e) {
+    throw UsageError(source + ":" + std::to_string(e.mark.line + 1) + ": invalid YAML: " + e.msg);
+  }
+}
+
+// Applies `file` after its base chain. `seen` guards against base cycles.
+void apply_file(Schema& schema, const fs::path& file, std::set<fs::path>& seen) {
+  if (!fs::exists(file)) throw UsageError(file.string() + ": config file not found");
+  const fs::path canonical = fs::canonical(file);
+  if (!seen.insert(canonical).second) throw UsageError(file.string() + ": base files form a cycle");
+  YAML::Node root = parse_yaml(read_file(file), file.string());
+  if (root.IsMap() && root["base"]) {
+    const YAML::Node base = root["base"];
+    if (!base.IsScalar()) throw UsageError(where(file.string(), base) + ": 'base' expects a file name");
+    const fs::path base_path = file.parent_path() / base.Scalar();
+    if (!fs::exists(base_path))
+      throw UsageError(where(file.string(), base) + ": base file '" + base_path.string() + "' not found");
+    apply_file(schema, base_path, seen);
+    root.remove("base");
+  }
+  schema.apply_yaml(root, file.string());
+}
+
+}  // namespace
+
+Resolved load(const fs::path& file, const std::vector<std::string>& overrides) {
+  Resolved r;
+  Schema schema;
+  declare(r.config, schema);
+  if (file.empty()) {
+    r.source = "configs/tiny.yaml (embedded)";
+    schema.apply_yaml(parse_yaml(embedded_tiny_yaml(), r.source), r.source);
+  } else {
+    r.source = file.string();
+    std::set<fs::path> seen;
+    apply_file(schema, file, seen);
+  }
+  for (const auto& assignment : overrides) schema.apply_override(assignment);
+  schema.validate_final();
+  if (r.config.data.min_frames > r.config.data.max_frames)
+    throw UsageError(r.source + ": data.min_frames (" + std::to_string(r.config.data.min_frames) +
+                     ") is larger than data.max_frames (" + std::to_string(r.config.data.max_frames) + ")");
+  r.yaml = "# motionstream resolved config (from " + r.source + ")\n" + schema.to_yaml();
+  return r;
+}
+
+Config defaults() {
+  Config c;
+  Schema schema;
+  declare(c, schema);
+  return c;
+}
+
+std::string describe_keys() {
+  Config c;
+  Schema schema;
+  declare(c, schema);
+  return schema.describe();
+}
+
+std::string get_value(const Resolved& resolved, const std::string& key) {
+  YAML::Node node = YAML::Load(resolved.yaml);
+  std::stringstream path(key);
+  for (std::string part; std::getline(path, part, '.');) {
+    if (!node.IsMap() || !node[part]) throw UsageError("unknown key '" + key + "' (motionstream config --keys)");
+    node.reset(node[part]);
+  }
+  YAML::Emitter out;
+  out << node;
+  return out.c_str();
+}
+
+void write_resolved(const Resolved& resolved, const fs::path& run_dir) {
+  write_file_atomic(run_dir / "config.yaml", [&](std::ostream& out) { out << resolved.yaml; });
+}
+
+}  // namespace ms::config

@@ -1,0 +1,70 @@
+// The typed configuration of every motionstream run. Every option is declared once, in
+// config.cpp's declare(), with its default and help; this header holds only the plain
+// structs the rest of the code reads.
+//
+// Layers, later wins: built-in defaults (the paper's HumanML3D values) < the config
+// file (which may name a `base:` file, resolved relative to itself) < `--set
+// section.key=value` overrides. Without --config the embedded configs/tiny.yaml is used.
+#pragma once
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace ms::config {
+
+// Settings every training stage has (train.<stage>).
+struct TrainStage {
+  int64_t steps = 0;
+  int64_t batch_size = 0;
+  double lr = 0;
+  int64_t checkpoint_every = 0;
+};
+
+struct Data {
+  std::string root;          // a HumanML3D-layout folder or a packed .h5 file
+  std::string sequences;     // composition sequences: folder with <split>.json + features/
+  int64_t min_frames = 0;
+  int64_t max_frames = 0;
+  double fps = 0;
+  std::string on_bad_clip;   // fail | skip
+  double feat_bias = 0;
+};
+
+struct Train {
+  TrainStage tokenizer, mask, residual, length, evaluator;
+};
+
+struct Config {
+  std::string run_dir;
+  std::string device;  // auto | cpu | cuda[:N]
+  int64_t threads = 0;
+  int64_t seed = 0;
+  Data data;
+  Train train;
+};
+
+struct Resolved {
+  Config config;
+  std::string yaml;    // the fully resolved config, with help comments
+  std::string source;  // the file it came from ("configs/tiny.yaml (embedded)" by default)
+};
+
+// Loads `file` (empty: the embedded tiny config) with its base chain, then applies
+// `overrides` ("key=value"). Throws UsageError naming file:line and key on any problem.
+Resolved load(const std::filesystem::path& file, const std::vector<std::string>& overrides);
+
+// The built-in defaults alone, and a listing of every key with type, default and help.
+Config defaults();
+std::string describe_keys();
+
+// The value of one key of a resolved config, as YAML text (for scripts).
+std::string get_value(const Resolved& resolved, const std::string& key);
+
+// Writes RUN_DIR/config.yaml (atomically), as every run does.
+void write_resolved(const Resolved& resolved, const std::filesystem::path& run_dir);
+
+// The embedded configs/tiny.yaml text (generated at build time).
+const char* embedded_tiny_yaml();
+
+}  // namespace ms::config

@@ -1,0 +1,171 @@
+#include "src/config/config.h"
+
+#include <fstream>
+
+#include "src/config/schema.h"
+#include "src/util/error.h"
+#include "tests/test_support.h"
+
+namespace ms::config {
+namespace {
+
+namespace fs = std::filesystem;
+
+void write(const fs::path& path, const std::string& text) { std::ofstream(path) << text; }
+
+// The UsageError message of loading `file` with `overrides` ("" if none was thrown).
+std::string error_of(const fs::path& file, const std::vector<std::string>& overrides = {}) {
+  try {
+    load(file, overrides);
+  } catch (const UsageError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(Config, BuiltInDefaultsArePaperValues) {
+  Config c = defaults();
+  EXPECT_EQ(c.device, "auto");
+  EXPECT_EQ(c.threads, 1);
+  EXPECT_EQ(c.train.tokenizer.batch_size, 256);
+  EXPECT_DOUBLE_EQ(c.train.tokenizer.lr, 2e-4);
+  EXPECT_EQ(c.data.min_frames, 40);
+  EXPECT_EQ(c.data.max_frames, 196);
+}
+
+TEST(Config, EmbeddedTinyConfigIsTheDefaultAndMatchesTheFile) {
+  Resolved embedded = load("", {});
+  Resolved file = load(fs::path(MS_SOURCE_DIR) / "configs/tiny.yaml", {});
+  EXPECT_EQ(embedded.config.run_dir, "runs/tiny");
+  EXPECT_EQ(embedded.config.device, "cpu");
+  EXPECT_EQ(embedded.config.train.tokenizer.steps, 1500);
+  EXPECT_EQ(embedded.config.train.tokenizer.batch_size, 32);
+  // Same values: only the "from ..." header line differs.
+  EXPECT_EQ(embedded.yaml.substr(embedded.yaml.find('\n')), file.yaml.substr(file.yaml.find('\n')));
+}
+
+TEST(Config, EveryShippedConfigLoads) {
+  int count = 0;
+  for (const auto& entry : fs::recursive_directory_iterator(fs::path(MS_SOURCE_DIR) / "configs")) {
+    if (entry.path().extension() != ".yaml") continue;
+    EXPECT_EQ(error_of(entry.path()), "") << entry.path();
+    ++count;
+  }
+  EXPECT_GE(count, 3);
+  Resolved babel = load(fs::path(MS_SOURCE_DIR) / "configs/babel/paper.yaml", {});
+  EXPECT_DOUBLE_EQ(babel.config.data.fps, 30.0);                  // its own value
+  EXPECT_EQ(babel.config.train.tokenizer.batch_size, 256);         // from its base
+}
+
+TEST(Config, LayersApplyInOrderDefaultsBaseFileOverrides) {
+  test::ScratchDir dir("config");
+  fs::create_directories(dir / "sub");
+  write(dir / "base.yaml", "seed: 7\nthreads: 2\ntrain:\n  mask:\n    steps: 10\n");
+  write(dir / "sub/run.yaml", "base: ../base.yaml\nthreads: 3\n");
+  Resolved r = load(dir / "sub/run.yaml", {"train.mask.steps=99", "data.root=elsewhere"});
+  EXPECT_EQ(r.config.seed, 7);                    // base
+  EXPECT_EQ(r.config.threads, 3);                 // file over base
+  EXPECT_EQ(r.config.train.mask.steps, 99);       // --set over both
+  EXPECT_EQ(r.config.data.root, "elsewhere");
+  EXPECT_EQ(r.config.train.tokenizer.steps, 200000);  // default untouched
+}
+
+TEST(Config, ResolvedYamlReloadsToTheSameConfig) {
+  test::ScratchDir dir("config");
+  Resolved first = load("", {"train.mask.lr=0.00031"});
+  write_resolved(first, dir.path());
+  Resolved again = load(dir / "config.yaml", {});
+  EXPECT_DOUBLE_EQ(again.config.train.mask.lr, 0.00031);
+  EXPECT_EQ(first.yaml.substr(first.yaml.find('\n')), again.yaml.substr(again.yaml.find('\n')));
+  EXPECT_NE(first.yaml.find("# Peak learning rate"), std::string::npos);  // help travels with it
+}
+
+TEST(Config, UnknownKeyNamesFileLineAndClosestKey) {
+  test::ScratchDir dir("config");
+  write(dir / "typo.yaml", "seed: 1\ntrain:\n  tokenizr:\n    steps: 5\n");
+  std::string e = error_of(dir / "typo.yaml");
+  EXPECT_NE(e.find("typo.yaml:3"), std::string::npos) << e;
+  EXPECT_NE(e.find("unknown key 'train.tokenizr'"), std::string::npos) << e;
+  EXPECT_NE(e.find("did you mean 'train.tokenizer'"), std::string::npos) << e;
+  e = error_of("", {"train.mask.step=3"});
+  EXPECT_NE(e.find("--set train.mask.step=3"), std::string::npos) << e;
+  EXPECT_NE(e.find("did you mean 'train.mask.steps'"), std::string::npos) << e;
+}
+
+TEST(Config, WrongTypeAndRangeAreRejectedWithExpectation) {
+  test::ScratchDir dir("config");
+  write(dir / "type.yaml", "threads: two\n");
+  std::string e = error_of(dir / "type.yaml");
+  EXPECT_NE(e.find("type.yaml:1"), std::string::npos) << e;
+  EXPECT_NE(e.find("'threads' expects an integer, got 'two'"), std::string::npos) << e;
+  e = error_of("", {"threads=0"});
+  EXPECT_NE(e.find("'threads' must be in [1, 1024], got 0"), std::string::npos) << e;
+  e = error_of("", {"device=gpu"});
+  EXPECT_NE(e.find("must be auto, cpu, cuda or cuda:N"), std::string::npos) << e;
+  e = error_of("", {"data.on_bad_clip=ignore"});
+  EXPECT_NE(e.find("must be one of fail | skip"), std::string::npos) << e;
+  e = error_of("", {"train=3"});
+  EXPECT_NE(e.find("is a section"), std::string::npos) << e;
+  write(dir / "section.yaml", "data: 5\n");
+  EXPECT_NE(error_of(dir / "section.yaml").find("'data' is a section and expects a map"), std::string::npos);
+  e = error_of("", {"data.min_frames=300"});
+  EXPECT_NE(e.find("data.min_frames (300) is larger than data.max_frames (196)"), std::string::npos) << e;
+  EXPECT_EQ(error_of("", {"device=cuda:1", "threads=4", "train.mask.lr=1e-3"}), "");
+}
+
+TEST(Config, MissingFilesAndBadYamlAreNamed) {
+  test::ScratchDir dir("config");
+  EXPECT_NE(error_of(dir / "nope.yaml").find("nope.yaml: config file not found"), std::string::npos);
+  write(dir / "child.yaml", "\nbase: missing_base.yaml\n");
+  std::string e = error_of(dir / "child.yaml");
+  EXPECT_NE(e.find("child.yaml:2"), std::string::npos) << e;
+  EXPECT_NE(e.find("missing_base.yaml' not found"), std::string::npos) << e;
+  write(dir / "broken.yaml", "seed: 1\ndata: [1, 2\n");
+  e = error_of(dir / "broken.yaml");
+  EXPECT_NE(e.find("broken.yaml:"), std::string::npos) << e;
+  EXPECT_NE(e.find("invalid YAML"), std::string::npos) << e;
+  write(dir / "a.yaml", "base: b.yaml\n");
+  write(dir / "b.yaml", "base: a.yaml\n");
+  EXPECT_NE(error_of(dir / "a.yaml").find("cycle"), std::string::npos);
+}
+
+TEST(ConfigSchema, ExistingPathConstraintIsCheckedAfterAllLayers) {
+  std::string path;
+  Schema s;
+  s.add<std::string>("weights", &path, "", "A file.", {{}, {}, {}, "", "", true});
+  s.apply_override("weights=/definitely/not/here.pt");
+  try {
+    s.validate_final();
+    ADD_FAILURE() << "missing path accepted";
+  } catch (const UsageError& e) {
+    EXPECT_NE(std::string(e.what()).find("'weights' names '/definitely/not/here.pt', which does not exist"),
+              std::string::npos) << e.what();
+  }
+  s.apply_override(std::string("weights=") + MS_SOURCE_DIR);
+  EXPECT_NO_THROW(s.validate_final());
+}
+
+TEST(ConfigSchema, EditDistance) {
+  EXPECT_EQ(edit_distance("kitten", "sitting"), 3u);
+  EXPECT_EQ(edit_distance("", "abc"), 3u);
+  EXPECT_EQ(edit_distance("same", "same"), 0u);
+}
+
+TEST(ConfigCli, PrintsResolvedConfigAndFailsWithExitCode2) {
+  auto ok = test::run_cli("config --set seed=42 --get seed");
+  EXPECT_EQ(ok.exit_code, 0) << ok.output;
+  EXPECT_EQ(ok.output, "42\n");
+  auto full = test::run_cli("config --run-dir /tmp/x");
+  EXPECT_EQ(full.exit_code, 0);
+  EXPECT_NE(full.output.find("run_dir: /tmp/x"), std::string::npos) << full.output;
+  auto bad = test::run_cli("config --set threads=abc");
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_NE(bad.output.find("'threads' expects an integer"), std::string::npos) << bad.output;
+  auto keys = test::run_cli("config --keys");
+  EXPECT_NE(keys.output.find("train.evaluator.checkpoint_every"), std::string::npos);
+  EXPECT_EQ(test::run_cli("no-such-command").exit_code, 2);
+  EXPECT_EQ(test::run_cli("config --bogus").exit_code, 2);
+}
+
+}  // namespace
+}  // namespace ms::config
