@@ -7,3 +7,5 @@ data:
   root: data/BABEL/HumanML3D      # per-segment clips in HumanML3D layout
   sequences: data/BABEL/sequences # train.json / val.json (BABEL v1.0) + features/<sid>.npy
   fps: 30.0
+  min_frames: 40                  # paper §4.1: 40 to 200 frames for BABEL
+  max_frames: 200

@@ -27,7 +27,7 @@ constexpr int kFootContacts = 259;      // 4 dims
 
 // recover_from_ric: integrates root yaw and XZ velocity, adds the root-relative
 // positions. T feature frames -> T joint frames; the first frame starts at the origin
-// facing +Z.
+// facing +Z. Throws DataError if a feature is not finite.
 JointMatrix recover_joints(const FeatureMatrix& features);
 
 struct FeatureOptions {

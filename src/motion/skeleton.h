@@ -47,4 +47,27 @@ JointMatrix forward_kinematics(const std::vector<PoseRotations>& rotations,
                                const std::array<double, kJoints>& bone_lengths =
                                    Skeleton::target_bone_lengths());
 
+// One frame of joint positions in double precision, the working type of the
+// kinematics (JointMatrix is the float storage type).
+using JointPositions = std::array<Eigen::Vector3d, kJoints>;
+
+std::vector<JointPositions> to_joint_positions(const JointMatrix& joints);
+JointMatrix to_joint_matrix(const std::vector<JointPositions>& positions);
+
+// forward_kinematics without the final rounding to float.
+std::vector<JointPositions> forward_kinematics_positions(
+    const std::vector<PoseRotations>& rotations, const std::vector<Eigen::Vector3d>& root_positions,
+    const std::array<double, kJoints>& bone_lengths = Skeleton::target_bone_lengths());
+
+// Inverse kinematics (HumanML3D's inverse_kinematics_np). The root rotation turns the
+// facing direction onto +Z; with smooth_forward the facing is first Gaussian-smoothed
+// over time (sigma 20 frames). Frame 0's root rotation is the identity. Every other
+// entry is the minimal rotation taking the raw offset onto the bone, relative to the
+// previous bone of its chain (the chain's first bone: relative to the root). Feeding
+// the result to forward_kinematics with the joints' own bone lengths gives the joints
+// back. A zero-length bone, or one pointing exactly against its raw offset, gives NaN
+// as in the original.
+std::vector<PoseRotations> inverse_kinematics(const std::vector<JointPositions>& joints,
+                                              bool smooth_forward);
+
 }  // namespace ms::motion

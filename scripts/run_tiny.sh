@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# Command (1) of the README: install, build, and run the main job on the embedded
+# default config (configs/tiny.yaml: synthetic data, every stage sized for 2 CPU cores).
+# Extra arguments are passed to every config-driven command (e.g. --set seed=7).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+scripts/setup.sh
+export OMP_WAIT_POLICY=PASSIVE   # libgomp reads it at load time (README "Threads")
+ms=build/motionstream
+
+run_dir=$($ms config "$@" --get run_dir)
+data_root=$($ms config "$@" --get data.root)
+seed=$($ms config "$@" --get seed)
+mkdir -p "$run_dir"
+$ms config "$@" > "$run_dir/config.yaml"
+
+echo "== 1. synthetic dataset -> $data_root"
+$ms synth --out "$data_root" --clips "${MS_SYNTH_CLIPS:-600}" --sequences "${MS_SYNTH_SEQUENCES:-60}" --seed "$seed"
+echo "== 2. check it"
+$ms data check --root "$data_root"
+echo "== 3. pack it -> $run_dir/synthetic.h5, and check the packed file"
+$ms data pack --root "$data_root" --out "$run_dir/synthetic.h5"
+$ms data check --root "$run_dir/synthetic.h5"
+echo "== done: $run_dir"

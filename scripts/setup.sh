@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# Installs what motionstream needs from Debian packages (only what is missing) and
+# builds it into build/. Safe to run again. Needs root (or sudo) the first time.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+packages=(
+  cmake ninja-build g++ ccache pkg-config
+  libtorch-dev libgloo-dev libopenblas0-pthread   # LibTorch 1.13 (CPU), c10d headers, fast BLAS
+  libeigen3-dev libyaml-cpp-dev libcxxopts-dev libhdf5-dev nlohmann-json3-dev
+  libspdlog-dev libfmt-dev zlib1g-dev libgtest-dev
+)
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if ((${#missing[@]})); then
+  echo "setup: installing ${missing[*]}"
+  sudo_cmd=()
+  [ "$(id -u)" -eq 0 ] || sudo_cmd=(sudo)
+  "${sudo_cmd[@]}" apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive "${sudo_cmd[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+
+# An official LibTorch (e.g. a CUDA build) is used instead when Torch_DIR is set.
+cmake_args=(-S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release)
+[ -n "${Torch_DIR:-}" ] && cmake_args+=(-DTorch_DIR="$Torch_DIR")
+cmake "${cmake_args[@]}" >/dev/null
+ninja -C build

@@ -1,0 +1,49 @@
+// A small real HumanML3D folder built in a scratch directory from shared/data: clips
+// 012314 (train, 170 frames, float32) and 000000 (test, 116 frames, float64) with
+// their real captions, the official Mean/Std and an empty val split. 012314.txt gets
+// three extra sub-clip captions (HumanML3D's own sub-clip lines are not available
+// here) so crops are exercised.
+#pragma once
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "tests/test_support.h"
+
+namespace ms::test {
+
+// Lines appended to 012314.txt: crops [20, 90), [100, 170) (end clamped from 198)
+// and [40, 70) (30 frames: below min_frames).
+inline const char* kExtraSubClipCaptions =
+    "the person serves the ball.#the/DET person/NOUN serve/VERB the/DET ball/NOUN#1.03#4.5\n"
+    "then walks to the side.#then/ADV walk/VERB to/ADP the/DET side/NOUN#5.0#9.9\n"
+    "a short step.#a/DET short/ADJ step/NOUN#2.0#3.5\n";
+
+inline void write_text(const std::filesystem::path& path, const std::string& text) {
+  std::filesystem::create_directories(path.parent_path());
+  std::ofstream(path, std::ios::binary) << text;
+}
+
+inline std::string read_text(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+}
+
+inline void write_real_sample_folder(const std::filesystem::path& root) {
+  namespace fs = std::filesystem;
+  const fs::path data = shared_data();
+  fs::create_directories(root / "new_joint_vecs");
+  fs::create_directories(root / "texts");
+  fs::copy_file(data / "humanml3d/HumanML3D/new_joint_vecs/012314.npy", root / "new_joint_vecs/012314.npy");
+  fs::copy_file(data / "humanml3d_ericguoict/HumanML3D/new_joint_vecs/000000.npy", root / "new_joint_vecs/000000.npy");
+  fs::copy_file(data / "humanml3d_ericguoict/HumanML3D/texts/000000.txt", root / "texts/000000.txt");
+  write_text(root / "texts/012314.txt",
+             read_text(data / "transcribed/humanml3d_texts/012314.txt") + kExtraSubClipCaptions);
+  fs::copy_file(data / "humanml3d/HumanML3D/Mean.npy", root / "Mean.npy");
+  fs::copy_file(data / "humanml3d/HumanML3D/Std.npy", root / "Std.npy");
+  write_text(root / "train.txt", "012314\n");
+  write_text(root / "val.txt", "");
+  write_text(root / "test.txt", "000000\n");
+}
+
+}  // namespace ms::test
