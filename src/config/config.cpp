@@ -20,6 +20,17 @@ void declare_stage(Schema& s, const std::string& name, TrainStage& stage, int64_
   s.add<double>(p + "lr", &stage.lr, lr, "Peak learning rate (AdamW).", {{0.0}, {1.0}});
   s.add<int64_t>(p + "checkpoint_every", &stage.checkpoint_every, 1000,
                  "Steps between checkpoints; the last step always saves.", {{1}, {}});
+  s.add<int64_t>(p + "warmup_steps", &stage.warmup_steps, 2000, "Linear learning-rate warm-up steps.", {{0}, {}});
+  s.add<std::vector<int64_t>>(p + "lr_milestones", &stage.lr_milestones, {},
+                              "Steps after which the learning rate is multiplied by lr_gamma.");
+  s.add<double>(p + "lr_gamma", &stage.lr_gamma, 0.1, "Step-decay factor at each milestone.", {{0.0}, {1.0}});
+  s.add<double>(p + "weight_decay", &stage.weight_decay, 0.0, "AdamW decoupled weight decay.", {{0.0}, {1.0}});
+  s.add<double>(p + "grad_clip", &stage.grad_clip, 1.0, "Max global gradient L2 norm (0 = off).", {{0.0}, {}});
+  s.add<int64_t>(p + "keep_checkpoints", &stage.keep_checkpoints, 3,
+                 "Newest step checkpoints kept (best.pt is kept besides).", {{1}, {}});
+  s.add<int64_t>(p + "validate_every", &stage.validate_every, 5000, "Steps between validations (0 = never).",
+                 {{0}, {}});
+  s.add<int64_t>(p + "log_every", &stage.log_every, 50, "Steps between metrics-log lines.", {{1}, {}});
 }
 
 // THE declaration of every option: key, field, default, help, constraint.
@@ -49,7 +60,37 @@ void declare(Config& c, Schema& s) {
                 "Std divisor for the root (0..3) and foot-contact dims before normalising (1 = none).",
                 {{1e-6}, {1e6}});
 
+  s.add<int64_t>("tokenizer.width", &c.tokenizer.width, 512, "Channels of the causal conv encoder/decoder.",
+                 {{1}, {}});
+  s.add<int64_t>("tokenizer.down_t", &c.tokenizer.down_t, 2, "Downsampling blocks (each by `stride`).", {{1}, {6}});
+  s.add<int64_t>("tokenizer.stride", &c.tokenizer.stride, 2, "Temporal stride of each downsampling block.",
+                 {{2}, {4}});
+  s.add<int64_t>("tokenizer.depth", &c.tokenizer.depth, 3, "Residual blocks per ResNet1D.", {{1}, {}});
+  s.add<int64_t>("tokenizer.dilation_growth", &c.tokenizer.dilation_growth, 3,
+                 "Dilation ratio between residual blocks (3: dilations 9, 3, 1).", {{1}, {}});
+  s.add<int64_t>("tokenizer.code_dim", &c.tokenizer.code_dim, 8, "Dimension of each code (latent projected down).",
+                 {{1}, {}});
+  s.add<int64_t>("tokenizer.num_quantizers", &c.tokenizer.num_quantizers, 6, "Residual VQ layers.", {{1}, {}});
+  s.add<int64_t>("tokenizer.codebook_size", &c.tokenizer.codebook_size, 1024, "Codes per layer.", {{2}, {}});
+  s.add<std::string>("tokenizer.codebook_mode", &c.tokenizer.codebook_mode, "ema",
+                     "Codebook update: ema (EMA + dead-code reset) or loss (the paper's L_emb term).",
+                     {{}, {}, {"ema", "loss"}});
+  s.add<double>("tokenizer.ema_decay", &c.tokenizer.ema_decay, 0.99, "EMA decay of the codebooks.", {{0.0}, {1.0}});
+  s.add<double>("tokenizer.commitment_weight", &c.tokenizer.commitment_weight, 0.02, "Weight of the commitment loss.",
+                {{0.0}, {}});
+  s.add<double>("tokenizer.quantizer_dropout_prob", &c.tokenizer.quantizer_dropout_prob, 0.2,
+                "Probability per batch of keeping only the first k+1 RVQ layers.", {{0.0}, {1.0}});
+  s.add<double>("tokenizer.code_mask_fraction", &c.tokenizer.code_mask_fraction, 0.1,
+                "Code masking: fraction of token positions per layer replaced by random codes in training "
+                "(0 = off; the paper does not state its value).",
+                {{0.0}, {1.0}});
+
   declare_stage(s, "tokenizer", c.train.tokenizer, 200000, 256, 2e-4);
+  s.add<int64_t>("train.tokenizer.window", &c.train.tokenizer.window, 64, "Frames per training window.", {{8}, {}});
+  s.add<bool>("train.tokenizer.double_round", &c.train.tokenizer.double_round, true,
+              "Double-round training: the window's tail is encoded afresh while the decoder continues.");
+  s.add<double>("train.tokenizer.position_loss_weight", &c.train.tokenizer.position_loss_weight, 0.5,
+                "Extra SmoothL1 weight on the root-relative joint positions (dims 4..66).", {{0.0}, {}});
   declare_stage(s, "mask", c.train.mask, 150000, 64, 2e-4);
   declare_stage(s, "residual", c.train.residual, 150000, 64, 2e-4);
   declare_stage(s, "length", c.train.length, 20000, 64, 1e-3);

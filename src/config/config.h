@@ -19,6 +19,29 @@ struct TrainStage {
   int64_t batch_size = 0;
   double lr = 0;
   int64_t checkpoint_every = 0;
+  int64_t warmup_steps = 0;
+  std::vector<int64_t> lr_milestones;
+  double lr_gamma = 0;
+  double weight_decay = 0;
+  double grad_clip = 0;
+  int64_t keep_checkpoints = 0;
+  int64_t validate_every = 0;
+  int64_t log_every = 0;
+};
+
+// train.tokenizer: the common settings plus what the tokenizer's loss needs.
+struct TokenizerTrain : TrainStage {
+  int64_t window = 0;             // frames per training window
+  bool double_round = false;      // paper §3.1 double-round training
+  double position_loss_weight = 0;  // extra SmoothL1 weight on the root-relative positions
+};
+
+// tokenizer: the causal RVQ-VAE's architecture (DESIGN §2).
+struct Tokenizer {
+  int64_t width = 0, down_t = 0, stride = 0, depth = 0, dilation_growth = 0;
+  int64_t code_dim = 0, num_quantizers = 0, codebook_size = 0;
+  std::string codebook_mode;      // ema | loss
+  double ema_decay = 0, commitment_weight = 0, quantizer_dropout_prob = 0, code_mask_fraction = 0;
 };
 
 struct Data {
@@ -32,7 +55,8 @@ struct Data {
 };
 
 struct Train {
-  TrainStage tokenizer, mask, residual, length, evaluator;
+  TokenizerTrain tokenizer;
+  TrainStage mask, residual, length, evaluator;
 };
 
 struct Config {
@@ -41,6 +65,7 @@ struct Config {
   int64_t threads = 0;
   int64_t seed = 0;
   Data data;
+  Tokenizer tokenizer;
   Train train;
 };
 

@@ -1,0 +1,113 @@
+// Residual vector quantiser: layer k quantises what layers < k left over; the quantised
+// latent is the sum of the layers' codes. Codebooks are learned by EMA (default) or by a
+// codebook loss, initialised from the first training batch, with dead codes reset to
+// vectors of the current batch. Training extras: quantizer dropout and code masking.
+//
+// Latents are time-major: (B, T, code_dim). Token indices are (B, layers, T), int64.
+#pragma once
+#include <torch/torch.h>
+
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+namespace ms::model {
+
+enum class CodebookMode {
+  kEma,   // codebook = EMA of the vectors assigned to each code; no codebook loss
+  kLoss,  // codebook is a parameter trained by ||sg(x) - q||^2 (L_emb)
+};
+// "ema" | "loss"; anything else is a UsageError naming the value.
+CodebookMode parse_codebook_mode(const std::string& name);
+std::string to_string(CodebookMode mode);
+
+struct ResidualVQOptions {
+  ResidualVQOptions(int64_t code_dim, int64_t num_quantizers, int64_t codebook_size)
+      : code_dim_(code_dim), num_quantizers_(num_quantizers), codebook_size_(codebook_size) {}
+  TORCH_ARG(int64_t, code_dim);
+  TORCH_ARG(int64_t, num_quantizers);
+  TORCH_ARG(int64_t, codebook_size);
+  TORCH_ARG(CodebookMode, codebook_mode) = CodebookMode::kEma;
+  TORCH_ARG(double, ema_decay) = 0.99;
+  // Laplace smoothing of the EMA counts, so a rarely used code never divides by ~0.
+  TORCH_ARG(double, laplace_epsilon) = 1e-5;
+  // A code whose EMA count falls below this is dead and gets reset.
+  TORCH_ARG(double, dead_code_threshold) = 1.0;
+  TORCH_ARG(double, commitment_weight) = 0.02;
+  // Per training batch: with this probability keep only the first k+1 layers, k uniform.
+  TORCH_ARG(double, quantizer_dropout_prob) = 0.2;
+  // Per training batch and layer: this fraction of positions (Bernoulli per position)
+  // gets a uniformly random code of that layer's codebook before decoding.
+  TORCH_ARG(double, code_mask_fraction) = 0.0;
+};
+
+struct ResidualVQOutput {
+  // (B, T, code_dim): the decoder's input. Value: the sum of the active layers' codes
+  // (after code masking); gradient: identity to the input latents (straight-through).
+  torch::Tensor quantized;
+  torch::Tensor indices;          // (B, active_layers, T) nearest codes, layer by layer
+  torch::Tensor decoder_indices;  // (B, active_layers, T) codes behind `quantized`
+  torch::Tensor commit_loss;      // scalar: weight · mean over layers of ||r_k - sg(q_k)||^2
+  torch::Tensor codebook_loss;    // scalar: mean over layers of ||sg(r_k) - q_k||^2; 0 in EMA mode
+  torch::Tensor perplexity;       // (active_layers,) exp(entropy) of this batch's code usage
+  torch::Tensor used_codes;       // (active_layers,) int64: distinct codes used in this batch
+  int64_t active_layers = 0;
+};
+
+// One layer's assignment statistics for one batch: what the EMA consumes.
+struct CodeStatistics {
+  torch::Tensor counts;  // (K,) vectors assigned to each code
+  torch::Tensor sums;    // (K, code_dim) sum of those vectors
+};
+// Called in place on every training batch's statistics before they update the EMA; a
+// data-parallel run sums them over ranks here (DESIGN §11) so every rank's codebook agrees.
+using StatisticsReducer = std::function<void(CodeStatistics&)>;
+
+class ResidualVQImpl : public torch::nn::Cloneable<ResidualVQImpl> {
+ public:
+  explicit ResidualVQImpl(ResidualVQOptions options);
+  void reset() override;
+
+  // Training mode: initialises untouched layers from this batch, updates the codebooks,
+  // applies quantizer dropout and code masking. Eval mode: pure nearest-code lookup.
+  ResidualVQOutput forward(const torch::Tensor& latents);
+
+  // All layers, no statistics, no randomness, in any mode.
+  torch::Tensor quantize(const torch::Tensor& latents);  // (B, T, d) -> (B, Q, T)
+  // (B, q, T) with q <= Q: the first q layers -> (B, T, d).
+  torch::Tensor dequantize(const torch::Tensor& indices);
+  // Indices of one layer (any shape, or (B, q, T) with one codebook size for all layers):
+  // each entry independently, with probability `fraction`, becomes a uniformly random code.
+  torch::Tensor replace_with_random_codes(const torch::Tensor& indices, double fraction);
+
+  torch::Tensor codebook(int64_t layer) const { return codebooks_[layer]; }          // (K, d)
+  torch::Tensor ema_counts(int64_t layer) const { return cluster_sizes_[layer]; }    // (K,)
+  torch::Tensor ema_sums(int64_t layer) const { return embed_sums_[layer]; }         // (K, d)
+  bool layer_initialised(int64_t layer) const;
+  void set_statistics_reducer(StatisticsReducer reducer) { statistics_reducer_ = std::move(reducer); }
+
+  ResidualVQOptions options;
+
+ private:
+  int64_t sample_active_layers() const;
+  torch::Tensor nearest_codes(int64_t layer, const torch::Tensor& vectors) const;  // (N, d) -> (N,)
+  void initialise_layer(int64_t layer, const torch::Tensor& vectors);
+  // The single place where a batch's EMA statistics are formed (and reduced across ranks).
+  CodeStatistics accumulate_statistics(const torch::Tensor& codes, const torch::Tensor& vectors) const;
+  void update_codebook(int64_t layer, const CodeStatistics& statistics, const torch::Tensor& vectors);
+  // K rows of `vectors`, distinct when there are at least K of them.
+  torch::Tensor sample_rows(const torch::Tensor& vectors, bool distinct) const;
+
+  torch::Tensor codebooks_;      // (Q, K, d): buffer in EMA mode, parameter in loss mode
+  torch::Tensor cluster_sizes_;  // (Q, K) EMA counts
+  torch::Tensor embed_sums_;     // (Q, K, d) EMA sums
+  torch::Tensor initialised_;    // (Q,) bool, saved with the module
+  // Host copy of `initialised_` once a layer is known to be initialised: the check then
+  // costs no device synchronisation per batch.
+  mutable std::vector<bool> known_initialised_;
+  StatisticsReducer statistics_reducer_;
+};
+TORCH_MODULE(ResidualVQ);
+
+}  // namespace ms::model

@@ -1,0 +1,138 @@
+#include "train/checkpoint.h"
+
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
+#include <algorithm>
+#include <regex>
+#include <unordered_map>
+
+#include "src/util/error.h"
+#include "src/util/files.h"
+
+namespace ms::train {
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string describe(const torch::Tensor& t) {
+  return fmt::format("[{}] {}", fmt::join(t.sizes(), ", "), c10::toString(t.scalar_type()));
+}
+
+// First line of a LibTorch error: the rest is a C++ backtrace.
+std::string first_line(const std::string& text) { return text.substr(0, text.find('\n')); }
+
+}  // namespace
+
+std::vector<std::pair<std::string, torch::Tensor>> module_tensors(const NamedModules& modules) {
+  std::vector<std::pair<std::string, torch::Tensor>> tensors;
+  for (const auto& [name, module] : modules) {
+    for (const auto& item : module->named_parameters()) tensors.emplace_back(name + "." + item.key(), item.value());
+    for (const auto& item : module->named_buffers()) tensors.emplace_back(name + "." + item.key(), item.value());
+  }
+  return tensors;
+}
+
+void write_module_tensors(torch::serialize::OutputArchive& archive, const NamedModules& modules) {
+  c10::Dict<std::string, torch::Tensor> dict;
+  for (const auto& [name, tensor] : module_tensors(modules)) dict.insert(name, tensor.detach());
+  archive.write("model", c10::IValue(dict));
+}
+
+void read_module_tensors(torch::serialize::InputArchive& archive, const NamedModules& modules,
+                         const std::string& source) {
+  c10::IValue value;
+  if (!archive.try_read("model", value) || !value.isGenericDict())
+    throw DataError(source + ": not a motionstream checkpoint (no model tensors)");
+  std::unordered_map<std::string, torch::Tensor> saved;
+  std::vector<std::string> saved_order;
+  for (const auto& entry : value.toGenericDict()) {
+    saved_order.push_back(entry.key().toStringRef());
+    saved.emplace(saved_order.back(), entry.value().toTensor());
+  }
+  const auto expected = module_tensors(modules);
+  for (const auto& [name, tensor] : expected) {
+    const auto found = saved.find(name);
+    if (found == saved.end())
+      throw DataError(fmt::format("{}: tensor '{}' {} of the model is missing from the checkpoint "
+                                  "(a different architecture?)", source, name, describe(tensor)));
+    if (!found->second.sizes().equals(tensor.sizes()) || found->second.scalar_type() != tensor.scalar_type())
+      throw DataError(fmt::format("{}: tensor '{}' is {} in the checkpoint but {} in the model "
+                                  "(a different architecture?)", source, name, describe(found->second),
+                                  describe(tensor)));
+  }
+  if (saved.size() != expected.size()) {
+    std::unordered_map<std::string, bool> known;
+    for (const auto& item : expected) known.emplace(item.first, true);
+    for (const auto& name : saved_order)
+      if (!known.count(name))
+        throw DataError(fmt::format("{}: tensor '{}' {} of the checkpoint does not exist in the model "
+                                    "(a different architecture?)", source, name, describe(saved.at(name))));
+  }
+  torch::NoGradGuard no_grad;
+  for (auto& [name, tensor] : expected) tensor.copy_(saved.at(name));
+}
+
+void write_archive(const fs::path& path, torch::serialize::OutputArchive& archive) {
+  write_file_atomic(path, [&](std::ostream& out) { archive.save_to(out); });
+}
+
+torch::serialize::InputArchive read_archive(const fs::path& path, const c10::Device& device) {
+  const std::string bytes = read_file(path);
+  torch::serialize::InputArchive archive;
+  try {
+    archive.load_from(bytes.data(), bytes.size(), device);
+  } catch (const c10::Error& e) {
+    throw DataError(path.string() + ": not a readable checkpoint (truncated or corrupt?): " +
+                    first_line(e.what_without_backtrace()));
+  }
+  return archive;
+}
+
+void load_module_weights(const fs::path& path, const NamedModules& modules, const c10::Device& device) {
+  auto archive = read_archive(path, device);
+  read_module_tensors(archive, modules, path.string());
+}
+
+fs::path CheckpointDirectory::step_path(int64_t step) const {
+  return dir_ / fmt::format("step_{:08d}.pt", step);
+}
+
+std::vector<std::pair<int64_t, fs::path>> CheckpointDirectory::step_checkpoints() const {
+  static const std::regex pattern(R"(step_(\d+)\.pt)");
+  std::vector<std::pair<int64_t, fs::path>> found;
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator(dir_, ec)) {
+    std::smatch match;
+    const std::string name = entry.path().filename().string();
+    if (entry.is_regular_file() && std::regex_match(name, match, pattern))
+      found.emplace_back(std::stoll(match[1].str()), entry.path());
+  }
+  std::sort(found.begin(), found.end());
+  return found;
+}
+
+std::optional<fs::path> CheckpointDirectory::latest() const {
+  const auto all = step_checkpoints();
+  if (all.empty()) return std::nullopt;
+  return all.back().second;
+}
+
+void CheckpointDirectory::prune(int64_t keep) const {
+  const auto all = step_checkpoints();
+  for (size_t i = 0; i + static_cast<size_t>(keep) < all.size(); ++i) {
+    std::error_code ec;
+    fs::remove(all[i].second, ec);
+    if (ec) throw DataError(all[i].second.string() + ": cannot remove old checkpoint: " + ec.message());
+  }
+}
+
+void CheckpointDirectory::remove_stale_temporaries() const {
+  // write_file_atomic's temporaries: ".<name>.tmp<pid>"
+  static const std::regex pattern(R"(\..+\.pt\.tmp\d+)");
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator(dir_, ec))
+    if (std::regex_match(entry.path().filename().string(), pattern)) fs::remove(entry.path(), ec);
+}
+
+}  // namespace ms::train

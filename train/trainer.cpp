@@ -1,0 +1,312 @@
+#include "train/trainer.h"
+
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <unordered_set>
+
+#include "src/util/error.h"
+#include "train/interrupt.h"
+#include "train/metrics_log.h"
+#include "train/rng_state.h"
+
+namespace ms::train {
+namespace fs = std::filesystem;
+
+namespace {
+
+using Archive = torch::serialize::OutputArchive;
+using InArchive = torch::serialize::InputArchive;
+
+std::vector<torch::Tensor> trainable_parameters(const NamedModules& modules) {
+  std::vector<torch::Tensor> parameters;
+  std::unordered_set<const void*> seen;  // a module listed twice must not be stepped twice
+  for (const auto& named : modules)
+    for (const auto& p : named.second->parameters())
+      if (p.requires_grad() && seen.insert(p.unsafeGetTensorImpl()).second) parameters.push_back(p);
+  return parameters;
+}
+
+torch::optim::AdamWOptions adamw_options(const TrainerOptions& o) {
+  return torch::optim::AdamWOptions(o.lr).betas({o.betas[0], o.betas[1]}).weight_decay(o.weight_decay);
+}
+
+bool is_finite(const torch::Tensor& t) { return torch::isfinite(t.detach()).all().item<bool>(); }
+
+// Names the loss term responsible for a non-finite loss (the loss itself if no term is).
+std::string non_finite_culprit(const StepResult& result) {
+  for (const auto& [name, term] : result.loss_terms)
+    if (!is_finite(term)) return fmt::format("loss term '{}' is {}", name, term.item<double>());
+  return fmt::format("loss is {}", result.loss.item<double>());
+}
+
+std::string last_good(const fs::path& checkpoint) {
+  return checkpoint.empty() ? "no checkpoint was written yet"
+                            : "the last good checkpoint " + checkpoint.string() + " is kept";
+}
+
+// Key names the trainer itself writes on every metrics line.
+const std::unordered_set<std::string>& reserved_keys() {
+  static const std::unordered_set<std::string> keys{"step", "split", "epoch", "lr", "loss", "grad_norm",
+                                                    "frames_per_s", "steps_per_s", "is_best"};
+  return keys;
+}
+
+TrainerOptions validated(TrainerOptions options) {
+  options.validate();
+  return options;
+}
+
+void put(nlohmann::json& line, const std::string& key, double value) {
+  if (reserved_keys().count(key) || line.contains(key))
+    throw std::logic_error("stage metric name '" + key + "' collides with another metrics.jsonl field");
+  line[key] = value;
+}
+
+}  // namespace
+
+Trainer::Trainer(Stage& stage, TrainerOptions options, fs::path run_dir, std::shared_ptr<Collective> collective)
+    : stage_(stage),
+      options_(validated(std::move(options))),
+      run_dir_(std::move(run_dir)),
+      collective_(std::move(collective)),
+      modules_(stage.modules()),
+      schedule_(options_.lr, options_.warmup_steps, options_.lr_milestones, options_.lr_gamma),
+      sampler_(stage.num_train_items(), static_cast<uint64_t>(options_.seed), collective_->rank(),
+               collective_->world_size()),
+      checkpoints_(run_dir_ / "checkpoints") {
+  for (auto& named : modules_) named.second->to(options_.device);
+  parameters_ = trainable_parameters(modules_);
+  if (parameters_.empty()) throw std::logic_error("stage has no trainable parameters");
+  optimizer_ = std::make_unique<torch::optim::AdamW>(parameters_, adamw_options(options_));
+}
+
+TrainResult Trainer::train() {
+  if (const auto existing = checkpoints_.latest())
+    throw UsageError(run_dir_.string() + " already holds checkpoints (" + existing->filename().string() +
+                     "): resume that run (--resume) or choose another run directory");
+  if (collective_->is_main()) MetricsLog::truncate_after(metrics_path(), 0);  // a run that died before its first checkpoint
+  return run();
+}
+
+TrainResult Trainer::resume() {
+  const auto latest = checkpoints_.latest();
+  if (!latest) {
+    if (collective_->is_main()) spdlog::info("{}: no checkpoint to resume, starting fresh", run_dir_.string());
+    return train();
+  }
+  load_checkpoint(*latest);
+  if (collective_->is_main()) {
+    checkpoints_.remove_stale_temporaries();
+    MetricsLog::truncate_after(metrics_path(), step_);
+    spdlog::info("resumed {} at step {}", latest->string(), step_);
+  }
+  return run();
+}
+
+TrainResult Trainer::run() {
+  InterruptGuard interrupt;
+  const bool main = collective_->is_main();
+  std::optional<MetricsLog> log;
+  if (main) log.emplace(metrics_path());
+  ProgressReporter progress(options_.steps, step_, options_.log_every,
+                            main && ProgressReporter::stderr_is_terminal());
+  set_train_mode(true);
+
+  WindowMeans window;
+  double loss_sum = 0, grad_norm_sum = 0, step_seconds = 0;
+  int64_t window_steps = 0, window_frames = 0;
+  while (step_ < options_.steps) {
+    const auto started = std::chrono::steady_clock::now();
+    StepOutcome outcome = take_step();
+    step_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+    loss_sum += outcome.loss;
+    grad_norm_sum += outcome.grad_norm;
+    window_frames += outcome.result.frames;
+    ++window_steps;
+    window.add(outcome.result.loss_terms);
+    window.add(outcome.result.metrics);
+    if (main) progress.step_done(step_, outcome.loss, outcome.lr);
+
+    const bool last = step_ == options_.steps;
+    if (main && (step_ % options_.log_every == 0 || last)) {
+      nlohmann::json line{{"step", step_}, {"split", "train"}, {"epoch", sampler_.state().epoch},
+                          {"lr", outcome.lr}, {"loss", loss_sum / static_cast<double>(window_steps)},
+                          {"grad_norm", grad_norm_sum / static_cast<double>(window_steps)}};
+      for (const auto& [name, mean] : window.means()) put(line, name, mean);
+      line["frames_per_s"] = step_seconds > 0 ? static_cast<double>(window_frames) / step_seconds : 0.0;
+      line["steps_per_s"] = step_seconds > 0 ? static_cast<double>(window_steps) / step_seconds : 0.0;
+      log->write(line);
+      window.reset();
+      loss_sum = grad_norm_sum = step_seconds = 0;
+      window_steps = window_frames = 0;
+    }
+    // Validation before the checkpoint, so best.pt and the step file of this step agree.
+    if (options_.validate_every > 0 && (step_ % options_.validate_every == 0 || last))
+      validate(log ? &*log : nullptr, progress);
+    if (step_ % options_.checkpoint_every == 0 || last || interrupt.requested()) save_step_checkpoint(progress);
+    if (interrupt.requested()) {
+      if (main) progress.note(fmt::format("signal {} received: stopped after step {}, checkpoint {}",
+                                          interrupt.signal_number(), step_, last_checkpoint_.string()));
+      progress.finish();
+      return {TrainStatus::kInterrupted, step_, last_checkpoint_, best_score_};
+    }
+  }
+  progress.finish();
+  return {TrainStatus::kCompleted, step_, last_checkpoint_, best_score_};
+}
+
+Trainer::StepOutcome Trainer::take_step() {
+  Batch batch;
+  batch.epoch = sampler_.state().epoch;
+  batch.items = sampler_.next_batch(options_.batch_size);
+  batch.step = step_ + 1;
+  batch.collective = collective_.get();
+
+  const double lr = schedule_.advance();
+  for (auto& group : optimizer_->param_groups()) static_cast<torch::optim::AdamWOptions&>(group.options()).lr(lr);
+  optimizer_->zero_grad();
+
+  StepResult result = stage_.train_step(batch);
+  if (!result.loss.defined() || result.loss.numel() != 1)
+    throw std::logic_error("Stage::train_step must return a scalar loss");
+  // One device sync per step; clip_grad_norm_ needs another anyway. Checking before
+  // backward keeps the parameters (and so every later checkpoint) free of the bad step.
+  const double loss = result.loss.item<double>();
+  if (!std::isfinite(loss))
+    throw DataError(fmt::format("step {}: {}; training stopped, {}", batch.step, non_finite_culprit(result),
+                                last_good(last_checkpoint_)));
+  result.loss.backward();
+  synchronize_gradients();
+  const double max_norm = options_.grad_clip > 0 ? options_.grad_clip : std::numeric_limits<double>::infinity();
+  const double grad_norm = torch::nn::utils::clip_grad_norm_(parameters_, max_norm);
+  if (!std::isfinite(grad_norm))
+    throw DataError(fmt::format("step {}: gradient norm is {} (loss {}); training stopped, {}", batch.step,
+                                grad_norm, loss, last_good(last_checkpoint_)));
+  optimizer_->step();
+  step_ = batch.step;
+  return {loss, lr, grad_norm, std::move(result)};
+}
+
+void Trainer::synchronize_gradients() {
+  if (collective_->world_size() == 1) return;
+  std::vector<torch::Tensor> gradients;
+  for (const auto& p : parameters_)
+    if (p.grad().defined()) gradients.push_back(p.grad());
+  collective_->all_reduce_mean(gradients);
+}
+
+void Trainer::validate(MetricsLog* log, ProgressReporter& progress) {
+  // Validation must not shift the random streams training draws from: a run's weights
+  // then do not depend on how often it validates.
+  const RngState rng = capture_rng(options_.device);
+  set_train_mode(false);
+  std::optional<Validation> validation;
+  {
+    torch::NoGradGuard no_grad;
+    validation = stage_.validate(step_);
+  }
+  set_train_mode(true);
+  restore_rng(rng, options_.device);
+  if (!validation) return;
+
+  const auto selected = validation->metrics.find(validation->selection_metric);
+  if (selected == validation->metrics.end())
+    throw std::logic_error("validation selection metric '" + validation->selection_metric + "' is not among its metrics");
+  const double score = selected->second;
+  const bool is_best = std::isfinite(score) &&
+                       (!best_score_ || (validation->higher_is_better ? score > *best_score_ : score < *best_score_));
+  if (is_best) best_score_ = score;
+  if (!log) return;  // not rank 0
+
+  nlohmann::json line{{"step", step_}, {"split", "val"}};
+  for (const auto& [name, value] : validation->metrics) put(line, name, value);
+  line["is_best"] = is_best;
+  log->write(line);
+  progress.note(fmt::format("step {} validation: {} {:.5g}{}", step_, validation->selection_metric, score,
+                            is_best ? " (best)" : ""));
+  if (is_best) save_checkpoint(checkpoints_.best_path());
+}
+
+void Trainer::save_step_checkpoint(ProgressReporter& progress) {
+  if (!collective_->is_main() || last_checkpoint_ == checkpoints_.step_path(step_)) return;
+  const fs::path path = checkpoints_.step_path(step_);
+  save_checkpoint(path);
+  last_checkpoint_ = path;
+  checkpoints_.prune(options_.keep_checkpoints);
+  if (!ProgressReporter::stderr_is_terminal()) progress.note("checkpoint " + path.string());
+}
+
+void Trainer::check_finite_parameters() const {
+  for (const auto& [name, tensor] : module_tensors(modules_))
+    if (tensor.is_floating_point() && !is_finite(tensor))
+      throw DataError(fmt::format("step {}: tensor '{}' is not finite; checkpoint not written, {}", step_, name,
+                                  last_good(last_checkpoint_)));
+}
+
+void Trainer::save_checkpoint(const fs::path& path) const {
+  check_finite_parameters();  // never replace a good checkpoint by broken weights
+  Archive archive;
+  archive.write("format", c10::IValue(kCheckpointFormat));
+  archive.write("step", c10::IValue(step_));
+  if (best_score_) archive.write("best_score", c10::IValue(*best_score_));
+  write_module_tensors(archive, modules_);
+  Archive optimizer, scheduler, sampler, rng, stage;
+  optimizer_->save(optimizer);
+  schedule_.save(scheduler);
+  sampler_.save(sampler);
+  save_rng(rng, capture_rng(options_.device));
+  stage_.save_extra_state(stage);
+  archive.write("optimizer", optimizer);
+  archive.write("scheduler", scheduler);
+  archive.write("sampler", sampler);
+  archive.write("rng", rng);
+  archive.write("stage", stage);
+  write_archive(path, archive);
+}
+
+void Trainer::load_checkpoint(const fs::path& path) {
+  InArchive archive = read_archive(path, options_.device);
+  const std::string source = path.string();
+  // Architecture first: its errors name the tensor, the optimiser's would not.
+  read_module_tensors(archive, modules_, source);
+  try {
+    c10::IValue format, step, best;
+    archive.read("format", format);
+    if (format.toInt() != kCheckpointFormat)
+      throw DataError(fmt::format("{}: checkpoint format {} is not {}", source, format.toInt(), kCheckpointFormat));
+    archive.read("step", step);
+    step_ = step.toInt();
+    best_score_.reset();
+    if (archive.try_read("best_score", best)) best_score_ = best.toDouble();
+    InArchive optimizer, scheduler, sampler, rng, stage;
+    archive.read("optimizer", optimizer);
+    archive.read("scheduler", scheduler);
+    archive.read("sampler", sampler);
+    archive.read("rng", rng);
+    archive.read("stage", stage);
+    // Restores the moments and step counts only; betas and decay stay this run's options.
+    optimizer_->load(optimizer);
+    schedule_.load(scheduler);
+    sampler_.load(sampler);
+    restore_rng(load_rng(rng), options_.device);
+    stage_.load_extra_state(stage);
+  } catch (const c10::Error& e) {
+    const std::string what = e.what_without_backtrace();
+    throw DataError(source + ": incomplete or foreign checkpoint: " + what.substr(0, what.find('\n')));
+  }
+  if (schedule_.steps_taken() != step_)
+    throw DataError(fmt::format("{}: scheduler is at step {} but the checkpoint at step {}", source,
+                                schedule_.steps_taken(), step_));
+  last_checkpoint_ = path;
+}
+
+void Trainer::set_train_mode(bool on) {
+  for (auto& named : modules_) named.second->train(on);
+}
+
+}  // namespace ms::train

@@ -1,0 +1,90 @@
+// The training loop every stage shares (Flashlight-style): train() starts a run in an
+// empty run directory, resume() continues the newest checkpoint there, step for step as
+// if the run had never stopped. Per step: sampler -> Stage::train_step -> backward ->
+// gradient synchronisation -> clipping -> AdamW with warm-up/step-decay rate.
+// Rank 0 alone writes RUN_DIR/metrics.jsonl and RUN_DIR/checkpoints/.
+#pragma once
+#include <torch/torch.h>
+
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <optional>
+
+#include "train/checkpoint.h"
+#include "train/collective.h"
+#include "train/lr_schedule.h"
+#include "train/options.h"
+#include "train/sampler.h"
+#include "train/stage.h"
+
+namespace ms::train {
+
+class MetricsLog;
+class ProgressReporter;
+
+enum class TrainStatus {
+  kCompleted,    // reached TrainerOptions::steps
+  kInterrupted,  // SIGINT/SIGTERM: checkpointed after the step in progress; resume() continues
+};
+
+struct TrainResult {
+  TrainStatus status = TrainStatus::kCompleted;
+  int64_t step = 0;                   // optimiser steps completed
+  std::filesystem::path checkpoint;   // newest step checkpoint written or resumed from
+  std::optional<double> best_score;   // best validation selection metric so far
+};
+
+class Trainer {
+ public:
+  // Moves the stage's modules to options.device and builds the optimiser over their
+  // trainable parameters. Throws UsageError for invalid options.
+  Trainer(Stage& stage, TrainerOptions options, std::filesystem::path run_dir,
+          std::shared_ptr<Collective> collective = single_process());
+
+  // Fresh run. UsageError when the run directory already holds step checkpoints.
+  TrainResult train();
+  // Continues from the newest step checkpoint; with none, starts fresh (so a requeued
+  // job can always pass --resume). DataError for an unreadable or foreign checkpoint.
+  TrainResult resume();
+
+  std::filesystem::path metrics_path() const { return run_dir_ / "metrics.jsonl"; }
+  const CheckpointDirectory& checkpoints() const { return checkpoints_; }
+
+  // Restores everything a checkpoint holds (also used to inspect or fork a run).
+  void load_checkpoint(const std::filesystem::path& path);
+  void save_checkpoint(const std::filesystem::path& path) const;
+
+ private:
+  struct StepOutcome {
+    double loss;
+    double lr;
+    double grad_norm;
+    StepResult result;
+  };
+
+  TrainResult run();
+  StepOutcome take_step();
+  // The one place ranks agree on gradients (data parallelism); identity for one rank.
+  void synchronize_gradients();
+  void validate(MetricsLog* log, ProgressReporter& progress);
+  void save_step_checkpoint(ProgressReporter& progress);
+  void set_train_mode(bool on);
+  void check_finite_parameters() const;
+
+  Stage& stage_;
+  TrainerOptions options_;
+  std::filesystem::path run_dir_;
+  std::shared_ptr<Collective> collective_;
+  NamedModules modules_;
+  std::vector<torch::Tensor> parameters_;  // trainable, each once
+  std::unique_ptr<torch::optim::AdamW> optimizer_;
+  WarmupStepDecay schedule_;
+  EpochSampler sampler_;
+  CheckpointDirectory checkpoints_;
+  int64_t step_ = 0;
+  std::optional<double> best_score_;
+  std::filesystem::path last_checkpoint_;
+};
+
+}  // namespace ms::train
