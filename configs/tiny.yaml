@@ -12,8 +12,14 @@ data:
   max_frames: 196
   fps: 20.0
 
+tokenizer:                         # a small causal RVQ-VAE: 6 layers x 256 codes x dim 8
+  width: 64
+  depth: 2
+  codebook_size: 256
+
 train:
-  tokenizer: {steps: 1500, batch_size: 32, lr: 2.0e-4, checkpoint_every: 500}
+  tokenizer: {steps: 1500, batch_size: 32, lr: 1.0e-3, checkpoint_every: 500, warmup_steps: 100,
+              validate_every: 250, log_every: 25, window: 64}
   mask: {steps: 1500, batch_size: 32, lr: 2.0e-4, checkpoint_every: 500}
   residual: {steps: 1500, batch_size: 32, lr: 2.0e-4, checkpoint_every: 500}
   length: {steps: 500, batch_size: 64, lr: 1.0e-3, checkpoint_every: 500}

@@ -12,13 +12,15 @@ run_dir=$($ms config "$@" --get run_dir)
 data_root=$($ms config "$@" --get data.root)
 seed=$($ms config "$@" --get seed)
 mkdir -p "$run_dir"
-$ms config "$@" > "$run_dir/config.yaml"
 
 echo "== 1. synthetic dataset -> $data_root"
 $ms synth --out "$data_root" --clips "${MS_SYNTH_CLIPS:-600}" --sequences "${MS_SYNTH_SEQUENCES:-60}" --seed "$seed"
 echo "== 2. check it"
 $ms data check --root "$data_root"
-echo "== 3. pack it -> $run_dir/synthetic.h5, and check the packed file"
+echo "== 3. pack it -> $run_dir/synthetic.h5"
 $ms data pack --root "$data_root" --out "$run_dir/synthetic.h5"
-$ms data check --root "$run_dir/synthetic.h5"
+echo "== 4. train the causal RVQ-VAE tokenizer (from the packed file; --resume continues a killed run)"
+$ms train tokenizer --resume "$@" --set data.root="$run_dir/synthetic.h5"
+echo "== 5. tokenizer reconstruction on the test split"
+$ms eval reconstruction "$@" --set data.root="$run_dir/synthetic.h5"
 echo "== done: $run_dir"

@@ -383,7 +383,11 @@ TEST(SynthDataset, WritesHumanML3DLayoutWithStatisticsAndBabelSequences) {
   for (const auto& [split, list] : splits)
     for (const auto& id : list) EXPECT_TRUE(ids.insert(id).second) << id << " in two splits";
   EXPECT_EQ(ids.size(), static_cast<size_t>(clips));
-  EXPECT_EQ(splits["train"].size(), static_cast<size_t>(clips));  // fewer than 8 per family: all train
+  // Ranks 0, 1 of every family and rank 2 (val) of the first three.
+  EXPECT_EQ(splits["train"].size(), static_cast<size_t>(clips - 3));
+  EXPECT_EQ(splits["val"].size(), 3u);
+  EXPECT_EQ(splits["test"].size(), 0u);
+  const std::set<std::string> train_ids(splits["train"].begin(), splits["train"].end());
 
   const auto manifest = nlohmann::json::parse(read_file(dir / "synth.json"));
   std::set<std::string> families_seen;
@@ -399,7 +403,7 @@ TEST(SynthDataset, WritesHumanML3DLayoutWithStatisticsAndBabelSequences) {
                                                                            motion::kFeatureDim);
     const JointMatrix recovered = motion::recover_joints(matrix);
     EXPECT_TRUE(std::equal(joints.data.begin(), joints.data.end(), recovered.data())) << id;
-    train.push_back(matrix);
+    if (train_ids.count(id)) train.push_back(matrix);
 
     const auto lines = read_lines(dir / "texts" / (id + ".txt"));
     ASSERT_GE(lines.size(), 1u);

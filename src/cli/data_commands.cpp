@@ -1,6 +1,7 @@
 // `data check`, `data pack` and `bench data`: validating, packing and timing the
 // loading of HumanML3D-layout datasets.
 #include <fcntl.h>
+#include <malloc.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -126,6 +127,12 @@ int run_bench(int argc, char** argv) {
   data::RandomFolderSpec spec;
   spec.clips = args["clips"].as<int>();
   spec.captions_per_clip = args["captions-per-clip"].as<int>();
+
+  // Keep freed memory in the process (no trimming, no per-clip mmap): otherwise the
+  // timings mostly measure first-touch page faults, and which loader gets recycled
+  // memory depends on allocation order rather than on the file format.
+  ::mallopt(M_MMAP_THRESHOLD, 32 << 20);
+  ::mallopt(M_TRIM_THRESHOLD, INT32_MAX);
 
   TemporaryFolder scratch;
   const fs::path folder = scratch.path() / "HumanML3D";

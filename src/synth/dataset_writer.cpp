@@ -120,8 +120,10 @@ uint64_t sequence_seed(uint64_t dataset_seed, int index) {
 }
 
 std::string split_of(int index, int cycle) {
+  // 8/1/1 per ten instances of a family, with val and test early in each ten so that
+  // small datasets (a few instances per family) still have both.
   const int rank = (index / cycle) % 10;
-  return rank < 8 ? "train" : rank == 8 ? "val" : "test";
+  return rank == 2 ? "val" : rank == 5 ? "test" : "train";
 }
 
 SynthSummary write_dataset(const fsys::path& out, const SynthOptions& options) {

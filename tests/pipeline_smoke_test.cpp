@@ -1,0 +1,69 @@
+// End-to-end smoke run of everything built so far, through the CLI, on a small
+// synthetic dataset: synth -> data check -> data pack -> train tokenizer (from the
+// packed file) -> resume -> eval reconstruction. Users rely on it as the CPU smoke
+// training of the framework; later stages extend it.
+#include <nlohmann/json.hpp>
+
+#include <fstream>
+
+#include "tests/test_support.h"
+
+namespace ms {
+namespace {
+
+// The metrics.jsonl lines of one split ("train" or "val"), in order.
+std::vector<nlohmann::json> read_lines(const std::filesystem::path& path, const std::string& split) {
+  std::vector<nlohmann::json> lines;
+  std::ifstream in(path);
+  for (std::string line; std::getline(in, line);) {
+    auto json = nlohmann::json::parse(line);
+    if (json["split"] == split) lines.push_back(json);
+  }
+  return lines;
+}
+
+TEST(PipelineSmoke, SyntheticDataToTrainedTokenizer) {
+  test::ScratchDir dir("smoke");
+  const std::string data = (dir / "synthetic").string(), packed = (dir / "synthetic.h5").string();
+  auto synth = test::run_cli("synth --out " + data + " --clips 120 --sequences 6 --seed 3");
+  ASSERT_EQ(synth.exit_code, 0) << synth.output;
+  auto check = test::run_cli("data check --root " + data);
+  ASSERT_EQ(check.exit_code, 0) << check.output;
+  auto pack = test::run_cli("data pack --root " + data + " --out " + packed);
+  ASSERT_EQ(pack.exit_code, 0) << pack.output;
+
+  // Validation at step 1 (next to untrained) and at the end, on the val split.
+  const std::string run = (dir / "run").string();
+  const std::string common = "--run-dir " + run + " --set data.root=" + packed +
+                             " --set train.tokenizer.log_every=10"
+                             " --set train.tokenizer.checkpoint_every=60 --set train.tokenizer.warmup_steps=10";
+  auto first = test::run_cli("train tokenizer " + common + " --set train.tokenizer.steps=1 --set train.tokenizer.validate_every=1");
+  ASSERT_EQ(first.exit_code, 0) << first.output;
+  const auto untrained = read_lines(run + "/tokenizer/metrics.jsonl", "val").at(0);
+  // The same run continued to step 120 (resume from the step-1 checkpoint).
+  auto train = test::run_cli("train tokenizer --resume " + common + " --set train.tokenizer.steps=120 --set train.tokenizer.validate_every=60");
+  ASSERT_EQ(train.exit_code, 0) << train.output;
+  const auto trained = read_lines(run + "/tokenizer/metrics.jsonl", "val").back();
+  EXPECT_EQ(trained["step"], 120);
+  EXPECT_LT(trained["mpjpe_mm"].get<double>(), 0.6 * untrained["mpjpe_mm"].get<double>());
+  EXPECT_LT(trained["feature_l1"].get<double>(), 0.8 * untrained["feature_l1"].get<double>());
+  // Every RVQ layer is in use: perplexity well above 1 in the last train line.
+  const auto last_train = read_lines(run + "/tokenizer/metrics.jsonl", "train").back();
+  for (int k = 0; k < 6; ++k) EXPECT_GT(last_train["perplexity_" + std::to_string(k)].get<double>(), 4.0) << k;
+  EXPECT_TRUE(std::filesystem::exists(run + "/tokenizer/config.yaml"));
+
+  auto eval = test::run_cli("eval reconstruction --run-dir " + run + " --set data.root=" + packed);
+  ASSERT_EQ(eval.exit_code, 0) << eval.output;
+  std::ifstream report_file(run + "/eval/reconstruction.json");
+  const auto report = nlohmann::json::parse(report_file);
+  EXPECT_EQ(report["split"], "test");
+  EXPECT_GT(report["clips"].get<double>(), 5);
+  EXPECT_LT(report["mpjpe_mm"].get<double>(), 0.6 * untrained["mpjpe_mm"].get<double>());
+
+  auto missing = test::run_cli("eval reconstruction --run-dir " + (dir / "nothing").string() + " --set data.root=" + packed);
+  EXPECT_EQ(missing.exit_code, 2);
+  EXPECT_NE(missing.output.find("no tokenizer checkpoint"), std::string::npos) << missing.output;
+}
+
+}  // namespace
+}  // namespace ms
