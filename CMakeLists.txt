@@ -46,7 +46,7 @@ target_link_libraries(motionstream_lib PUBLIC ${TORCH_LIBRARIES} Eigen3::Eigen y
   ZLIB::ZLIB)
 target_compile_definitions(motionstream_lib PUBLIC ${HDF5_CXX_DEFINITIONS}
   SPDLOG_FMT_EXTERNAL MS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-target_compile_options(motionstream_lib PRIVATE -Wall -Wextra)
+target_compile_options(motionstream_lib PRIVATE -Wall -Wextra -Wno-missing-field-initializers)
 # Torch headers cost ~20 s per file: only files that include them pay, through this
 # precompiled header (files that don't need torch keep it out of their headers).
 target_precompile_headers(motionstream_lib PRIVATE src/util/torch_pch.h)

@@ -59,6 +59,14 @@ TEST(PipelineSmoke, SyntheticDataToTrainedTokenizer) {
   EXPECT_EQ(report["split"], "test");
   EXPECT_GT(report["clips"].get<double>(), 5);
   EXPECT_LT(report["mpjpe_mm"].get<double>(), 0.6 * untrained["mpjpe_mm"].get<double>());
+  EXPECT_LT(report["root_relative_mpjpe_mm"].get<double>(), report["mpjpe_mm"].get<double>());
+  EXPECT_GT(report["join_root_relative_mpjpe_mm"].get<double>(), 0.0);
+
+  auto bench = test::run_cli("bench tokenizer --steps 1 --set train.tokenizer.batch_size=2 --json " +
+                             (dir / "bench.json").string());
+  ASSERT_EQ(bench.exit_code, 0) << bench.output;
+  std::ifstream bench_file(dir / "bench.json");
+  EXPECT_GT(nlohmann::json::parse(bench_file)["frames_per_s"].get<double>(), 0.0);
 
   auto missing = test::run_cli("eval reconstruction --run-dir " + (dir / "nothing").string() + " --set data.root=" + packed);
   EXPECT_EQ(missing.exit_code, 2);

@@ -25,7 +25,12 @@ data::DataOptions data_options(const config::Config& config);
 // tokens): mpjpe_mm (mean joint error in mm of the global joints recovered from the
 // de-normalised features, root trajectory drift included), root_relative_mpjpe_mm (the
 // same after aligning each frame's root joint) and feature_l1 (mean absolute error of
-// normalised features).
+// normalised features). Clips of at least 2·kJoinRadiusTokens tokens also give
+// join_root_relative_mpjpe_mm and join_feature_l1: the error on the frames within
+// kJoinRadiusTokens tokens of a split in the middle, when the two halves are tokenised
+// independently and decoded as one stream (what streaming does at every segment join;
+// what double-round training is for).
+constexpr int64_t kJoinRadiusTokens = 2;
 std::map<std::string, double> reconstruction_metrics(model::Tokenizer& tokenizer, const data::MotionDataset& dataset,
                                                      const data::Normalizer& normalizer,
                                                      const std::vector<data::TrainingItem>& items,

@@ -1,6 +1,7 @@
 // motionstream train tokenizer / eval reconstruction.
 #include <nlohmann/json.hpp>
 
+#include <chrono>
 #include <iostream>
 
 #include "src/cli/config_args.h"
@@ -94,8 +95,57 @@ int run_eval_reconstruction(int argc, char** argv) {
   return 0;
 }
 
+// Training throughput of the configured tokenizer on random windows (no dataset): the
+// same forward (double round when configured), loss terms, backward and AdamW step as
+// `train tokenizer`.
+int run_bench_tokenizer(int argc, char** argv) {
+  cxxopts::Options options(argv[0], "Tokenizer training throughput (frames/s) for a config.");
+  add_config_options(options);
+  options.add_options()("steps", "Timed steps (after one warm-up step)", cxxopts::value<int64_t>()->default_value("5"))
+      ("json", "Also write the result as JSON to this file", cxxopts::value<std::string>());
+  auto args = parse_or_throw(options, argc, argv);
+  const config::Resolved resolved = load_config(args);
+  const config::Config& c = resolved.config;
+  const int64_t steps = args["steps"].as<int64_t>();
+  if (steps < 1) throw UsageError("--steps must be at least 1");
+  const c10::Device device = resolve_device(c.device);
+  configure_threads(c.threads);
+  seed_everything(c.seed);
+  const config::TokenizerTrain& t = c.train.tokenizer;
+  model::Tokenizer tokenizer(train::tokenizer_options(c));
+  tokenizer->to(device);
+  torch::optim::AdamW optimizer(tokenizer->parameters(), torch::optim::AdamWOptions(t.lr).betas({0.9, 0.99}));
+  const torch::Tensor batch = torch::randn({t.batch_size, t.window, motion::kFeatureDim}, device);
+  const auto step = [&] {
+    model::TokenizerOutput out = t.double_round ? tokenizer->forward_double_round(batch, tokenizer->sample_split(t.window))
+                                                : tokenizer->forward(batch);
+    torch::Tensor loss = torch::smooth_l1_loss(out.reconstruction, batch) + out.quantization.commit_loss +
+                         out.quantization.codebook_loss;
+    optimizer.zero_grad();
+    loss.backward();
+    optimizer.step();
+    return loss.item<double>();  // waits for the device, so the clock is honest
+  };
+  step();
+  const auto start = std::chrono::steady_clock::now();
+  for (int64_t i = 0; i < steps; ++i) step();
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const double frames_per_s = static_cast<double>(steps * t.batch_size * t.window) / seconds;
+  nlohmann::json report = {{"config", resolved.source},   {"device", device.str()},
+                           {"threads", c.threads},        {"batch_size", t.batch_size},
+                           {"window", t.window},          {"width", c.tokenizer.width},
+                           {"steps", steps},              {"seconds_per_step", seconds / static_cast<double>(steps)},
+                           {"frames_per_s", frames_per_s}};
+  std::cout << report.dump(2) << "\n";
+  if (args.count("json"))
+    write_file_atomic(args["json"].as<std::string>(), [&](std::ostream& s) { s << report.dump(2) << "\n"; });
+  return 0;
+}
+
 const CommandRegistration train_registration("train tokenizer", "Train the causal RVQ-VAE tokenizer",
                                              run_train_tokenizer);
+const CommandRegistration bench_registration("bench tokenizer", "Tokenizer training throughput (frames/s)",
+                                             run_bench_tokenizer);
 const CommandRegistration eval_registration("eval reconstruction", "Tokenizer round trip: MPJPE and feature error",
                                             run_eval_reconstruction);
 
