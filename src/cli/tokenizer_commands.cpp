@@ -96,8 +96,8 @@ int run_eval_reconstruction(int argc, char** argv) {
 }
 
 // Training throughput of the configured tokenizer on random windows (no dataset): the
-// same forward (double round when configured), loss terms, backward and AdamW step as
-// `train tokenizer`.
+// forward of `train tokenizer` (double round when configured), its reconstruction,
+// commitment and codebook losses, backward and an AdamW step.
 int run_bench_tokenizer(int argc, char** argv) {
   cxxopts::Options options(argv[0], "Tokenizer training throughput (frames/s) for a config.");
   add_config_options(options);
