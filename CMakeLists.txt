@@ -32,44 +32,82 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(RE2 REQUIRED IMPORTED_TARGET re2)
 pkg_check_modules(UTF8PROC REQUIRED IMPORTED_TARGET libutf8proc)
 
-# The library: every concern under src/ except the command-line front end, plus
-# the training machinery (train/) and the evaluator (eval/).
-file(GLOB_RECURSE MS_LIB_SOURCES CONFIGURE_DEPENDS
-  ${PROJECT_SOURCE_DIR}/src/*.cpp ${PROJECT_SOURCE_DIR}/train/*.cpp ${PROJECT_SOURCE_DIR}/eval/*.cpp)
-list(FILTER MS_LIB_SOURCES EXCLUDE REGEX "/src/cli/")
+# One static library per layer, each linking only the layers below it (the picture is in
+# the README's "Architecture"); cmake/check_layers.cmake rejects a backward #include at
+# configure time.
+include(cmake/check_layers.cmake)
+ms_check_layers(${PROJECT_SOURCE_DIR})
+
 # configs/tiny.yaml is compiled in: the config used when a command gets no --config.
 file(READ ${PROJECT_SOURCE_DIR}/configs/tiny.yaml MS_TINY_YAML)
 configure_file(src/config/embedded_config.cpp.in ${PROJECT_BINARY_DIR}/generated/embedded_config.cpp @ONLY)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/configs/tiny.yaml)
-add_library(motionstream_lib STATIC ${MS_LIB_SOURCES} ${PROJECT_BINARY_DIR}/generated/embedded_config.cpp)
-target_include_directories(motionstream_lib PUBLIC ${PROJECT_SOURCE_DIR} ${CXXOPTS_INCLUDE_DIR}
-  ${HDF5_INCLUDE_DIRS})
-target_link_libraries(motionstream_lib PUBLIC ${TORCH_LIBRARIES} Eigen3::Eigen yaml-cpp
-  nlohmann_json::nlohmann_json spdlog::spdlog fmt::fmt ${HDF5_CXX_LIBRARIES} ${HDF5_LIBRARIES}
-  ZLIB::ZLIB PkgConfig::RE2 PkgConfig::UTF8PROC)
-target_compile_definitions(motionstream_lib PUBLIC ${HDF5_CXX_DEFINITIONS}
-  SPDLOG_FMT_EXTERNAL)
-target_compile_options(motionstream_lib PRIVATE -Wall -Wextra -Wno-missing-field-initializers)
-# Torch headers cost ~20 s per file: only files that include them pay, through this
-# precompiled header (files that don't need torch keep it out of their headers).
-target_precompile_headers(motionstream_lib PRIVATE src/util/torch_pch.h)
+
+# ms_layer(NAME FOLDER [DEPS...]): the library of one folder.
+function(ms_layer name folder)
+  file(GLOB sources CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/${folder}/*.cpp)
+  add_library(${name} STATIC ${sources})
+  target_link_libraries(${name} PUBLIC ${ARGN})
+  target_compile_options(${name} PRIVATE -Wall -Wextra -Wno-missing-field-initializers)
+  # Torch headers cost ~20 s per file: one precompiled header (named by its system path,
+  # so the compiled header is the same in every clone and ccache hits) serves every layer.
+  if(name STREQUAL "ms_util")
+    target_precompile_headers(${name} PRIVATE <torch/torch.h>)
+  else()
+    target_precompile_headers(${name} REUSE_FROM ms_util)
+  endif()
+endfunction()
+
+ms_layer(ms_util src/util)
+target_include_directories(ms_util PUBLIC ${PROJECT_SOURCE_DIR} ${CXXOPTS_INCLUDE_DIR} ${HDF5_INCLUDE_DIRS})
+target_link_libraries(ms_util PUBLIC ${TORCH_LIBRARIES} Eigen3::Eigen yaml-cpp nlohmann_json::nlohmann_json
+  spdlog::spdlog fmt::fmt ${HDF5_CXX_LIBRARIES} ${HDF5_LIBRARIES} ZLIB::ZLIB PkgConfig::RE2 PkgConfig::UTF8PROC)
+target_compile_definitions(ms_util PUBLIC ${HDF5_CXX_DEFINITIONS} SPDLOG_FMT_EXTERNAL)
+ms_layer(ms_motion src/motion ms_util)
+ms_layer(ms_data src/data ms_motion)
+ms_layer(ms_synth src/synth ms_data)
+ms_layer(ms_export src/export ms_motion)
+ms_layer(ms_model src/model ms_util)
+ms_layer(ms_text src/text ms_model ms_data)
+ms_layer(ms_config src/config ms_util)
+target_sources(ms_config PRIVATE ${PROJECT_BINARY_DIR}/generated/embedded_config.cpp)
+ms_layer(ms_runtime src/runtime ms_config ms_text ms_model ms_data)
+ms_layer(ms_pipeline src/pipeline ms_runtime)
+ms_layer(ms_stream src/stream ms_pipeline ms_export)
+ms_layer(ms_eval eval ms_stream)
+ms_layer(ms_train train ms_eval)
 
 # One binary, git-style subcommands; commands register themselves (src/cli/command.h).
 file(GLOB MS_CLI_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/cli/*.cpp)
 add_executable(motionstream ${MS_CLI_SOURCES})
-target_link_libraries(motionstream PRIVATE motionstream_lib)
-target_precompile_headers(motionstream REUSE_FROM motionstream_lib)
+target_link_libraries(motionstream PRIVATE ms_train ms_synth)
+target_compile_options(motionstream PRIVATE -Wall -Wextra -Wno-missing-field-initializers)
+target_precompile_headers(motionstream REUSE_FROM ms_util)
 
 include(CTest)
 if(BUILD_TESTING)
   find_package(GTest REQUIRED)
   include(GoogleTest)
+  set(MS_TEST_ENV "OMP_WAIT_POLICY=PASSIVE;MS_SHARED_DATA=${MS_SHARED_DATA};MS_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
   file(GLOB MS_TEST_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tests/*_test.cpp)
+  list(REMOVE_ITEM MS_TEST_SOURCES ${PROJECT_SOURCE_DIR}/tests/pipeline_smoke_test.cpp)
   add_executable(motionstream_tests ${MS_TEST_SOURCES})
-  target_link_libraries(motionstream_tests PRIVATE motionstream_lib GTest::gtest_main)
-  target_precompile_headers(motionstream_tests REUSE_FROM motionstream_lib)
+  target_link_libraries(motionstream_tests PRIVATE ms_train ms_synth GTest::gtest_main)
+  target_precompile_headers(motionstream_tests REUSE_FROM ms_util)
   add_dependencies(motionstream_tests motionstream)
-  gtest_discover_tests(motionstream_tests
-    PROPERTIES ENVIRONMENT "OMP_WAIT_POLICY=PASSIVE;MS_SHARED_DATA=${MS_SHARED_DATA};MS_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
-    DISCOVERY_TIMEOUT 60)
+  # Labels (ctest -L unit | -L integration): `integration` runs the motionstream binary
+  # end to end; `unit` is everything else, a few minutes at most on 2 cores.
+  set(MS_INTEGRATION_TESTS "*Cli.*")
+  gtest_discover_tests(motionstream_tests TEST_FILTER "-${MS_INTEGRATION_TESTS}"
+    PROPERTIES LABELS unit ENVIRONMENT "${MS_TEST_ENV}" DISCOVERY_TIMEOUT 60)
+  gtest_discover_tests(motionstream_tests TEST_FILTER "${MS_INTEGRATION_TESTS}"
+    PROPERTIES LABELS integration ENVIRONMENT "${MS_TEST_ENV}" DISCOVERY_TIMEOUT 60)
+  # The smoke run of the whole pipeline: its stages share one run directory and run in
+  # order in one process, so it is one ctest test.
+  add_executable(motionstream_smoke ${PROJECT_SOURCE_DIR}/tests/pipeline_smoke_test.cpp)
+  target_link_libraries(motionstream_smoke PRIVATE ms_util GTest::gtest_main)
+  target_precompile_headers(motionstream_smoke REUSE_FROM ms_util)
+  add_dependencies(motionstream_smoke motionstream)
+  add_test(NAME PipelineSmoke COMMAND motionstream_smoke)
+  set_tests_properties(PipelineSmoke PROPERTIES LABELS integration ENVIRONMENT "${MS_TEST_ENV}" TIMEOUT 1800)
 endif()

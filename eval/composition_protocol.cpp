@@ -101,7 +101,7 @@ ProtocolReport evaluate_composition(const config::Config& c, pipeline::TextToMot
   const int batch = static_cast<int>(std::min<int64_t>(c.eval.batch_size, n));
   const auto pairs = [&](int64_t rows) { return static_cast<int>(std::min<int64_t>(c.eval.diversity_pairs, rows)); };
 
-  std::map<std::string, std::vector<double>> generated_runs, real_runs;
+  RepeatedMetrics runs;
   int64_t left_out = 0;
   for (int64_t repeat = 0; repeat < c.eval.composition_repeats; ++repeat) {
     const uint64_t seed = static_cast<uint64_t>(c.seed + repeat);
@@ -110,19 +110,15 @@ ProtocolReport evaluate_composition(const config::Config& c, pipeline::TextToMot
     Windows generated_windows;
     size_t at = 0;
     for (const auto& s : sequences.sequences) {
-      motion::FeatureMatrix stream_features(0, motion::kFeatureDim);
-      std::vector<int64_t> starts;
-      stream::MotionStream motion_stream(generator, {c.generate.memory_tokens, 4}, [&](const stream::FrameChunk& chunk) {
-        if (static_cast<size_t>(chunk.segment) >= starts.size()) starts.push_back(stream_features.rows());
-        stream_features.conservativeResize(stream_features.rows() + chunk.features.rows(), Eigen::NoChange);
-        stream_features.bottomRows(chunk.features.rows()) = chunk.features;
-      });
+      stream::Recording recording;
+      stream::MotionStream motion_stream(generator, {4}, [&](const stream::FrameChunk& chunk) { recording.append(chunk); });
       for (size_t i = 0; i < s.segments.size(); ++i) motion_stream.generate({texts[at + i], seconds[at + i]});
-      for (size_t i = 0; i < starts.size(); ++i) {
-        const int64_t end = i + 1 < starts.size() ? starts[i + 1] : stream_features.rows();
-        generated_segments.push_back(stream_features.middleRows(starts[i], end - starts[i]));
+      std::vector<int64_t> boundaries;
+      for (size_t i = 0; i < recording.segments.size(); ++i) {
+        generated_segments.push_back(recording.segment_features(i));
+        if (i > 0) boundaries.push_back(recording.segments[i].first_frame);
       }
-      append(generated_windows, transition_windows_of(stream_features, {starts.begin() + 1, starts.end()}, window));
+      append(generated_windows, transition_windows_of(recording.features, boundaries, window));
       at += s.segments.size();
     }
     left_out = generated_windows.left_out;
@@ -149,8 +145,7 @@ ProtocolReport evaluate_composition(const config::Config& c, pipeline::TextToMot
     r["peak_jerk"] = real_jerk.peak_jerk;
     r["auj"] = real_jerk.auj;
     r["gt_mean_jerk"] = gt_mean_jerk;
-    for (const auto& [k, v] : g) generated_runs[k].push_back(v);
-    for (const auto& [k, v] : r) real_runs[k].push_back(v);
+    runs.add(g, r);
     spdlog::info("eval composition repeat {}/{}: subsequence FID {:.4f}, transition FID {:.4f}, PJ {:.4f}, AUJ {:.4f}",
                  repeat + 1, c.eval.composition_repeats, g["subseq_fid"], g.count("trans_fid") ? g["trans_fid"] : NAN,
                  g["peak_jerk"], g["auj"]);
@@ -158,12 +153,7 @@ ProtocolReport evaluate_composition(const config::Config& c, pipeline::TextToMot
   if (left_out + real_windows.left_out > 0)
     spdlog::warn("eval composition: {} generated and {} real transition windows did not fit and were left out",
                  left_out, real_windows.left_out);
-  ProtocolReport report;
-  report.repeats = c.eval.composition_repeats;
-  report.samples = n;
-  for (const auto& [k, v] : generated_runs) report.generated[k] = mean_ci(v);
-  for (const auto& [k, v] : real_runs) report.real[k] = mean_ci(v);
-  return report;
+  return runs.report(n);
 }
 
 }  // namespace ms::eval

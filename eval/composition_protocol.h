@@ -1,4 +1,4 @@
-// The composition protocol (DESIGN §7; FlowMDM's, the paper's Table 2): every test
+// The composition protocol (FlowMDM's; the paper's Table 2): every test
 // sequence of (caption, length) segments (data.sequences/<split>.json) is generated as
 // ONE stream (src/stream), then
 //  * subsequences — each generated segment against the real segments: FID, R-precision

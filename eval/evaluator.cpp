@@ -7,12 +7,11 @@
 #include "eval/metrics.h"
 #include "eval/t2m_weights.h"
 #include "src/data/packed.h"
-#include "src/util/eigen_torch.h"
+#include "src/motion/eigen_torch.h"
 #include "src/util/error.h"
 #include "src/util/files.h"
 #include "src/util/npy.h"
-#include "train/checkpoint.h"
-#include "train/tokenizer_stage.h"
+#include "src/runtime/checkpoint.h"
 
 namespace ms::eval {
 
@@ -22,7 +21,6 @@ namespace {
 
 constexpr int64_t kEmbedBatch = 64;
 constexpr int64_t kT2mMaxMotionLength = 196;  // HumanML3D's max_motion_length
-constexpr int64_t kValidationSeed = 77;
 
 void write_words(const fs::path& path, const std::vector<std::string>& words) {
   write_file_atomic(path, [&](std::ostream& out) { out << nlohmann::json(words).dump() << "\n"; });
@@ -46,14 +44,6 @@ EvaluatorOptions read_sizes(const fs::path& path) {
   } catch (const nlohmann::json::exception& e) {
     throw DataError(path.string() + ": not the evaluator's sizes (" + e.what() + ")");
   }
-}
-
-EvaluatorOptions configured_sizes(const config::Config& c) {
-  return EvaluatorOptions()
-      .movement_width(c.evaluator.movement_width)
-      .text_hidden(c.evaluator.text_hidden)
-      .motion_hidden(c.evaluator.motion_hidden)
-      .embedding_dim(c.evaluator.embedding_dim);
 }
 
 std::vector<std::string> read_words(const fs::path& path) {
@@ -89,24 +79,24 @@ TextMotionEvaluator::TextMotionEvaluator(const EvaluatorOptions& options, std::v
     : model(EvaluatorOptions(options).vocabulary(static_cast<int64_t>(words.size()))),
       vectorizer_(std::move(words)),
       normalizer_(std::move(normalizer)),
-      padded_frames_(max_frames / 4 * 4) {}
+      padded_frames_(max_frames / kUnitLength * kUnitLength) {}
 
 TextMotionEvaluator TextMotionEvaluator::create(const config::Config& c, const data::FeatureStatistics& statistics,
                                                 const std::vector<std::vector<std::string>>& train_tokens,
                                                 const fs::path& dir) {
   const data::Normalizer normalizer = data::Normalizer(statistics).with_feat_bias(c.evaluator.feat_bias);
   fs::create_directories(dir);
-  write_sizes(dir / "sizes.json", configured_sizes(c));
+  write_sizes(dir / "sizes.json", c.evaluator.network);
   write_npy<float>(dir / "mean.npy", {motion::kFeatureDim}, normalizer.mean().data());
   write_npy<float>(dir / "std.npy", {motion::kFeatureDim}, normalizer.std().data());
   if (c.evaluator.glove.empty()) {
     std::vector<std::string> words = glove_free_vocabulary(train_tokens);
     write_words(dir / "words.json", words);
-    return TextMotionEvaluator(configured_sizes(c), std::move(words), normalizer, c.data.max_frames);
+    return TextMotionEvaluator(c.evaluator.network, std::move(words), normalizer, c.data.max_frames);
   }
   const WordVectors glove = load_glove(c.evaluator.glove);
   write_words(dir / "words.json", glove.words);
-  TextMotionEvaluator evaluator(configured_sizes(c), glove.words, normalizer, c.data.max_frames);
+  TextMotionEvaluator evaluator(c.evaluator.network, glove.words, normalizer, c.data.max_frames);
   set_word_vectors(evaluator.model, glove, c.evaluator.glove);
   return evaluator;
 }
@@ -123,8 +113,8 @@ void TextMotionEvaluator::import_official(const fs::path& finest, const fs::path
   write_npy<float>(dir / "mean.npy", {motion::kFeatureDim}, evaluator.normalizer_.mean().data());
   write_npy<float>(dir / "std.npy", {motion::kFeatureDim}, evaluator.normalizer_.std().data());
   torch::serialize::OutputArchive archive;
-  train::write_module_tensors(archive, {{"evaluator", evaluator.model.ptr()}});
-  train::write_archive(dir / "checkpoints" / "best.pt", archive);
+  runtime::write_module_tensors(archive, {{"evaluator", evaluator.model.ptr()}});
+  runtime::write_archive(dir / "checkpoints" / "best.pt", archive);
 }
 
 TextMotionEvaluator TextMotionEvaluator::load(const config::Config& c, const c10::Device& device) {
@@ -134,11 +124,11 @@ TextMotionEvaluator TextMotionEvaluator::load(const config::Config& c, const c10
     checkpoint = dir;
     dir = dir.parent_path().parent_path();  // <evaluator run>/checkpoints/x.pt
   } else {
-    checkpoint = train::trained_checkpoint(dir, "evaluator");
+    checkpoint = runtime::trained_checkpoint(dir, "evaluator");
   }
   TextMotionEvaluator evaluator(read_sizes(dir / "sizes.json"), read_words(dir / "words.json"),
                                 data::load_normalizer(dir / "mean.npy", dir / "std.npy"), c.data.max_frames);
-  train::load_module_weights(checkpoint, {{"evaluator", evaluator.model.ptr()}}, device);
+  runtime::load_module_weights(checkpoint, {{"evaluator", evaluator.model.ptr()}}, device);
   evaluator.model->to(device);
   evaluator.model->eval();
   return evaluator;
@@ -163,8 +153,8 @@ TextMotionEvaluator::TextBatch TextMotionEvaluator::text_batch(const std::vector
 TextMotionEvaluator::MotionBatch TextMotionEvaluator::motion_batch(const std::vector<motion::FeatureMatrix>& motions) const {
   std::vector<int64_t> lengths;
   for (const auto& m : motions) {
-    if (m.rows() < 4) throw DataError("a motion of " + std::to_string(m.rows()) + " frames is too short to evaluate");
-    lengths.push_back(std::min<int64_t>(m.rows(), padded_frames_) / 4 * 4);
+    if (m.rows() < kUnitLength) throw DataError("a motion of " + std::to_string(m.rows()) + " frames is too short to evaluate");
+    lengths.push_back(std::min<int64_t>(m.rows(), padded_frames_) / kUnitLength * kUnitLength);
   }
   // Always padded to the same length, as T2M pads to max_motion_length: the movement
   // encoder's convs see the padding, so a batch's longest motion must not matter.
@@ -199,82 +189,6 @@ Eigen::MatrixXd TextMotionEvaluator::embed_motions(const std::vector<motion::Fea
     parts.push_back(model->motion_embedding(b.features, b.lengths));
   }
   return to_embeddings(torch::cat(parts));
-}
-
-// ------------------------------------------------------------------------ EvaluatorStage
-
-namespace {
-
-std::vector<std::vector<std::string>> token_lists(const std::vector<data::TrainingItem>& items) {
-  std::vector<std::vector<std::string>> all;
-  for (const auto& item : items)
-    for (const auto& caption : item.captions) all.push_back(caption.tokens);
-  return all;
-}
-
-}  // namespace
-
-EvaluatorStage::EvaluatorStage(const config::Config& config, const c10::Device& device)
-    : config_(config), device_(device), dataset_(data::load_dataset(config.data.root, train::data_options(config))) {
-  const data::DataOptions options = train::data_options(config);
-  train_items_ = data::training_items(dataset_, "train", options);
-  val_items_ = data::training_items(dataset_, "val", options);
-  if (train_items_.empty() || val_items_.size() < 3)
-    throw DataError(config.data.root + ": the evaluator needs training items and at least 3 val items");
-  evaluator_ = std::make_unique<TextMotionEvaluator>(TextMotionEvaluator::create(
-      config, dataset_.statistics, token_lists(train_items_), fs::path(config.run_dir) / "evaluator"));
-  evaluator_->model->to(device);
-}
-
-train::StepResult EvaluatorStage::train_step(const train::Batch& batch) {
-  const auto uniform = [](int64_t n) { return torch::randint(n, {1}, torch::kInt64).item<int64_t>(); };
-  std::vector<std::vector<std::string>> tokens;
-  std::vector<motion::FeatureMatrix> motions;
-  int64_t frames = 0;
-  for (int64_t index : batch.items) {
-    const data::TrainingItem& item = train_items_[static_cast<size_t>(index)];
-    tokens.push_back(item.captions[static_cast<size_t>(uniform(static_cast<int64_t>(item.captions.size())))].tokens);
-    const motion::FeatureMatrix features = data::item_features(dataset_, item);
-    const int64_t available = std::min<int64_t>(features.rows(), config_.data.max_frames);
-    int64_t length = available / 4 * 4;
-    if (length > 4 && uniform(3) == 0) length -= 4;  // T2M's 'double' coin: one unit shorter
-    motions.push_back(features.middleRows(uniform(features.rows() - length + 1), length));
-    frames += length;
-  }
-  const auto text = evaluator_->text_batch(tokens);
-  const auto motion = evaluator_->motion_batch(motions);
-  const torch::Tensor t = evaluator_->model->text_embedding(text.word_ids, text.pos_ids, text.lengths);
-  const torch::Tensor m = evaluator_->model->motion_embedding(motion.features, motion.lengths);
-  const int64_t b = t.size(0);
-  const torch::Tensor loss = matching_loss(t, m, b > 1 ? 1 + uniform(b - 1) : 0);
-  train::StepResult result;
-  result.loss = loss;
-  result.loss_terms = {{"matching", loss.detach()}};
-  result.metrics = {{"matched_distance", (t - m).norm(2, 1).mean().detach()}};
-  result.frames = frames;
-  return result;
-}
-
-std::optional<train::Validation> EvaluatorStage::validate(int64_t) {
-  torch::manual_seed(kValidationSeed);
-  std::vector<std::vector<std::string>> tokens;
-  std::vector<motion::FeatureMatrix> motions;
-  for (const auto& item : val_items_) {
-    tokens.push_back(item.captions[static_cast<size_t>(
-        torch::randint(static_cast<int64_t>(item.captions.size()), {1}, torch::kInt64).item<int64_t>())].tokens);
-    const motion::FeatureMatrix features = data::item_features(dataset_, item);
-    motions.push_back(features.topRows(std::min<int64_t>(features.rows(), config_.data.max_frames)));
-  }
-  const int64_t batch = config_.eval.batch_size;
-  const bool full_batches = static_cast<int64_t>(tokens.size()) >= batch;
-  const RPrecision r = r_precision(evaluator_->embed_texts(tokens), evaluator_->embed_motions(motions),
-                                   static_cast<int>(full_batches ? batch : static_cast<int64_t>(tokens.size())), 3);
-  return train::Validation{{{"r_precision_top1", r.top_k[0]},
-                            {"r_precision_top2", r.top_k[1]},
-                            {"r_precision_top3", r.top_k[2]},
-                            {"mm_dist", r.mm_dist}},
-                           "r_precision_top1",
-                           true};
 }
 
 }  // namespace ms::eval

@@ -1,8 +1,8 @@
 // The text-motion evaluator as a whole: the matching model, its word vocabulary (GloVe or
 // learned) and its own feature normalisation, stored together in an evaluator run
-// directory (RUN_DIR/evaluator: words.json, sizes.json, mean.npy, std.npy, checkpoints/), plus the
-// stage that trains it contrastively (`motionstream train evaluator`), so every dataset —
-// the synthetic one included — gets its own evaluator.
+// directory (RUN_DIR/evaluator: words.json, sizes.json, mean.npy, std.npy, checkpoints/).
+// train/evaluator_stage.h trains one contrastively (`motionstream train evaluator`), so
+// every dataset — the synthetic one included — gets its own evaluator.
 #pragma once
 #include <torch/torch.h>
 
@@ -17,9 +17,12 @@
 #include "src/config/config.h"
 #include "src/data/dataset.h"
 #include "src/data/normalization.h"
-#include "train/stage.h"
 
 namespace ms::eval {
+
+// T2M's unit_length: the movement encoder downsamples motions by 4 frames, so the
+// evaluator sees lengths cut to a multiple of it (unrelated to the tokenizer's tokens).
+constexpr int64_t kUnitLength = 4;
 
 class TextMotionEvaluator {
  public:
@@ -62,24 +65,6 @@ class TextMotionEvaluator {
   WordVectorizer vectorizer_;
   data::Normalizer normalizer_;
   int64_t padded_frames_ = 196;
-};
-
-// Frames an evaluator sees of a motion: T2M's crop to a multiple of 4 (and, with
-// probability 1/3 in training, one unit less), at a random start.
-class EvaluatorStage : public train::Stage {
- public:
-  EvaluatorStage(const config::Config& config, const c10::Device& device);
-  train::NamedModules modules() override { return {{"evaluator", evaluator_->model.ptr()}}; }
-  int64_t num_train_items() const override { return static_cast<int64_t>(train_items_.size()); }
-  train::StepResult train_step(const train::Batch& batch) override;
-  std::optional<train::Validation> validate(int64_t step) override;
-
- private:
-  config::Config config_;
-  c10::Device device_;
-  data::MotionDataset dataset_;
-  std::vector<data::TrainingItem> train_items_, val_items_;
-  std::unique_ptr<TextMotionEvaluator> evaluator_;
 };
 
 // Row-major copy of a (N, d) tensor.

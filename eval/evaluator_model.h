@@ -1,5 +1,5 @@
 // The HumanML3D text-motion matching model (Guo et al. 2022, "text_mot_match";
-// DESIGN §7) with the published shapes and the official state-dict names, so OpenAI-era
+// T2M's networks) with the published shapes and the official state-dict names, so OpenAI-era
 // `finest.tar` weights map one to one:
 //   movement_encoder  Conv1d(259→512, k4 s2 p1) → Dropout 0.2 → LeakyReLU 0.2 → Conv1d(512→512,
 //                     k4 s2 p1) → Dropout → LeakyReLU, then Linear(512→512) per step
@@ -15,18 +15,9 @@
 
 #include <cstdint>
 
-namespace ms::eval {
+#include "eval/evaluator_options.h"
 
-struct EvaluatorOptions {
-  TORCH_ARG(int64_t, vocabulary) = 4199;
-  TORCH_ARG(int64_t, word_dim) = 300;
-  TORCH_ARG(int64_t, pos_classes) = 15;
-  TORCH_ARG(int64_t, motion_dim) = 259;  // features without the 4 foot contacts
-  TORCH_ARG(int64_t, movement_width) = 512;
-  TORCH_ARG(int64_t, text_hidden) = 512;
-  TORCH_ARG(int64_t, motion_hidden) = 1024;
-  TORCH_ARG(int64_t, embedding_dim) = 512;
-};
+namespace ms::eval {
 
 // Linear → LayerNorm → LeakyReLU(0.2) → Linear, children "0", "1", "3" as in the original.
 torch::nn::Sequential output_net(int64_t in, int64_t hidden, int64_t out);

@@ -1,4 +1,4 @@
-// The text-to-motion evaluation metrics (DESIGN §7) on evaluator embeddings, in
+// The text-to-motion evaluation metrics on evaluator embeddings, in
 // double precision and without torch: FID, R-precision, MM-Dist, Diversity,
 // MultiModality and the mean ± 95 % confidence interval over replications.
 //

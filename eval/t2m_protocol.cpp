@@ -35,9 +35,7 @@ std::vector<motion::FeatureMatrix> generate_all(pipeline::TextToMotion& generato
     const size_t last = std::min(captions.size(), first + static_cast<size_t>(batch));
     const std::vector<std::string> chunk(captions.begin() + first, captions.begin() + last);
     const std::vector<int64_t> lengths(tokens.begin() + first, tokens.begin() + last);
-    const torch::Tensor codes = generator.generate_codes(chunk, torch::tensor(lengths));
-    for (size_t i = 0; i < chunk.size(); ++i)
-      motions.push_back(generator.decode(codes[static_cast<int64_t>(i)].narrow(1, 0, lengths[i])));
+    for (auto& motion : generator.generate(chunk, torch::tensor(lengths))) motions.push_back(std::move(motion));
   }
   return motions;
 }
@@ -53,15 +51,16 @@ ProtocolReport evaluate_text_to_motion(const config::Config& c, pipeline::TextTo
                     " test items, the split has " + std::to_string(items.size()));
   std::vector<motion::FeatureMatrix> real_motions;
   std::vector<int64_t> tokens;
+  const int64_t per_token = generator.frames_per_token();
   for (const auto& item : items) {
     const motion::FeatureMatrix f = data::item_features(dataset, item);
-    const int64_t n = std::min<int64_t>(f.rows(), c.data.max_frames) / 4;
-    real_motions.push_back(f.topRows(n * 4));
+    const int64_t n = std::min<int64_t>(f.rows(), c.data.max_frames) / per_token;
+    real_motions.push_back(f.topRows(n * per_token));
     tokens.push_back(std::max<int64_t>(n, 2));
   }
   const Eigen::MatrixXd real = evaluator.embed_motions(real_motions);
 
-  std::map<std::string, std::vector<double>> generated_runs, real_runs;
+  RepeatedMetrics runs;
   for (int64_t repeat = 0; repeat < c.eval.repeats; ++repeat) {
     const uint64_t seed = static_cast<uint64_t>(c.seed + repeat);
     seed_everything(static_cast<int64_t>(seed));
@@ -91,17 +90,28 @@ ProtocolReport evaluate_text_to_motion(const config::Config& c, pipeline::TextTo
       s.generated["multimodality"] =
           multimodality(per_text, static_cast<int>(std::min(c.eval.mm_pairs, c.eval.mm_repeats)), seed);
     }
-    for (const auto& [k, v] : s.generated) generated_runs[k].push_back(v);
-    for (const auto& [k, v] : s.real) real_runs[k].push_back(v);
+    runs.add(s.generated, s.real);
     spdlog::info("eval t2m repeat {}/{}: FID {:.4f}, top-1 {:.3f} (real {:.3f}), MM-Dist {:.3f}", repeat + 1,
                  c.eval.repeats, s.generated["fid"], s.generated["r_precision_top1"], s.real["r_precision_top1"],
                  s.generated["mm_dist"]);
   }
+  return runs.report(static_cast<int64_t>(items.size()));
+}
+
+void RepeatedMetrics::add(const std::map<std::string, double>& generated_run,
+                          const std::map<std::string, double>& real_run) {
+  for (const auto& [k, v] : generated_run) generated[k].push_back(v);
+  for (const auto& [k, v] : real_run) real[k].push_back(v);
+}
+
+ProtocolReport RepeatedMetrics::report(int64_t samples) const {
   ProtocolReport report;
-  report.repeats = c.eval.repeats;
-  report.samples = static_cast<int64_t>(items.size());
-  for (const auto& [k, v] : generated_runs) report.generated[k] = mean_ci(v);
-  for (const auto& [k, v] : real_runs) report.real[k] = mean_ci(v);
+  report.samples = samples;
+  for (const auto& [k, v] : generated) {
+    report.generated[k] = mean_ci(v);
+    report.repeats = std::max<int64_t>(report.repeats, static_cast<int64_t>(v.size()));
+  }
+  for (const auto& [k, v] : real) report.real[k] = mean_ci(v);
   return report;
 }
 

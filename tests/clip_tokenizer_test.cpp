@@ -10,6 +10,8 @@
 #include <zlib.h>
 
 #include <fstream>
+#include <memory>
+#include <thread>
 #include <string>
 #include <vector>
 
@@ -158,9 +160,26 @@ TEST(ClipTokenizer, DecodeInvertsEncodeOnCleanedText) {
   EXPECT_THROW(clip().decode({-1}), ms::DataError);
 }
 
-TEST(ClipTokenizer, CopiesShareTheVocabulary) {
-  const ClipTokenizer copy = clip();
-  EXPECT_EQ(copy.encode("walks forward"), clip().encode("walks forward"));
+TEST(ClipTokenizer, CopiesShareTheVocabularyOutliveTheOriginalAndEncodeConcurrently) {
+  auto original = std::make_unique<ClipTokenizer>(ClipTokenizer::load(merges_path()));
+  const ClipTokenizer copy = *original;
+  original.reset();  // the copy holds the vocabulary (and cache) on its own
+  EXPECT_EQ(copy.encode("a photo of a cat"), (Ids{320, 1125, 539, 320, 2368}));
+  EXPECT_EQ(copy.vocab_size(), 49408);
+  // One shared cache, several threads: every thread gets the single-threaded answer.
+  const std::vector<std::string> texts = {"a person walks forward", "then turns left", "naïve café über 動作",
+                                          "jumps twice!", "the person's arm"};
+  std::vector<Ids> expected;
+  for (const auto& t : texts) expected.push_back(clip().encode(t));
+  std::vector<std::thread> threads;
+  std::vector<int> mismatches(4, 0);
+  for (size_t t = 0; t < mismatches.size(); ++t)
+    threads.emplace_back([&, t] {
+      for (int round = 0; round < 50; ++round)
+        for (size_t i = 0; i < texts.size(); ++i) mismatches[t] += copy.encode(texts[i]) != expected[i];
+    });
+  for (auto& thread : threads) thread.join();
+  EXPECT_EQ(mismatches, std::vector<int>(4, 0));
 }
 
 TEST(ClipTokenizer, BadMergesFilesAreDataErrorsNamingTheFile) {

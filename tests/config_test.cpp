@@ -129,10 +129,54 @@ TEST(Config, MissingFilesAndBadYamlAreNamed) {
   EXPECT_NE(error_of(dir / "a.yaml").find("cycle"), std::string::npos);
 }
 
+TEST(Config, DefaultsAreTheOptionsStructsOwn) {
+  // One source: the config's defaults are the initial values of each layer's Options.
+  const Config c = defaults();
+  EXPECT_DOUBLE_EQ(c.tokenizer.quantizer().ema_decay(), model::ResidualVQOptions().ema_decay());
+  EXPECT_EQ(c.tokenizer.conv().width(), model::MotionConvOptions().width());
+  EXPECT_DOUBLE_EQ(c.train.mask.grad_clip, train::TrainerOptions().grad_clip);
+  EXPECT_DOUBLE_EQ(c.mask.condition_drop(), 0.1);
+  EXPECT_DOUBLE_EQ(c.residual.condition_drop(), 0.2);
+  EXPECT_EQ(c.train.length.steps, 20000);
+  EXPECT_EQ(c.eval.repeats, eval::ProtocolOptions().repeats);
+  // And a resolved file sets the Options fields themselves.
+  const Config tiny = load("", {"tokenizer.codebook_mode=loss", "mask.condition=adaln_zero"}).config;
+  EXPECT_EQ(tiny.tokenizer.quantizer().codebook_mode(), model::CodebookMode::kLoss);
+  EXPECT_EQ(tiny.mask.backbone().condition(), model::ConditionMode::kAdaLnZero);
+  EXPECT_EQ(tiny.tokenizer.quantizer().codebook_size(), 256);
+  EXPECT_NE(error_of("", {"mask.condition=film"}).find("must be one of cross_attention | in_context | adaln_zero"),
+            std::string::npos);
+}
+
+TEST(Config, KeysAreListedAsTheyWouldBeWritten) {
+  const std::string keys = describe_keys();
+  EXPECT_NE(keys.find("tokenizer.ema_decay  (a number, default 0.99)"), std::string::npos) << keys;
+  EXPECT_NE(keys.find("train.tokenizer.lr  (a number, default 0.0002)"), std::string::npos);
+  EXPECT_NE(keys.find("(a list of integers, default [])"), std::string::npos);
+  EXPECT_NE(keys.find("tokenizer.codebook_mode  (one of ema | loss, default ema)"), std::string::npos);
+  EXPECT_EQ(keys.find("0.98999"), std::string::npos);
+  // The resolved YAML writes numbers the same way, and reads back to the same values.
+  const Resolved r = load("", {"train.mask.lr=0.0003", "generate.top_k_fraction=0.15"});
+  EXPECT_NE(r.yaml.find("top_k_fraction: 0.15\n"), std::string::npos);
+}
+
+TEST(Config, RelationsBetweenKeysAreCheckedWithTheKeysNamed) {
+  // stride 3: 9 frames per token, and 64 frames are not whole tokens.
+  EXPECT_NE(error_of("", {"tokenizer.stride=3"}).find("train.tokenizer.window (64) must be a multiple of"),
+            std::string::npos) << error_of("", {"tokenizer.stride=3"});
+  EXPECT_EQ(error_of("", {"tokenizer.stride=3", "train.tokenizer.window=63"}), "");
+  EXPECT_NE(error_of("", {"mask.heads=3"}).find("mask.heads (3) does not divide mask.width (128)"), std::string::npos);
+  EXPECT_NE(error_of("", {"generate.memory_tokens=7"}).find("generate.memory_tokens (7) is not a multiple of mask.compression"),
+            std::string::npos);
+  EXPECT_NE(error_of("", {"train.mask.lr_milestones=[100, 50]"}).find("train.mask.lr_milestones"), std::string::npos);
+  EXPECT_NE(error_of("", {"data.min_frames=300"}).find("data.min_frames (300) is larger than data.max_frames"),
+            std::string::npos);
+}
+
 TEST(ConfigSchema, ExistingPathConstraintIsCheckedAfterAllLayers) {
   std::string path;
   Schema s;
-  s.add<std::string>("weights", &path, "", "A file.", {{}, {}, {}, "", "", true});
+  s.add<std::string>("weights", &path, "A file.", {{}, {}, {}, "", "", true});
   s.apply_override("weights=/definitely/not/here.pt");
   try {
     s.validate_final();

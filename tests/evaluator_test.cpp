@@ -39,7 +39,7 @@ TEST(Evaluator, HasTheOfficialNamesAndSizes) {
                            "motion_encoder.hidden", "movement_encoder.main.0.weight", "movement_encoder.main.3.bias",
                            "movement_encoder.out_net.weight"})
     EXPECT_TRUE(names.count(name)) << name;
-  // Counted by hand from the published shapes (DESIGN §7): e.g. the motion encoder is
+  // Counted by hand from the published shapes (T2M's networks): e.g. the motion encoder is
   // Linear(512,1024) 525,312 + bi-GRU(1024) 2 x 6,297,600 + output net 2,625,024 + h0 2,048.
   const auto sizes = sizes_by_prefix(model);
   EXPECT_EQ(sizes.at("movement_encoder"), 1842688);
@@ -51,7 +51,6 @@ TEST(Evaluator, HasTheOfficialNamesAndSizes) {
 TEST(Evaluator, EmbeddingsDoNotDependOnTheOtherRowsOfABatch) {
   // As in T2M, motions are zero-padded to a fixed length (the movement encoder's convs see
   // the padding next to the last frames, so the padded length matters; not the batch).
-  torch::manual_seed(0);
   Evaluator model(small());
   model->eval();
   torch::NoGradGuard no_grad;
@@ -98,10 +97,8 @@ void save_finest_like(Evaluator& model, const std::filesystem::path& path, const
 
 TEST(T2mWeights, ImportsTheThreeStateDictsByName) {
   test::ScratchDir dir("finest");
-  torch::manual_seed(1);
   Evaluator source(small());
   save_finest_like(source, dir / "finest.tar");
-  torch::manual_seed(2);
   Evaluator target(small());
   load_t2m_weights(dir / "finest.tar", target);
   source->eval();

@@ -1,4 +1,4 @@
-// Motion export: BVH written and read back, the HTML viewer, stream prompt parsing.
+// Motion export: BVH written and read back, the HTML viewer.
 #include "src/export/bvh.h"
 
 #include <gtest/gtest.h>
@@ -6,7 +6,6 @@
 #include <fstream>
 
 #include "src/export/html_viewer.h"
-#include "src/stream/motion_stream.h"
 #include "src/util/error.h"
 #include "src/util/files.h"
 #include "src/util/npy.h"
@@ -65,21 +64,6 @@ TEST(HtmlViewer, EmbedsTheMotionAndCaptionsSafely) {
   EXPECT_EQ(page.find("http"), std::string::npos);  // no network resources
 }
 
-TEST(StreamPrompts, ParsesTextAndOptionalSeconds) {
-  EXPECT_EQ(stream::parse_instruction("  a person walks  ", "p:1").text, "a person walks");
-  EXPECT_EQ(stream::parse_instruction("a person walks", "p:1").seconds, 0.0);
-  const auto timed = stream::parse_instruction("wave the right hand | 2.5", "p:2");
-  EXPECT_EQ(timed.text, "wave the right hand");
-  EXPECT_EQ(timed.seconds, 2.5);
-  for (const std::string bad : {"walk | fast", " | 2", "walk | -1", "walk | 2 s"}) {
-    try {
-      stream::parse_instruction(bad, "prompts.txt:7");
-      ADD_FAILURE() << bad;
-    } catch (const UsageError& e) {
-      EXPECT_EQ(std::string(e.what()).rfind("prompts.txt:7: ", 0), 0u) << e.what();
-    }
-  }
-}
 
 }  // namespace
 }  // namespace ms::exporter

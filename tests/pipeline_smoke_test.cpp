@@ -1,14 +1,22 @@
 // End-to-end smoke run of everything built so far, through the CLI, on a small
-// synthetic dataset: synth -> data check -> data pack -> train tokenizer (from the
-// packed file) -> resume -> eval reconstruction -> train mask / residual / length on
-// its tokens (composition sequences included) -> generate -> train evaluator -> eval t2m
-// -> stream. Users rely on it as the CPU
-// smoke training of the framework; later stages extend it.
+// synthetic dataset, in stages that run in order in one process (one ctest test,
+// label `integration`); a stage is skipped when an earlier one failed:
+//   Data           synth -> data check -> data pack
+//   Tokenizer      train tokenizer (from the packed file) -> resume
+//   Reconstruction eval reconstruction, bench tokenizer
+//   Transformers   train mask / residual / length on its tokens (composition sequences included)
+//   Generate       generate, fixed and estimated lengths
+//   Evaluator      train evaluator, reconstruction FID
+//   Protocols      eval t2m, eval composition
+//   Stream         stream (and its errors)
+//   Downsampling   the same path with 2 frames per token instead of 4
+// Users rely on it as the CPU smoke training of the framework.
 #include <nlohmann/json.hpp>
 
 #include <cmath>
 #include <fstream>
 #include <iterator>
+#include <memory>
 #include <tuple>
 
 #include "src/util/npy.h"
@@ -29,39 +37,72 @@ std::vector<nlohmann::json> read_lines(const std::filesystem::path& path, const 
   return lines;
 }
 
-TEST(PipelineSmoke, SyntheticDataToTrainedStagesAndGeneration) {
-  test::ScratchDir dir("smoke");
-  const std::string data = (dir / "synthetic").string(), packed = (dir / "synthetic.h5").string();
-  auto synth = test::run_cli("synth --out " + data + " --clips 120 --sequences 6 --seed 3");
-  ASSERT_EQ(synth.exit_code, 0) << synth.output;
-  auto check = test::run_cli("data check --root " + data);
-  ASSERT_EQ(check.exit_code, 0) << check.output;
-  auto pack = test::run_cli("data pack --root " + data + " --out " + packed);
-  ASSERT_EQ(pack.exit_code, 0) << pack.output;
+nlohmann::json read_json(const std::filesystem::path& path) {
+  std::ifstream in(path);
+  return nlohmann::json::parse(in);
+}
 
+class PipelineSmoke : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() { dir_ = std::make_unique<test::ScratchDir>("smoke"); }
+  static void TearDownTestSuite() { dir_.reset(); }
+  void SetUp() override {
+    if (broken_) GTEST_SKIP() << "an earlier stage failed";
+  }
+  void TearDown() override { broken_ = broken_ || HasFailure(); }
+
+  static const test::ScratchDir& dir() { return *dir_; }
+  static std::string data() { return (*dir_ / "synthetic").string(); }
+  static std::string packed() { return (*dir_ / "synthetic.h5").string(); }
+  static std::string run() { return (*dir_ / "run").string(); }
+  // The options every transformer-side command of the run shares.
+  static std::string stages() {
+    return "--run-dir " + run() + " --set data.root=" + packed() + " --set data.sequences=" + data() + "/sequences";
+  }
+  static std::string generate() { return "generate " + stages() + " --text 'a person walks forward' --seed 5"; }
+
+ private:
+  static std::unique_ptr<test::ScratchDir> dir_;
+  static bool broken_;
+};
+std::unique_ptr<test::ScratchDir> PipelineSmoke::dir_;
+bool PipelineSmoke::broken_ = false;
+
+TEST_F(PipelineSmoke, Data) {
+  auto synth = test::run_cli("synth --out " + data() + " --clips 120 --sequences 6 --seed 3");
+  ASSERT_EQ(synth.exit_code, 0) << synth.output;
+  auto check = test::run_cli("data check --root " + data());
+  ASSERT_EQ(check.exit_code, 0) << check.output;
+  auto pack = test::run_cli("data pack --root " + data() + " --out " + packed());
+  ASSERT_EQ(pack.exit_code, 0) << pack.output;
+}
+
+TEST_F(PipelineSmoke, Tokenizer) {
   // Validation at step 1 (next to untrained) and at the end, on the val split.
-  const std::string run = (dir / "run").string();
-  const std::string common = "--run-dir " + run + " --set data.root=" + packed +
+  const std::string common = "--run-dir " + run() + " --set data.root=" + packed() +
                              " --set train.tokenizer.log_every=10"
                              " --set train.tokenizer.checkpoint_every=60 --set train.tokenizer.warmup_steps=10";
   auto first = test::run_cli("train tokenizer " + common + " --set train.tokenizer.steps=1 --set train.tokenizer.validate_every=1");
   ASSERT_EQ(first.exit_code, 0) << first.output;
-  const auto untrained = read_lines(run + "/tokenizer/metrics.jsonl", "val").at(0);
+  const auto untrained = read_lines(run() + "/tokenizer/metrics.jsonl", "val").at(0);
   // The same run continued to step 120 (resume from the step-1 checkpoint).
   auto train = test::run_cli("train tokenizer --resume " + common + " --set train.tokenizer.steps=120 --set train.tokenizer.validate_every=60");
   ASSERT_EQ(train.exit_code, 0) << train.output;
-  const auto trained = read_lines(run + "/tokenizer/metrics.jsonl", "val").back();
+  const auto trained = read_lines(run() + "/tokenizer/metrics.jsonl", "val").back();
   EXPECT_EQ(trained["step"], 120);
   EXPECT_LT(trained["mpjpe_mm"].get<double>(), 0.6 * untrained["mpjpe_mm"].get<double>());
   EXPECT_LT(trained["feature_l1"].get<double>(), 0.8 * untrained["feature_l1"].get<double>());
   // Every RVQ layer is in use: perplexity well above 1 in the last train line.
-  const auto last_train = read_lines(run + "/tokenizer/metrics.jsonl", "train").back();
+  const auto last_train = read_lines(run() + "/tokenizer/metrics.jsonl", "train").back();
   for (int k = 0; k < 6; ++k) EXPECT_GT(last_train["perplexity_" + std::to_string(k)].get<double>(), 4.0) << k;
-  EXPECT_TRUE(std::filesystem::exists(run + "/tokenizer/config.yaml"));
+  EXPECT_TRUE(std::filesystem::exists(run() + "/tokenizer/config.yaml"));
+}
 
-  auto eval = test::run_cli("eval reconstruction --run-dir " + run + " --set data.root=" + packed);
+TEST_F(PipelineSmoke, Reconstruction) {
+  const auto untrained = read_lines(run() + "/tokenizer/metrics.jsonl", "val").at(0);
+  auto eval = test::run_cli("eval reconstruction --run-dir " + run() + " --set data.root=" + packed());
   ASSERT_EQ(eval.exit_code, 0) << eval.output;
-  std::ifstream report_file(run + "/eval/reconstruction.json");
+  std::ifstream report_file(run() + "/eval/reconstruction.json");
   const auto report = nlohmann::json::parse(report_file);
   EXPECT_EQ(report["split"], "test");
   EXPECT_GT(report["clips"].get<double>(), 5);
@@ -70,35 +111,35 @@ TEST(PipelineSmoke, SyntheticDataToTrainedStagesAndGeneration) {
   EXPECT_GT(report["join_root_relative_mpjpe_mm"].get<double>(), 0.0);
 
   auto bench = test::run_cli("bench tokenizer --steps 1 --set train.tokenizer.batch_size=2 --json " +
-                             (dir / "bench.json").string());
+                             (dir() / "bench.json").string());
   ASSERT_EQ(bench.exit_code, 0) << bench.output;
-  std::ifstream bench_file(dir / "bench.json");
+  std::ifstream bench_file(dir() / "bench.json");
   EXPECT_GT(nlohmann::json::parse(bench_file)["frames_per_s"].get<double>(), 0.0);
 
-  auto missing = test::run_cli("eval reconstruction --run-dir " + (dir / "nothing").string() + " --set data.root=" + packed);
+  auto missing = test::run_cli("eval reconstruction --run-dir " + (dir() / "nothing").string() + " --set data.root=" + packed());
   EXPECT_EQ(missing.exit_code, 2);
   EXPECT_NE(missing.output.find("no tokenizer checkpoint"), std::string::npos) << missing.output;
+}
 
+TEST_F(PipelineSmoke, Transformers) {
   // The transformers on the trained tokenizer's tokens: validation at step 1 (untrained)
   // and at the end.
-  const std::string stages = "--run-dir " + run + " --set data.root=" + packed + " --set data.sequences=" + data +
-                             "/sequences";
   for (const auto& [stage, metric, steps] : {std::tuple{"mask", "val_masked_accuracy", 200},
                                              std::tuple{"residual", "val_token_accuracy", 200},
                                              std::tuple{"length", "val_accuracy", 150}}) {
     const std::string s = std::string(" --set train.") + stage + ".";
-    auto untrained_run = test::run_cli(std::string("train ") + stage + " " + stages + s + "steps=1" + s + "validate_every=1");
+    auto untrained_run = test::run_cli(std::string("train ") + stage + " " + stages() + s + "steps=1" + s + "validate_every=1");
     ASSERT_EQ(untrained_run.exit_code, 0) << untrained_run.output;
-    auto trained_run = test::run_cli(std::string("train ") + stage + " --resume " + stages + s + "steps=" +
+    auto trained_run = test::run_cli(std::string("train ") + stage + " --resume " + stages() + s + "steps=" +
                                      std::to_string(steps) + s + "validate_every=" + std::to_string(steps));
     ASSERT_EQ(trained_run.exit_code, 0) << trained_run.output;
-    const auto val = read_lines(run + "/" + stage + "/metrics.jsonl", "val");
+    const auto val = read_lines(run() + "/" + stage + "/metrics.jsonl", "val");
     EXPECT_EQ(val.back()["step"], steps) << stage;
     const double before = val.front()[metric].get<double>(), after = val.back()[metric].get<double>();
     if (std::string(stage) == "length") {
       // 100 training clips say little about durations: the estimator fits them (train
       // loss falls) but over-fits the val split; best.pt keeps its lowest val loss.
-      const auto train = read_lines(run + "/length/metrics.jsonl", "train");
+      const auto train = read_lines(run() + "/length/metrics.jsonl", "train");
       EXPECT_LT(train.back()["cross_entropy"].get<double>(), 0.9 * train.front()["cross_entropy"].get<double>());
       continue;
     }
@@ -106,48 +147,55 @@ TEST(PipelineSmoke, SyntheticDataToTrainedStagesAndGeneration) {
     EXPECT_LT(loss_after, 0.95 * loss_before) << stage << ": val_loss " << loss_before << " -> " << loss_after;
     EXPECT_GT(after, 1.5 * before + 0.01) << stage << ": " << metric << " " << before << " -> " << after;
   }
-  EXPECT_TRUE(std::filesystem::exists(run + "/tokens/train.h5"));
-  EXPECT_TRUE(std::filesystem::exists(run + "/text/vocabulary.json"));
+  EXPECT_TRUE(std::filesystem::exists(run() + "/tokens/train.h5"));
+  EXPECT_TRUE(std::filesystem::exists(run() + "/text/vocabulary.json"));
+}
 
+TEST_F(PipelineSmoke, Generate) {
   // Generation: a fixed length, then the length estimator's; same seed, same motion.
-  const std::string generate = "generate " + stages + " --text 'a person walks forward' --seed 5";
-  auto fixed = test::run_cli(generate + " --seconds 3 --out " + (dir / "walk.npy").string());
+  auto fixed = test::run_cli(generate() + " --seconds 3 --out " + (dir() / "walk.npy").string());
   ASSERT_EQ(fixed.exit_code, 0) << fixed.output;
-  const auto features = read_npy<float>((dir / "walk.npy").string());
-  const auto joints = read_npy<float>((dir / "walk_joints.npy").string());
+  const auto features = read_npy<float>((dir() / "walk.npy").string());
+  const auto joints = read_npy<float>((dir() / "walk_joints.npy").string());
   EXPECT_EQ(features.shape, (std::vector<int64_t>{60, 263}));
   EXPECT_EQ(joints.shape, (std::vector<int64_t>{60, 22, 3}));
   for (float v : joints.data) ASSERT_TRUE(std::isfinite(v));
-  auto again = test::run_cli(generate + " --seconds 3 --out " + (dir / "again.npy").string());
+  auto again = test::run_cli(generate() + " --seconds 3 --out " + (dir() / "again.npy").string());
   ASSERT_EQ(again.exit_code, 0) << again.output;
-  EXPECT_EQ(read_npy<float>((dir / "again.npy").string()).data, features.data);
-  auto estimated = test::run_cli(generate + " --out " + (dir / "estimated.npy").string());
+  EXPECT_EQ(read_npy<float>((dir() / "again.npy").string()).data, features.data);
+  auto estimated = test::run_cli(generate() + " --out " + (dir() / "estimated.npy").string());
   ASSERT_EQ(estimated.exit_code, 0) << estimated.output;
-  EXPECT_GE(read_npy<float>((dir / "estimated.npy").string()).shape[0], 8);
+  EXPECT_GE(read_npy<float>((dir() / "estimated.npy").string()).shape[0], 8);
 
   for (const std::string& bad : {std::string("--text ' ' --seconds 3"), std::string("--text walk --seconds 100")}) {
-    auto r = test::run_cli("generate " + stages + " " + bad + " --out " + (dir / "bad.npy").string());
+    auto r = test::run_cli("generate " + stages() + " " + bad + " --out " + (dir() / "bad.npy").string());
     EXPECT_EQ(r.exit_code, 2) << r.output;
   }
+}
+
+TEST_F(PipelineSmoke, Evaluator) {
   // The evaluator, trained on the same data, then the text-to-motion protocol.
-  auto evaluator_untrained = test::run_cli("train evaluator " + stages + " --set train.evaluator.steps=1 --set train.evaluator.validate_every=1");
+  auto evaluator_untrained = test::run_cli("train evaluator " + stages() + " --set train.evaluator.steps=1 --set train.evaluator.validate_every=1");
   ASSERT_EQ(evaluator_untrained.exit_code, 0) << evaluator_untrained.output;
-  auto evaluator = test::run_cli("train evaluator --resume " + stages +
+  auto evaluator = test::run_cli("train evaluator --resume " + stages() +
                                  " --set train.evaluator.steps=200 --set train.evaluator.validate_every=200");
   ASSERT_EQ(evaluator.exit_code, 0) << evaluator.output;
-  const auto evaluator_val = read_lines(run + "/evaluator/metrics.jsonl", "val");
+  const auto evaluator_val = read_lines(run() + "/evaluator/metrics.jsonl", "val");
   EXPECT_GT(evaluator_val.back()["r_precision_top1"].get<double>(),
             evaluator_val.front()["r_precision_top1"].get<double>() + 0.1);
   // With an evaluator, the tokenizer round trip also gets its FID.
-  auto reconstruction = test::run_cli("eval reconstruction --run-dir " + run + " --set data.root=" + packed);
+  auto reconstruction = test::run_cli("eval reconstruction --run-dir " + run() + " --set data.root=" + packed());
   ASSERT_EQ(reconstruction.exit_code, 0) << reconstruction.output;
-  std::ifstream reconstruction_file(run + "/eval/reconstruction.json");
+  std::ifstream reconstruction_file(run() + "/eval/reconstruction.json");
   EXPECT_GE(nlohmann::json::parse(reconstruction_file)["fid"].get<double>(), 0.0);
+}
+
+TEST_F(PipelineSmoke, Protocols) {
   const std::string protocol = " --set eval.repeats=2 --set eval.batch_size=8 --set eval.diversity_pairs=8"
                                " --set eval.mm_samples=2 --set eval.mm_repeats=4 --set eval.mm_pairs=2";
-  auto t2m = test::run_cli("eval t2m " + stages + protocol);
+  auto t2m = test::run_cli("eval t2m " + stages() + protocol);
   ASSERT_EQ(t2m.exit_code, 0) << t2m.output;
-  std::ifstream t2m_file(run + "/eval/t2m.json");
+  std::ifstream t2m_file(run() + "/eval/t2m.json");
   const auto t2m_report = nlohmann::json::parse(t2m_file);
   EXPECT_EQ(t2m_report["repeats"], 2);
   for (const char* key : {"fid", "r_precision_top1", "r_precision_top2", "r_precision_top3", "mm_dist", "diversity",
@@ -157,26 +205,28 @@ TEST(PipelineSmoke, SyntheticDataToTrainedStagesAndGeneration) {
   EXPECT_GT(t2m_report["real"]["r_precision_top1"]["mean"].get<double>(), 0.3);
   EXPECT_GE(t2m_report["real"]["r_precision_top3"]["mean"].get<double>(),
             t2m_report["real"]["r_precision_top1"]["mean"].get<double>());
-  EXPECT_TRUE(std::filesystem::exists(run + "/eval/t2m.md"));
+  EXPECT_TRUE(std::filesystem::exists(run() + "/eval/t2m.md"));
   // Composition on the training sequences (the 6-sequence smoke set has one test sequence).
-  auto composition = test::run_cli("eval composition --split train " + stages + protocol +
+  auto composition = test::run_cli("eval composition --split train " + stages() + protocol +
                                    " --set eval.composition_repeats=1 --set eval.transition_window=20");
   ASSERT_EQ(composition.exit_code, 0) << composition.output;
-  std::ifstream composition_file(run + "/eval/composition.json");
+  std::ifstream composition_file(run() + "/eval/composition.json");
   const auto composition_report = nlohmann::json::parse(composition_file);
   for (const char* key : {"subseq_fid", "subseq_r_precision_top1", "trans_fid", "peak_jerk", "auj"})
     EXPECT_TRUE(std::isfinite(composition_report["generated"][key]["mean"].get<double>())) << key;
   EXPECT_GT(composition_report["real"]["gt_mean_jerk"]["mean"].get<double>(), 0.0);
+}
 
+TEST_F(PipelineSmoke, Stream) {
   // Streaming: three instructions -> one continuous motion and its exports.
   {
-    std::ofstream prompts(dir / "prompts.txt");
+    std::ofstream prompts(dir() / "prompts.txt");
     prompts << "a person walks forward | 2\n# a comment\n\na person jumps | 1.6\nsomeone waves the right hand | 2\n";
   }
-  auto streamed = test::run_cli("stream " + stages + " --prompts " + (dir / "prompts.txt").string() + " --out " +
-                                (dir / "stream").string());
+  auto streamed = test::run_cli("stream " + stages() + " --prompts " + (dir() / "prompts.txt").string() + " --out " +
+                                (dir() / "stream").string());
   ASSERT_EQ(streamed.exit_code, 0) << streamed.output;
-  const auto stream_joints = read_npy<float>((dir / "stream/joints.npy").string());
+  const auto stream_joints = read_npy<float>((dir() / "stream/joints.npy").string());
   EXPECT_EQ(stream_joints.shape, (std::vector<int64_t>{40 + 32 + 40, 22, 3}));
   // Continuous root: no jump between consecutive frames, segment joins included.
   double largest_step = 0;
@@ -184,30 +234,76 @@ TEST(PipelineSmoke, SyntheticDataToTrainedStagesAndGeneration) {
     for (int k = 0; k < 3; ++k)
       largest_step = std::max<double>(largest_step, std::abs(stream_joints.data[t * 66 + k] - stream_joints.data[(t - 1) * 66 + k]));
   EXPECT_LT(largest_step, 0.3);
-  std::ifstream timing_file(dir / "stream/timing.json");
+  std::ifstream timing_file(dir() / "stream/timing.json");
   const auto timing = nlohmann::json::parse(timing_file);
   ASSERT_EQ(timing.size(), 3u);
   EXPECT_EQ(timing[1]["text"], "a person jumps");
   EXPECT_LE(timing[1]["to_first_frame_s"].get<double>(), timing[1]["to_last_frame_s"].get<double>());
-  EXPECT_TRUE(std::filesystem::exists(dir / "stream/motion.bvh"));
-  std::ifstream html(dir / "stream/motion.html");
+  EXPECT_TRUE(std::filesystem::exists(dir() / "stream/motion.bvh"));
+  std::ifstream html(dir() / "stream/motion.html");
   const std::string page((std::istreambuf_iterator<char>(html)), std::istreambuf_iterator<char>());
   EXPECT_NE(page.find("someone waves the right hand"), std::string::npos);
   {
-    std::ofstream bad(dir / "bad_prompts.txt");
+    std::ofstream bad(dir() / "bad_prompts.txt");
     bad << "walk | 2\njump | soon\n";
   }
-  auto bad_stream = test::run_cli("stream " + stages + " --prompts " + (dir / "bad_prompts.txt").string() + " --out " +
-                                  (dir / "bad_stream").string());
+  auto bad_stream = test::run_cli("stream " + stages() + " --prompts " + (dir() / "bad_prompts.txt").string() + " --out " +
+                                  (dir() / "bad_stream").string());
   EXPECT_EQ(bad_stream.exit_code, 2) << bad_stream.output;
   EXPECT_NE(bad_stream.output.find("bad_prompts.txt:2"), std::string::npos) << bad_stream.output;
-  auto html_out = test::run_cli(generate + " --seconds 2 --out " + (dir / "walk.html").string());
+  auto html_out = test::run_cli(generate() + " --seconds 2 --out " + (dir() / "walk.html").string());
   EXPECT_EQ(html_out.exit_code, 0) << html_out.output;
 
-  auto no_run = test::run_cli("generate --run-dir " + (dir / "nothing").string() + " --text walk --out " +
-                                 (dir / "bad.npy").string());
+  auto no_run = test::run_cli("generate --run-dir " + (dir() / "nothing").string() + " --text walk --out " +
+                                 (dir() / "bad.npy").string());
   EXPECT_EQ(no_run.exit_code, 2) << no_run.output;
   EXPECT_NE(no_run.output.find("checkpoint"), std::string::npos) << no_run.output;
+
+  // An instruction without a duration needs the length estimator: a run without one gets
+  // the usual message and exit code from inside the streaming engine, not an abort.
+  const std::filesystem::path no_length = dir() / "run_without_length";
+  std::filesystem::copy(run(), no_length, std::filesystem::copy_options::recursive);
+  std::filesystem::remove_all(no_length / "length");
+  {
+    std::ofstream prompts(dir() / "no_duration.txt");
+    prompts << "a person walks forward | 1\na person jumps\n";
+  }
+  auto unsized = test::run_cli("stream --run-dir " + no_length.string() + " --set data.root=" + packed() +
+                               " --prompts " + (dir() / "no_duration.txt").string() + " --out " +
+                               (dir() / "unsized").string());
+  EXPECT_EQ(unsized.exit_code, 2) << unsized.output;
+  EXPECT_NE(unsized.output.find("motionstream train length"), std::string::npos) << unsized.output;
+}
+
+// 2 frames per token (tokenizer.down_t = 1) instead of the paper's 4: the tokenizer, the
+// transformers, generate and stream all follow the tokenizer's own frames per token.
+TEST_F(PipelineSmoke, Downsampling) {
+  const std::string run2 = (dir() / "run_down1").string();
+  const std::string options = "--run-dir " + run2 + " --set data.root=" + packed() + " --set tokenizer.down_t=1";
+  auto tokenizer = test::run_cli("train tokenizer " + options +
+                                 " --set train.tokenizer.steps=30 --set train.tokenizer.validate_every=30");
+  ASSERT_EQ(tokenizer.exit_code, 0) << tokenizer.output;
+  for (const std::string stage : {"mask", "residual"}) {
+    auto r = test::run_cli("train " + stage + " " + options + " --set train." + stage + ".steps=20 --set train." + stage +
+                           ".validate_every=20");
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+  }
+  auto generated = test::run_cli("generate " + options + " --text 'a person walks forward' --seconds 2 --out " +
+                                 (dir() / "down1.npy").string());
+  ASSERT_EQ(generated.exit_code, 0) << generated.output;
+  EXPECT_EQ(read_npy<float>((dir() / "down1.npy").string()).shape, (std::vector<int64_t>{40, 263}));
+  {
+    std::ofstream prompts(dir() / "down1_prompts.txt");
+    prompts << "a person walks forward | 1.5\na person jumps | 1\n";
+  }
+  auto streamed = test::run_cli("stream " + options + " --prompts " + (dir() / "down1_prompts.txt").string() +
+                                " --out " + (dir() / "down1_stream").string());
+  ASSERT_EQ(streamed.exit_code, 0) << streamed.output;
+  EXPECT_EQ(read_npy<float>((dir() / "down1_stream/motion.npy").string()).shape, (std::vector<int64_t>{30 + 20, 263}));
+  // A training window that is not a whole number of tokens is refused before any work.
+  auto odd = test::run_cli("train tokenizer " + options + " --set tokenizer.down_t=3 --set train.tokenizer.window=60");
+  EXPECT_EQ(odd.exit_code, 2) << odd.output;
+  EXPECT_NE(odd.output.find("train.tokenizer.window"), std::string::npos) << odd.output;
 }
 
 }  // namespace

@@ -7,6 +7,8 @@
 #include <filesystem>
 #include <string>
 
+#include "src/util/files.h"
+
 namespace ms::test {
 
 // The folder holding the test binary (the build directory).
@@ -39,21 +41,10 @@ inline std::filesystem::path shared_data() {
 }
 
 // A fresh empty directory under the system temp dir, removed at scope exit.
-class ScratchDir {
+class ScratchDir : public ScratchDirectory {
  public:
-  explicit ScratchDir(const std::string& name) {
-    path_ = std::filesystem::temp_directory_path() /
-            ("ms_test_" + name + "_" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()) +
-             "_" + std::to_string(std::rand()));
-    std::filesystem::remove_all(path_);
-    std::filesystem::create_directories(path_);
-  }
-  ~ScratchDir() { std::filesystem::remove_all(path_); }
-  const std::filesystem::path& path() const { return path_; }
-  std::filesystem::path operator/(const std::string& s) const { return path_ / s; }
-
- private:
-  std::filesystem::path path_;
+  explicit ScratchDir(const std::string& name) : ScratchDirectory("ms_test_" + name) {}
+  std::filesystem::path operator/(const std::string& s) const { return path() / s; }
 };
 
 struct CommandResult {

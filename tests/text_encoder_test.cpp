@@ -29,8 +29,8 @@ TextTransformerOptions small_tower() {
   return TextTransformerOptions().vocab_size(300).context_length(16).width(128).layers(2).heads(2).embed_dim(32);
 }
 
-config::Text small_config() {
-  config::Text o = config::defaults().text;
+text::TextEncoderOptions small_config() {
+  text::TextEncoderOptions o = text::TextEncoderOptions();
   o.encoder = "small";
   o.width = 32;
   o.layers = 2;
@@ -46,7 +46,6 @@ const std::vector<std::string> kCaptions = {"a person walks forward", "a person 
 // ------------------------------------------------------------------------ attention
 
 TEST(Attention, MatchesLibTorchMultiheadAttention) {
-  torch::manual_seed(0);
   model::MultiheadAttention ours(model::AttentionOptions(24, 4));
   torch::nn::MultiheadAttention reference(torch::nn::MultiheadAttentionOptions(24, 4));
   torch::NoGradGuard no_grad;
@@ -71,7 +70,6 @@ TEST(Attention, MatchesLibTorchMultiheadAttention) {
 }
 
 TEST(Attention, CachedKeyValuesGiveTheSameOutput) {
-  torch::manual_seed(1);
   model::MultiheadAttention attention(model::AttentionOptions(16, 2));
   torch::NoGradGuard no_grad;
   const torch::Tensor x = torch::randn({2, 4, 16}), context = torch::randn({2, 9, 16});
@@ -102,7 +100,6 @@ TEST(TextTransformer, HasClipsNamesAndViTB32Size) {
 }
 
 TEST(TextTransformer, IsCausalAndIndependentOfPadding) {
-  torch::manual_seed(2);
   TextTransformer tower(small_tower());
   torch::NoGradGuard no_grad;
   const torch::Tensor ids = torch::randint(1, 300, {1, 10}, torch::kInt64);
@@ -159,7 +156,6 @@ void save_clip_like_archive(TextTransformer& tower, const fs::path& path, const 
 
 TEST(ClipWeights, LoadsTheTextTowerByNameFromATorchScriptArchive) {
   ms::test::ScratchDir dir("clip_weights");
-  torch::manual_seed(3);
   TextTransformer reference(small_tower());
   {
     torch::NoGradGuard no_grad;  // the archive stores float16: compare against the rounded weights
@@ -238,7 +234,7 @@ TEST(TextEncoder, SmallFrozenEncoderIsFixedByItsArtifacts) {
 
 TEST(TextEncoder, TrainableEncoderPassesGradients) {
   ms::test::ScratchDir dir("encoder_trainable");
-  config::Text options = small_config();
+  text::TextEncoderOptions options = small_config();
   options.trainable = true;
   auto encoder = TextEncoder::create(options, dir.path(), kCaptions);
   EXPECT_FALSE(fs::exists(dir / "frozen_encoder.pt"));
@@ -248,24 +244,23 @@ TEST(TextEncoder, TrainableEncoderPassesGradients) {
 
 TEST(TextEncoder, RejectsInconsistentConfig) {
   ms::test::ScratchDir dir("encoder_config");
-  config::Text clip = config::defaults().text;  // encoder: clip, no weights given
+  text::TextEncoderOptions clip = text::TextEncoderOptions();  // encoder: clip, no weights given
   try {
     TextEncoder::create(clip, dir.path(), kCaptions);
     FAIL() << "no error";
   } catch (const UsageError& e) {
     EXPECT_NE(std::string(e.what()).find("text.clip_weights"), std::string::npos);
   }
-  config::Text odd = small_config();
+  text::TextEncoderOptions odd = small_config();
   odd.heads = 5;
   EXPECT_THROW(TextEncoder::create(odd, dir.path(), kCaptions), UsageError);
 }
 
 TEST(TextEncoder, ClipEncoderReadsBpeIdsAndArchiveWeights) {
   ms::test::ScratchDir dir("encoder_clip");
-  torch::manual_seed(4);
   TextTransformer tower(TextTransformerOptions().width(64).layers(1).embed_dim(16));  // CLIP's 49408 x 77 vocabulary
   save_clip_like_archive(tower, dir / "clip.pt");
-  config::Text options = config::defaults().text;
+  text::TextEncoderOptions options = text::TextEncoderOptions();
   options.clip_weights = (dir / "clip.pt").string();
   options.merges = (ms::test::shared_data() / "clip/clip/bpe_simple_vocab_16e6.txt.gz").string();
   auto encoder = TextEncoder::create(options, dir.path(), {});

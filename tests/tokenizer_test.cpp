@@ -18,8 +18,11 @@ namespace ms::model {
 namespace {
 
 // A model small enough for many forward passes on one CPU thread.
-TokenizerOptions small_options() {
-  return TokenizerOptions().input_dim(6).width(16).num_quantizers(3).codebook_size(32);
+TokenizerOptions small_options(int64_t width = 16, double dropout = 0.2, double code_mask = 0.0) {
+  TokenizerOptions o;
+  o.conv().input_dim(6).width(width);
+  o.quantizer().num_quantizers(3).codebook_size(32).quantizer_dropout_prob(dropout).code_mask_fraction(code_mask);
+  return o;
 }
 
 double max_abs_diff(const torch::Tensor& a, const torch::Tensor& b) {
@@ -67,7 +70,6 @@ TEST(CausalConv1d, PadsOnTheLeftOnly) {
 }
 
 TEST(CausalConv1d, StridedOutputSeesItsStrideBlockAndNothingLater) {
-  torch::manual_seed(1);
   CausalConv1d conv(CausalConv1dOptions(3, 4, 4).stride(2));
   conv->to(torch::kDouble);
   torch::NoGradGuard no_grad;
@@ -86,7 +88,6 @@ TEST(CausalConv1d, StridedOutputSeesItsStrideBlockAndNothingLater) {
 }
 
 TEST(CausalConv1d, StreamMatchesWholeSequence) {
-  torch::manual_seed(2);
   std::mt19937 rng(2);
   for (const auto& options : {CausalConv1dOptions(3, 5, 4).stride(2), CausalConv1dOptions(3, 5, 3).dilation(9),
                               CausalConv1dOptions(3, 5, 6).stride(3).dilation(2)}) {
@@ -112,8 +113,7 @@ TEST(CausalConv1d, StreamMatchesWholeSequence) {
 // ----------------------------------------------------------------------------- causality
 
 TEST(TokenizerCausality, LatentDependsOnlyOnFramesUpToItsLastFrame) {
-  torch::manual_seed(3);
-  MotionEncoder encoder(small_options().conv_options());
+  MotionEncoder encoder(small_options().conv());
   encoder->to(torch::kDouble);
   torch::NoGradGuard no_grad;
   const int64_t frames = 32;
@@ -132,8 +132,7 @@ TEST(TokenizerCausality, LatentDependsOnlyOnFramesUpToItsLastFrame) {
 }
 
 TEST(TokenizerCausality, DecodedFrameDependsOnlyOnLatentsUpToItsToken) {
-  torch::manual_seed(4);
-  MotionDecoder decoder(small_options().conv_options());
+  MotionDecoder decoder(small_options().conv());
   decoder->to(torch::kDouble);
   torch::NoGradGuard no_grad;
   const int64_t tokens = 8;
@@ -153,9 +152,8 @@ TEST(TokenizerCausality, DecodedFrameDependsOnlyOnLatentsUpToItsToken) {
 // ----------------------------------------------------------------------------- streaming
 
 TEST(TokenizerStreaming, EncoderChunksMatchWholeSequence) {
-  torch::manual_seed(5);
   std::mt19937 rng(5);
-  MotionEncoder encoder(small_options().width(32).conv_options());
+  MotionEncoder encoder(small_options(32).conv());
   torch::NoGradGuard no_grad;
   const int64_t frames = 77;
   const torch::Tensor features = torch::randn({2, frames, 6});
@@ -179,9 +177,8 @@ TEST(TokenizerStreaming, EncoderChunksMatchWholeSequence) {
 }
 
 TEST(TokenizerStreaming, DecoderChunksMatchWholeSequence) {
-  torch::manual_seed(6);
   std::mt19937 rng(6);
-  MotionDecoder decoder(small_options().width(32).conv_options());
+  MotionDecoder decoder(small_options(32).conv());
   torch::NoGradGuard no_grad;
   const int64_t tokens = 23;
   const torch::Tensor latents = torch::randn({2, tokens, 8});
@@ -204,7 +201,6 @@ TEST(TokenizerStreaming, DecoderChunksMatchWholeSequence) {
 }
 
 TEST(TokenizerStreaming, TokenizeAndDetokenizeStreamsMatchWholeSequence) {
-  torch::manual_seed(7);
   std::mt19937 rng(7);
   Tokenizer tokenizer(small_options());
   tokenizer->to(torch::kDouble);
@@ -244,7 +240,6 @@ TEST(Rvq, ParsesCodebookMode) {
 }
 
 TEST(Rvq, FirstBatchInitialisesEachLayerWithItsInputVectors) {
-  torch::manual_seed(8);
   // Decay 1 freezes the EMA, so the codebooks stay exactly as initialised.
   ResidualVQ rvq = tiny_rvq(4, 2, 16, 1.0);
   const torch::Tensor latents = torch::randn({2, 32, 4});
@@ -264,7 +259,6 @@ TEST(Rvq, FirstBatchInitialisesEachLayerWithItsInputVectors) {
 }
 
 TEST(Rvq, EmaUpdateMatchesHandComputation) {
-  torch::manual_seed(9);
   ResidualVQ rvq = tiny_rvq(2, 1, 2, 0.5);
   rvq->to(torch::kDouble);
   const auto f64 = torch::kDouble;
@@ -284,7 +278,6 @@ TEST(Rvq, EmaUpdateMatchesHandComputation) {
 }
 
 TEST(Rvq, DeadCodeIsResetToAVectorOfTheCurrentBatch) {
-  torch::manual_seed(10);
   // Decay 3/4: after the first batch each count is exactly 0.75·1 + 0.25·1 = 1 (alive).
   ResidualVQ rvq = tiny_rvq(2, 1, 4, 0.75);
   rvq->forward(torch::tensor({0.f, 0.f, 10.f, 0.f, 0.f, 10.f, 10.f, 10.f}).view({1, 4, 2}));
@@ -307,7 +300,6 @@ TEST(Rvq, DeadCodeIsResetToAVectorOfTheCurrentBatch) {
 }
 
 TEST(Rvq, ResidualShrinksLayerByLayer) {
-  torch::manual_seed(11);
   ResidualVQ rvq = tiny_rvq(8, 4, 32, 0.9);
   const torch::Tensor latents = smooth_sequences(4, 64, 8);
   for (int step = 0; step < 10; ++step) rvq->forward(latents);
@@ -327,7 +319,6 @@ TEST(Rvq, ResidualShrinksLayerByLayer) {
 }
 
 TEST(Rvq, StraightThroughGradientIsIdentity) {
-  torch::manual_seed(12);
   ResidualVQ rvq = tiny_rvq(4, 3, 8, 0.99);  // 16 vectors for 8 codes: some error left to commit
   const torch::Tensor latents = torch::randn({2, 8, 4}, torch::requires_grad());
   const torch::Tensor weights = torch::randn({2, 8, 4});
@@ -340,7 +331,6 @@ TEST(Rvq, StraightThroughGradientIsIdentity) {
 }
 
 TEST(Rvq, CodebookLossModeTrainsTheCodebookByGradient) {
-  torch::manual_seed(13);
   ResidualVQ rvq(ResidualVQOptions(4, 2, 16).codebook_mode(CodebookMode::kLoss).quantizer_dropout_prob(0.0));
   ASSERT_EQ(rvq->named_parameters().size(), 1u);
   rvq->forward(torch::randn({2, 16, 4}));  // first batch initialises (codes = its vectors)
@@ -356,7 +346,6 @@ TEST(Rvq, CodebookLossModeTrainsTheCodebookByGradient) {
 }
 
 TEST(Rvq, QuantizerDropoutKeepsTheExpectedNumberOfLayers) {
-  torch::manual_seed(14);
   ResidualVQ rvq(ResidualVQOptions(2, 4, 8).quantizer_dropout_prob(0.5));
   const torch::Tensor latents = torch::randn({1, 8, 2});
   std::vector<int> histogram(5, 0);
@@ -376,7 +365,6 @@ TEST(Rvq, QuantizerDropoutKeepsTheExpectedNumberOfLayers) {
 }
 
 TEST(Rvq, CodeMaskingReplacesTheConfiguredFractionWithCodesInRange) {
-  torch::manual_seed(15);
   const double fraction = 0.25;
   const int64_t size = 64;
   // Decay 1 keeps the codebooks fixed, so the decoder input can be checked against them.
@@ -404,7 +392,6 @@ TEST(Rvq, CodeMaskingReplacesTheConfiguredFractionWithCodesInRange) {
 // ----------------------------------------------------------------------------- double round
 
 TEST(TokenizerDoubleRound, MatchesRoundsRunWithExplicitStates) {
-  torch::manual_seed(16);
   Tokenizer tokenizer(small_options());
   tokenizer->to(torch::kDouble);
   tokenizer->eval();  // no dropout or masking: the rounds are deterministic
@@ -425,7 +412,6 @@ TEST(TokenizerDoubleRound, MatchesRoundsRunWithExplicitStates) {
 }
 
 TEST(TokenizerDoubleRound, ContinuedStatesEqualWholeSequenceWhenEncoderIsNotReset) {
-  torch::manual_seed(17);
   Tokenizer tokenizer(small_options());
   tokenizer->to(torch::kDouble);
   tokenizer->eval();
@@ -443,7 +429,6 @@ TEST(TokenizerDoubleRound, ContinuedStatesEqualWholeSequenceWhenEncoderIsNotRese
 }
 
 TEST(TokenizerDoubleRound, ResettingTheEncoderChangesOnlyTailLatents) {
-  torch::manual_seed(18);
   Tokenizer tokenizer(small_options());
   tokenizer->to(torch::kDouble);
   tokenizer->eval();
@@ -462,7 +447,6 @@ TEST(TokenizerDoubleRound, ResettingTheEncoderChangesOnlyTailLatents) {
 }
 
 TEST(TokenizerDoubleRound, SplitsLieOnTokenBoundariesInsideTheWindow) {
-  torch::manual_seed(19);
   Tokenizer tokenizer(small_options());
   const torch::Tensor window = torch::randn({1, 24, 6});
   EXPECT_THROW(tokenizer->forward_double_round(window, 0), UsageError);
@@ -482,23 +466,30 @@ TEST(TokenizerDoubleRound, SplitsLieOnTokenBoundariesInsideTheWindow) {
 
 TEST(Tokenizer, DefaultsArePaperConfiguration) {
   const TokenizerOptions o;
-  EXPECT_EQ(o.input_dim(), 263);
-  EXPECT_EQ(o.width(), 512);
-  EXPECT_EQ(o.down_t(), 2);
-  EXPECT_EQ(o.stride(), 2);
-  EXPECT_EQ(o.depth(), 3);
-  EXPECT_EQ(o.dilation_growth(), 3);
-  EXPECT_EQ(o.code_dim(), 8);
-  EXPECT_EQ(o.num_quantizers(), 6);
-  EXPECT_EQ(o.codebook_size(), 1024);
-  EXPECT_EQ(o.codebook_mode(), CodebookMode::kEma);
-  EXPECT_DOUBLE_EQ(o.ema_decay(), 0.99);
-  EXPECT_DOUBLE_EQ(o.commitment_weight(), 0.02);
-  EXPECT_DOUBLE_EQ(o.quantizer_dropout_prob(), 0.2);
-  EXPECT_DOUBLE_EQ(o.code_mask_fraction(), 0.0);
+  const MotionConvOptions& c = o.conv();
+  EXPECT_EQ(c.input_dim(), 263);
+  EXPECT_EQ(c.width(), 512);
+  EXPECT_EQ(c.down_t(), 2);
+  EXPECT_EQ(c.stride(), 2);
+  EXPECT_EQ(c.depth(), 3);
+  EXPECT_EQ(c.dilation_growth(), 3);
+  EXPECT_EQ(c.code_dim(), 8);
+  const ResidualVQOptions& q = o.rvq_options();
+  EXPECT_EQ(q.code_dim(), 8);  // from the conv stack
+  EXPECT_EQ(q.num_quantizers(), 6);
+  EXPECT_EQ(q.codebook_size(), 1024);
+  EXPECT_EQ(q.codebook_mode(), CodebookMode::kEma);
+  EXPECT_DOUBLE_EQ(q.ema_decay(), 0.99);
+  EXPECT_DOUBLE_EQ(q.commitment_weight(), 0.02);
+  EXPECT_DOUBLE_EQ(q.quantizer_dropout_prob(), 0.2);
+  EXPECT_DOUBLE_EQ(q.code_mask_fraction(), 0.0);
   EXPECT_EQ(o.frames_per_token(), 4);
-  EXPECT_THROW(TokenizerOptions().code_mask_fraction(1.5).validate(), UsageError);
-  EXPECT_THROW(Tokenizer(TokenizerOptions().width(0)), UsageError);
+  TokenizerOptions bad_mask;
+  bad_mask.quantizer().code_mask_fraction(1.5);
+  EXPECT_THROW(bad_mask.validate(), UsageError);
+  TokenizerOptions no_width;
+  no_width.conv().width(0);
+  EXPECT_THROW(Tokenizer{no_width}, UsageError);
 }
 
 TEST(Tokenizer, PaperConfigurationHasTheDescribedLayers) {
@@ -515,8 +506,7 @@ TEST(Tokenizer, PaperConfigurationHasTheDescribedLayers) {
 }
 
 TEST(Tokenizer, ShapesOfForwardTokenizeDetokenize) {
-  torch::manual_seed(20);
-  Tokenizer tokenizer(small_options().quantizer_dropout_prob(0.0));
+  Tokenizer tokenizer(small_options(16, 0.0));
   const torch::Tensor features = torch::randn({2, 24, 6});
   const TokenizerOutput out = tokenizer->forward(features);
   EXPECT_EQ(out.reconstruction.sizes(), features.sizes());
@@ -540,7 +530,7 @@ TEST(Tokenizer, ShapesOfForwardTokenizeDetokenize) {
 TEST(Tokenizer, DeterministicUnderManualSeed) {
   auto run = [] {
     torch::manual_seed(21);
-    Tokenizer tokenizer(small_options().quantizer_dropout_prob(0.5).code_mask_fraction(0.2));
+    Tokenizer tokenizer(small_options(16, 0.5, 0.2));
     const torch::Tensor features = torch::randn({2, 16, 6});
     tokenizer->forward(features);
     const TokenizerOutput out = tokenizer->forward_double_round(features, 8);
@@ -552,13 +542,10 @@ TEST(Tokenizer, DeterministicUnderManualSeed) {
 }
 
 TEST(Tokenizer, OverfitsFourSmoothSequences) {
-  torch::manual_seed(22);
-  Tokenizer tokenizer(TokenizerOptions()
-                          .input_dim(8)
-                          .width(32)
-                          .num_quantizers(4)
-                          .codebook_size(32)
-                          .quantizer_dropout_prob(0.0));
+  TokenizerOptions options;
+  options.conv().input_dim(8).width(32);
+  options.quantizer().num_quantizers(4).codebook_size(32).quantizer_dropout_prob(0.0);
+  Tokenizer tokenizer(options);
   const torch::Tensor motion = smooth_sequences(4, 32, 8);
   auto evaluation_error = [&] {
     torch::NoGradGuard no_grad;

@@ -15,7 +15,7 @@
 #include "src/util/files.h"
 #include "src/util/runtime.h"
 #include "tests/test_support.h"
-#include "train/checkpoint.h"
+#include "src/runtime/checkpoint.h"
 #include "train/lr_schedule.h"
 #include "train/sampler.h"
 
@@ -124,6 +124,8 @@ TrainerOptions toy_options(int64_t steps) {
   o.checkpoint_every = 4;
   o.keep_checkpoints = 3;
   o.seed = 7;
+  o.warmup_steps = 0;
+  o.validate_every = 0;
   return o;
 }
 
@@ -148,7 +150,7 @@ std::vector<json> lines_of_split(const fs::path& path, const std::string& split)
 }
 
 int64_t checkpoint_step(const fs::path& path) {
-  auto archive = read_archive(path, c10::Device(c10::kCPU));
+  auto archive = runtime::read_archive(path, c10::Device(c10::kCPU));
   c10::IValue step;
   archive.read("step", step);
   return step.toInt();
@@ -420,12 +422,12 @@ TEST_F(TrainerTest, NonFiniteLossStopsAndKeepsTheLastGoodCheckpoint) {
   EXPECT_NE(message.find("'mse'"), std::string::npos) << message;
   EXPECT_NE(message.find("step_00000005.pt"), std::string::npos) << message;
 
-  const CheckpointDirectory checkpoints(run / "checkpoints");
+  const runtime::CheckpointDirectory checkpoints(run / "checkpoints");
   ASSERT_EQ(checkpoints.step_checkpoints().size(), 1u);
   EXPECT_EQ(checkpoints.step_checkpoints()[0].first, 5);
   for (const auto& p : stage->parameters()) EXPECT_TRUE(torch::isfinite(p).all().item<bool>());
   auto reloaded = make_stage({}, 3);
-  load_module_weights(checkpoints.step_path(5), reloaded->modules(), c10::Device(c10::kCPU));
+  runtime::load_module_weights(checkpoints.step_path(5), reloaded->modules(), c10::Device(c10::kCPU));
   for (const auto& p : reloaded->parameters()) EXPECT_TRUE(torch::isfinite(p).all().item<bool>());
 }
 
@@ -443,7 +445,7 @@ TEST_F(TrainerTest, SigtermFinishesTheStepCheckpointsAndResumes) {
   EXPECT_EQ(stage->steps_seen(), 5);
   EXPECT_EQ(result.checkpoint, run / "checkpoints" / "step_00000005.pt");
   EXPECT_EQ(checkpoint_step(result.checkpoint), 5);
-  ASSERT_EQ(CheckpointDirectory(run / "checkpoints").step_checkpoints().size(), 1u);
+  ASSERT_EQ(runtime::CheckpointDirectory(run / "checkpoints").step_checkpoints().size(), 1u);
 
   struct sigaction after {};
   sigaction(SIGTERM, nullptr, &after);
@@ -500,7 +502,7 @@ TEST_F(CheckpointTest, RefusesAnotherArchitectureNamingTheTensor) {
   Trainer(*wider, toy_options(2), wide_run.path()).train();
   const auto plain = make_stage();
   message = data_error_of(
-      [&] { load_module_weights(wide_run / "checkpoints" / "step_00000002.pt", plain->modules(), c10::Device(c10::kCPU)); });
+      [&] { runtime::load_module_weights(wide_run / "checkpoints" / "step_00000002.pt", plain->modules(), c10::Device(c10::kCPU)); });
   EXPECT_NE(message.find("'toy.head2.weight'"), std::string::npos) << message;
   EXPECT_NE(message.find("does not exist in the model"), std::string::npos) << message;
 }
@@ -523,7 +525,7 @@ TEST_F(CheckpointTest, TruncatedOrCorruptFileIsADataErrorNamingIt) {
     std::ofstream out(file, std::ios::binary | std::ios::trunc);
     out << "not a checkpoint at all";
   }
-  message = data_error_of([&] { load_module_weights(file, fresh->modules(), c10::Device(c10::kCPU)); });
+  message = data_error_of([&] { runtime::load_module_weights(file, fresh->modules(), c10::Device(c10::kCPU)); });
   EXPECT_NE(message.find(file.string()), std::string::npos) << message;
 }
 

@@ -38,7 +38,6 @@ class Modes : public ::testing::TestWithParam<std::tuple<ConditionMode, int64_t>
 
 TEST_P(Modes, MaskAndResidualTransformersPredictEveryToken) {
   const auto [mode, r] = GetParam();
-  torch::manual_seed(0);
   MaskTransformer mask(MaskTransformerOptions().codebook_size(kCodes).backbone(backbone(mode, r)));
   ResidualTransformer residual(ResidualTransformerOptions().codebook_size(kCodes).num_quantizers(3).backbone(backbone(mode, r)));
   torch::NoGradGuard no_grad;
@@ -61,7 +60,6 @@ INSTANTIATE_TEST_SUITE_P(AllInjectionsAndCompressions, Modes,
 TEST(ConditionedTransformer, CompressionStillResolvesEveryPosition) {
   // With R = 2, the two tokens merged into one position get different outputs, and each
   // output reacts to its own token: expand(merge(.)) keeps per-token information.
-  torch::manual_seed(1);
   MaskTransformer mask(MaskTransformerOptions().codebook_size(kCodes).backbone(backbone(ConditionMode::kCrossAttention, 2)));
   mask->eval();
   torch::NoGradGuard no_grad;
@@ -77,7 +75,6 @@ TEST(ConditionedTransformer, CompressionStillResolvesEveryPosition) {
 }
 
 TEST(ConditionedTransformer, AdaLnZeroStartsAsTheIdentityOfTheText) {
-  torch::manual_seed(2);
   MaskTransformer mask(MaskTransformerOptions().codebook_size(kCodes).backbone(backbone(ConditionMode::kAdaLnZero, 1)));
   torch::NoGradGuard no_grad;
   const torch::Tensor ids = torch::randint(kCodes, {2, 6}, torch::kInt64);
@@ -87,7 +84,6 @@ TEST(ConditionedTransformer, AdaLnZeroStartsAsTheIdentityOfTheText) {
 }
 
 TEST(Decoding, TrainingCorruptionFollowsTheCosineScheduleAnd801010) {
-  torch::manual_seed(3);
   const int64_t b = 4000, length = 40;
   const torch::Tensor ids = torch::randint(1000, {b, length}, torch::kInt64);
   torch::Tensor target = torch::ones({b, length}, torch::kBool);
@@ -114,7 +110,6 @@ TEST(Decoding, GuidanceAtScaleOneIsTheConditionalLogits) {
 }
 
 TEST(Decoding, TopKSamplingOnlyDrawsKeptCodes) {
-  torch::manual_seed(4);
   const torch::Tensor logits = torch::randn({64, 3, 20});
   const torch::Tensor top2 = std::get<1>(logits.topk(2, -1));
   for (bool gumbel : {true, false}) {
@@ -125,7 +120,6 @@ TEST(Decoding, TopKSamplingOnlyDrawsKeptCodes) {
 }
 
 TEST(Decoding, MemoryTokensAreNeverChangedAndDecodingIsDeterministic) {
-  torch::manual_seed(5);
   MaskTransformer mask(MaskTransformerOptions().codebook_size(kCodes).backbone(backbone(ConditionMode::kCrossAttention, 2)));
   ResidualTransformer residual(ResidualTransformerOptions().codebook_size(kCodes).num_quantizers(3).backbone(backbone(ConditionMode::kCrossAttention, 2)));
   mask->eval();
@@ -136,7 +130,7 @@ TEST(Decoding, MemoryTokensAreNeverChangedAndDecodingIsDeterministic) {
   const torch::Tensor lengths = torch::tensor({7, 10}, torch::kInt64);
   const auto decode = [&](int64_t seed) {
     torch::manual_seed(seed);
-    return decode_base_layer(mask, guidance_context(mask->backbone, text), memory, lengths, MaskDecodingOptions{});
+    return decode_base_layer(mask, guidance_context(mask->backbone, text), memory, lengths, GenerationOptions{});
   };
   const torch::Tensor ids = decode(7);
   EXPECT_EQ(ids.sizes(), (std::vector<int64_t>{2, 14}));
@@ -150,7 +144,7 @@ TEST(Decoding, MemoryTokensAreNeverChangedAndDecodingIsDeterministic) {
   const torch::Tensor target = positions.ge(4) & positions.lt(4 + lengths.unsqueeze(1));
   const torch::Tensor before = codes.clone();
   codes = decode_residual_layers(residual, guidance_context(residual->backbone, text), codes, torch::full({2}, 4, torch::kInt64),
-                                 positions.ge(4 + lengths.unsqueeze(1)), target, ResidualDecodingOptions{});
+                                 positions.ge(4 + lengths.unsqueeze(1)), target, GenerationOptions{});
   EXPECT_TRUE(codes.narrow(2, 0, 4).equal(before.narrow(2, 0, 4)));  // memory: every layer kept
   EXPECT_TRUE(codes.select(1, 0).equal(before.select(1, 0)));        // layer 0 is the input
 }
@@ -173,9 +167,7 @@ TEST(ResidualTransformer, OutputProjectionIsTheInputEmbeddingTensor) {
 }
 
 TEST(Transformers, SaveLoadRoundTripGivesIdenticalLogits) {
-  torch::manual_seed(6);
   MaskTransformer a(MaskTransformerOptions().codebook_size(kCodes).backbone(backbone(ConditionMode::kInContext, 2)));
-  torch::manual_seed(7);
   MaskTransformer b(MaskTransformerOptions().codebook_size(kCodes).backbone(backbone(ConditionMode::kInContext, 2)));
   torch::serialize::OutputArchive out;
   a->save(out);
@@ -192,13 +184,28 @@ TEST(Transformers, SaveLoadRoundTripGivesIdenticalLogits) {
   EXPECT_TRUE(a(ids, memory, a->backbone->encode_text(text)).equal(b(ids, memory, b->backbone->encode_text(text))));
 }
 
-TEST(LengthEstimator, GivesADistributionOverTokenCounts) {
+TEST(LengthEstimator, LearnsADistributionOverTokenCountsFromText) {
   LengthEstimator length(LengthEstimatorOptions().text_dim(12).hidden(32).max_tokens(49));
-  EXPECT_EQ(length(torch::randn({3, 12})).sizes(), (std::vector<int64_t>{3, 50}));
+  const torch::Tensor texts = torch::randn({3, 12});
+  EXPECT_EQ(length(texts).sizes(), (std::vector<int64_t>{3, 50}));  // counts 0..max_tokens
+  // Three captions with their own lengths: after a little training each one's most
+  // likely count is its own, so the estimator reads the text, not a prior.
+  const torch::Tensor counts = torch::tensor({4, 25, 49}, torch::kInt64);
+  torch::optim::Adam optimizer(length->parameters(), torch::optim::AdamOptions(1e-2));
+  for (int step = 0; step < 200; ++step) {
+    const torch::Tensor loss = torch::cross_entropy_loss(length(texts), counts);
+    optimizer.zero_grad();
+    loss.backward();
+    optimizer.step();
+  }
+  length->eval();
+  torch::NoGradGuard no_grad;
+  const torch::Tensor probabilities = torch::softmax(length(texts), -1);
+  EXPECT_TRUE(probabilities.sum(-1).allclose(torch::ones({3})));
+  EXPECT_TRUE(probabilities.argmax(-1).equal(counts));
 }
 
 TEST(TokenBatch, LaysOutMemoryTargetAndPadding) {
-  torch::manual_seed(8);
   train::TokenDataset data;
   data.num_quantizers = 2;
   data.items.push_back({torch::arange(40).view({2, 20}), 0, {"a"}});

@@ -13,12 +13,13 @@
 #include <utility>
 #include <vector>
 
+#include "src/runtime/checkpoint.h"
+
 namespace ms::train {
 
 class Collective;
 
-// Modules by name; the names prefix their tensors in checkpoints ("tokenizer.encoder...").
-using NamedModules = std::vector<std::pair<std::string, std::shared_ptr<torch::nn::Module>>>;
+using runtime::NamedModules;
 
 // What the trainer hands the stage for one optimiser step.
 struct Batch {

@@ -8,12 +8,12 @@
 #include "src/data/hdf5_io.h"
 #include "src/data/normalization.h"
 #include "src/data/packed.h"
-#include "src/util/eigen_torch.h"
+#include "src/motion/eigen_torch.h"
 #include "src/util/error.h"
 #include "src/util/files.h"
 #include "src/util/hash.h"
 #include "src/util/npy.h"
-#include "train/tokenizer_stage.h"
+#include "src/runtime/trained_run.h"
 
 namespace ms::train {
 
@@ -99,7 +99,7 @@ std::vector<std::string> TokenDataset::captions() const {
 
 TokenDataset load_token_dataset(const config::Config& c, const std::string& split, const c10::Device& device) {
   fs::path checkpoint;
-  model::Tokenizer tokenizer = load_trained_tokenizer(c, device, &checkpoint);
+  model::Tokenizer tokenizer = runtime::load_trained_tokenizer(c, device, &checkpoint);
   const std::string identity = identity_of(c, checkpoint);
   const fs::path path = fs::path(c.run_dir) / "tokens" / (split + ".h5");
   if (fs::exists(path)) {
@@ -112,18 +112,18 @@ TokenDataset load_token_dataset(const config::Config& c, const std::string& spli
     }
   }
 
-  const data::DataOptions options = data_options(c);
+  const data::DataOptions& options = c.data;
   const data::MotionDataset dataset = data::load_dataset(c.data.root, options);
   const data::Normalizer normalizer = data::Normalizer(dataset.statistics).with_feat_bias(c.data.feat_bias);
   // Generation de-normalises with exactly these statistics, without the dataset.
-  const fs::path folder = fs::path(c.run_dir) / "tokens";
+  const fs::path folder = runtime::run_statistics_dir(c);
   fs::create_directories(folder);
   write_npy<float>((folder / "mean.npy").string(), {motion::kFeatureDim}, normalizer.mean().data());
   write_npy<float>((folder / "std.npy").string(), {motion::kFeatureDim}, normalizer.std().data());
   const int64_t per_token = tokenizer->options.frames_per_token();
   TokenDataset d;
   d.tokenizer_identity = identity;
-  d.num_quantizers = tokenizer->options.num_quantizers();
+  d.num_quantizers = tokenizer->options.quantizer().num_quantizers();
   torch::NoGradGuard no_grad;
   const auto tokenize = [&](const motion::FeatureMatrix& features) {
     return tokenizer->tokenize(to_tensor(normalizer.normalize(features)).unsqueeze(0).to(device))[0].to(torch::kCPU);

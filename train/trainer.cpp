@@ -242,7 +242,7 @@ void Trainer::save_step_checkpoint(ProgressReporter& progress) {
 }
 
 void Trainer::check_finite_parameters() const {
-  for (const auto& [name, tensor] : module_tensors(modules_))
+  for (const auto& [name, tensor] : runtime::module_tensors(modules_))
     if (tensor.is_floating_point() && !is_finite(tensor))
       throw DataError(fmt::format("step {}: tensor '{}' is not finite; checkpoint not written, {}", step_, name,
                                   last_good(last_checkpoint_)));
@@ -251,10 +251,10 @@ void Trainer::check_finite_parameters() const {
 void Trainer::save_checkpoint(const fs::path& path) const {
   check_finite_parameters();  // never replace a good checkpoint by broken weights
   Archive archive;
-  archive.write("format", c10::IValue(kCheckpointFormat));
+  archive.write("format", c10::IValue(runtime::kCheckpointFormat));
   archive.write("step", c10::IValue(step_));
   if (best_score_) archive.write("best_score", c10::IValue(*best_score_));
-  write_module_tensors(archive, modules_);
+  runtime::write_module_tensors(archive, modules_);
   Archive optimizer, scheduler, sampler, rng, stage;
   optimizer_->save(optimizer);
   schedule_.save(scheduler);
@@ -266,19 +266,19 @@ void Trainer::save_checkpoint(const fs::path& path) const {
   archive.write("sampler", sampler);
   archive.write("rng", rng);
   archive.write("stage", stage);
-  write_archive(path, archive);
+  runtime::write_archive(path, archive);
 }
 
 void Trainer::load_checkpoint(const fs::path& path) {
-  InArchive archive = read_archive(path, options_.device);
+  InArchive archive = runtime::read_archive(path, options_.device);
   const std::string source = path.string();
   // Architecture first: its errors name the tensor, the optimiser's would not.
-  read_module_tensors(archive, modules_, source);
+  runtime::read_module_tensors(archive, modules_, source);
   try {
     c10::IValue format, step, best;
     archive.read("format", format);
-    if (format.toInt() != kCheckpointFormat)
-      throw DataError(fmt::format("{}: checkpoint format {} is not {}", source, format.toInt(), kCheckpointFormat));
+    if (format.toInt() != runtime::kCheckpointFormat)
+      throw DataError(fmt::format("{}: checkpoint format {} is not {}", source, format.toInt(), runtime::kCheckpointFormat));
     archive.read("step", step);
     step_ = step.toInt();
     best_score_.reset();

@@ -11,10 +11,10 @@
 #include <memory>
 #include <optional>
 
-#include "train/checkpoint.h"
+#include "src/runtime/checkpoint.h"
 #include "train/collective.h"
 #include "train/lr_schedule.h"
-#include "train/options.h"
+#include "train/trainer_options.h"
 #include "train/sampler.h"
 #include "train/stage.h"
 
@@ -49,7 +49,7 @@ class Trainer {
   TrainResult resume();
 
   std::filesystem::path metrics_path() const { return run_dir_ / "metrics.jsonl"; }
-  const CheckpointDirectory& checkpoints() const { return checkpoints_; }
+  const runtime::CheckpointDirectory& checkpoints() const { return checkpoints_; }
 
   // Restores everything a checkpoint holds (also used to inspect or fork a run).
   void load_checkpoint(const std::filesystem::path& path);
@@ -81,7 +81,7 @@ class Trainer {
   std::unique_ptr<torch::optim::AdamW> optimizer_;
   WarmupStepDecay schedule_;
   EpochSampler sampler_;
-  CheckpointDirectory checkpoints_;
+  runtime::CheckpointDirectory checkpoints_;
   int64_t step_ = 0;
   std::optional<double> best_score_;
   std::filesystem::path last_checkpoint_;

@@ -1,6 +1,7 @@
 #include "train/transformer_stages.h"
 
 #include "src/model/decoding.h"
+#include "src/runtime/model_factory.h"
 #include "src/util/error.h"
 
 namespace ms::train {
@@ -11,54 +12,12 @@ namespace {
 
 constexpr int64_t kValidationSeed = 20240229;  // fixed draws: validations are comparable across steps
 
-int64_t max_target_tokens(const config::Config& c) { return c.data.max_frames / 4; }
-
 }  // namespace
-
-model::TransformerOptions backbone_options(const config::Config& c, const std::string& key,
-                                           const text::TextEncoder& text) {
-  const config::Transformer& t = key == "mask" ? c.mask : c.residual;
-  if (t.width % t.heads != 0)
-    throw UsageError(key + ".heads: " + std::to_string(t.heads) + " does not divide " + key + ".width " +
-                     std::to_string(t.width));
-  if (c.generate.memory_tokens % t.compression != 0)
-    throw UsageError("generate.memory_tokens: " + std::to_string(c.generate.memory_tokens) +
-                     " is not a multiple of " + key + ".compression " + std::to_string(t.compression));
-  const int64_t r = t.compression;
-  const int64_t target = (max_target_tokens(c) + r - 1) / r * r;
-  return model::TransformerOptions()
-      .width(t.width)
-      .layers(t.layers)
-      .heads(t.heads)
-      .ffn_width(t.ffn_width)
-      .dropout(t.dropout)
-      .condition(model::parse_condition_mode(t.condition, key + ".condition"))
-      .compression(r)
-      .max_tokens(c.generate.memory_tokens + target)
-      .text_width(text.width())
-      .text_pooled_dim(text.pooled_dim());
-}
-
-model::MaskTransformerOptions mask_options(const config::Config& c, const text::TextEncoder& text) {
-  return model::MaskTransformerOptions().codebook_size(c.tokenizer.codebook_size).backbone(backbone_options(c, "mask", text));
-}
-
-model::ResidualTransformerOptions residual_options(const config::Config& c, const text::TextEncoder& text) {
-  return model::ResidualTransformerOptions()
-      .codebook_size(c.tokenizer.codebook_size)
-      .num_quantizers(c.tokenizer.num_quantizers)
-      .backbone(backbone_options(c, "residual", text));
-}
-
-model::LengthEstimatorOptions length_options(const config::Config& c, const text::TextEncoder& text) {
-  return model::LengthEstimatorOptions().text_dim(text.pooled_dim()).hidden(c.length_hidden).max_tokens(max_target_tokens(c));
-}
 
 std::shared_ptr<text::TextEncoder> make_text_encoder(const config::Config& c, const TokenDataset& train,
                                                      const TokenDataset& val, const c10::Device& device) {
   const fs::path artifacts = fs::path(c.run_dir) / "text";
-  auto encoder = text::TextEncoder::create(c.text, artifacts, train.captions());
-  encoder->model->to(device);
+  auto encoder = runtime::create_text_encoder(c, train.captions(), device);
   if (!encoder->trainable() && c.text.cache) {
     std::vector<std::string> captions = train.captions();
     const std::vector<std::string> more = val.captions();
@@ -80,7 +39,7 @@ TokenStage::TokenStage(const config::Config& config, const c10::Device& device, 
   batch_options_.memory_prob = memory_prob;
   batch_options_.memory_tokens = config.generate.memory_tokens;
   batch_options_.compression = compression;
-  batch_options_.max_target_tokens = max_target_tokens(config);
+  batch_options_.max_target_tokens = runtime::max_target_tokens(config);
 }
 
 NamedModules TokenStage::with_text(const std::string& name, std::shared_ptr<torch::nn::Module> module) {
@@ -123,11 +82,24 @@ StepResult TokenStage::step_result(const torch::Tensor& loss, const torch::Tenso
   return result;
 }
 
+model::TextContext TokenStage::condition(model::ConditionedTransformer& backbone,
+                                         const std::vector<std::string>& captions, double drop_prob) {
+  torch::Tensor drop;
+  if (drop_prob > 0)
+    drop = torch::rand({static_cast<int64_t>(captions.size())}, torch::TensorOptions().device(device_)).lt(drop_prob);
+  return backbone->encode_text(text_->encode(captions), drop);
+}
+
+std::pair<torch::Tensor, torch::Tensor> TokenStage::classification(const torch::Tensor& logits,
+                                                                   const torch::Tensor& truth) {
+  return {torch::cross_entropy_loss(logits, truth), logits.argmax(-1).eq(truth).to(torch::kFloat).mean()};
+}
+
 // --------------------------------------------------------------------------- MaskStage
 
 MaskStage::MaskStage(const config::Config& config, const c10::Device& device)
-    : TokenStage(config, device, config.mask.compression, config.train.mask.memory_prob),
-      model_(mask_options(config, *text_)) {
+    : TokenStage(config, device, config.mask.backbone().compression(), config.train.mask.memory_prob),
+      model_(runtime::mask_options(config, *text_)) {
   model_->to(device);
 }
 
@@ -135,13 +107,10 @@ std::pair<torch::Tensor, torch::Tensor> MaskStage::loss_and_accuracy(const Token
   const auto& o = model_->options;
   const torch::Tensor ids = b.codes.select(1, 0).masked_fill(b.padding, o.pad_id());
   const model::MaskedTokens corrupted = model::corrupt_for_training(ids, b.target, o.codebook_size(), o.mask_id());
-  torch::Tensor drop;
-  if (drop_condition) drop = torch::rand({ids.size(0)}, torch::TensorOptions().device(device_)).lt(config_.mask.condition_drop);
-  const model::TextContext text = model_->backbone->encode_text(text_->encode(b.captions), drop);
+  const model::TextContext text =
+      condition(model_->backbone, b.captions, drop_condition ? config_.mask.condition_drop() : 0.0);
   const torch::Tensor logits = model_(corrupted.input, b.memory_lengths, text);
-  const torch::Tensor chosen_logits = logits.index({corrupted.loss_mask}), truth = ids.index({corrupted.loss_mask});
-  return {torch::cross_entropy_loss(chosen_logits, truth),
-          chosen_logits.argmax(-1).eq(truth).to(torch::kFloat).mean()};
+  return classification(logits.index({corrupted.loss_mask}), ids.index({corrupted.loss_mask}));
 }
 
 StepResult MaskStage::train_step(const Batch& batch) {
@@ -159,8 +128,8 @@ std::optional<Validation> MaskStage::validate(int64_t) {
 // ----------------------------------------------------------------------- ResidualStage
 
 ResidualStage::ResidualStage(const config::Config& config, const c10::Device& device)
-    : TokenStage(config, device, config.residual.compression, config.train.residual.memory_prob),
-      model_(residual_options(config, *text_)) {
+    : TokenStage(config, device, config.residual.backbone().compression(), config.train.residual.memory_prob),
+      model_(runtime::residual_options(config, *text_)) {
   model_->to(device);
 }
 
@@ -168,14 +137,11 @@ std::pair<torch::Tensor, torch::Tensor> ResidualStage::loss_and_accuracy(const T
   const int64_t n = b.codes.size(0), q = b.codes.size(1);
   const auto long_options = torch::TensorOptions().dtype(torch::kInt64).device(device_);
   const torch::Tensor layers = torch::randint(1, q, {n}, long_options);  // one random layer per sample
-  torch::Tensor drop;
-  if (drop_condition) drop = torch::rand({n}, torch::TensorOptions().device(device_)).lt(config_.residual.condition_drop);
-  const model::TextContext text = model_->backbone->encode_text(text_->encode(b.captions), drop);
+  const model::TextContext text =
+      condition(model_->backbone, b.captions, drop_condition ? config_.residual.condition_drop() : 0.0);
   const torch::Tensor logits = model_(b.codes, layers, b.memory_lengths, b.padding, text);
   const torch::Tensor truth = b.codes.index({torch::arange(n, long_options), layers});  // (B, L)
-  const torch::Tensor chosen_logits = logits.index({b.target}), chosen_truth = truth.index({b.target});
-  return {torch::cross_entropy_loss(chosen_logits, chosen_truth),
-          chosen_logits.argmax(-1).eq(chosen_truth).to(torch::kFloat).mean()};
+  return classification(logits.index({b.target}), truth.index({b.target}));
 }
 
 StepResult ResidualStage::train_step(const Batch& batch) {
@@ -193,14 +159,13 @@ std::optional<Validation> ResidualStage::validate(int64_t) {
 // ------------------------------------------------------------------------- LengthStage
 
 LengthStage::LengthStage(const config::Config& config, const c10::Device& device)
-    : TokenStage(config, device, 1, 0.0), model_(length_options(config, *text_)) {
+    : TokenStage(config, device, 1, 0.0), model_(runtime::length_options(config, *text_)) {
   model_->to(device);
 }
 
 std::pair<torch::Tensor, torch::Tensor> LengthStage::loss_and_accuracy(const TokenBatch& b) {
   const torch::Tensor tokens = b.target.sum(1).clamp_max(model_->options.max_tokens());
-  const torch::Tensor logits = model_(text_->encode(b.captions).pooled);
-  return {torch::cross_entropy_loss(logits, tokens), logits.argmax(-1).eq(tokens).to(torch::kFloat).mean()};
+  return classification(model_(text_->encode(b.captions).pooled), tokens);
 }
 
 StepResult LengthStage::train_step(const Batch& batch) {

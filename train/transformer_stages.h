@@ -1,4 +1,4 @@
-// The stages that learn on motion tokens (DESIGN §3-4): the mask transformer (base RVQ
+// The stages that learn on motion tokens (paper §3.2-3.3): the mask transformer (base RVQ
 // layer), the residual transformer (layers 1..Q-1) and the length estimator. Each reads
 // the cached token dataset of the trained tokenizer (token_dataset.h) and a text encoder
 // (src/text); a trainable small text encoder is trained with, and saved in, each stage.
@@ -19,13 +19,6 @@
 
 namespace ms::train {
 
-// Builders shared with generation, from the config and the text encoder's sizes.
-// `key`: "mask" or "residual", the config section of the transformer.
-model::TransformerOptions backbone_options(const config::Config& config, const std::string& key,
-                                           const text::TextEncoder& text);
-model::MaskTransformerOptions mask_options(const config::Config& config, const text::TextEncoder& text);
-model::ResidualTransformerOptions residual_options(const config::Config& config, const text::TextEncoder& text);
-model::LengthEstimatorOptions length_options(const config::Config& config, const text::TextEncoder& text);
 // The text encoder of a run (RUN_DIR/text), its cache attached when frozen and enabled.
 std::shared_ptr<text::TextEncoder> make_text_encoder(const config::Config& config, const TokenDataset& train,
                                                      const TokenDataset& val, const c10::Device& device);
@@ -47,6 +40,12 @@ class TokenStage : public Stage {
   std::pair<double, double> validation_means(int64_t batch_size, const Evaluate& evaluate);
   static StepResult step_result(const torch::Tensor& loss, const torch::Tensor& accuracy,
                                 const std::string& accuracy_name);
+  // The text a transformer conditions on; in training (`drop_prob` > 0) each sample loses
+  // its text with that probability (classifier-free guidance).
+  model::TextContext condition(model::ConditionedTransformer& backbone, const std::vector<std::string>& captions,
+                               double drop_prob);
+  // Cross-entropy and accuracy of `logits` (N, K) against `truth` (N).
+  static std::pair<torch::Tensor, torch::Tensor> classification(const torch::Tensor& logits, const torch::Tensor& truth);
 
   config::Config config_;
   c10::Device device_;

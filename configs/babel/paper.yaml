@@ -1,5 +1,5 @@
 # MotionStream on BABEL (composition). Same models as HumanML3D; BABEL features are the
-# user's preprocessing of AMASS into the HumanML3D layout at 30 fps (DESIGN.md §6).
+# user's preprocessing of AMASS into the HumanML3D layout at 30 fps.
 base: ../humanml3d/paper.yaml
 run_dir: runs/babel/paper
 

@@ -1,4 +1,4 @@
-# MotionStream on HumanML3D, the paper's configuration (DESIGN.md §2-4). The built-in
+# MotionStream on HumanML3D, the paper's configuration. The built-in
 # defaults are these values; the file names them so a sweep can override each one.
 run_dir: runs/humanml3d/paper
 device: auto

@@ -8,7 +8,8 @@
 #include <chrono>
 #include <iostream>
 
-#include "src/cli/config_args.h"
+#include "src/cli/command_context.h"
+#include "src/stream/compute_bound.h"
 #include "src/stream/motion_stream.h"
 #include "src/util/error.h"
 #include "src/util/files.h"
@@ -22,48 +23,6 @@ const std::vector<std::string> kPrompts = {
     "jumps up and down twice", "a man kicks with his left leg", "squats down and stands up",
     "a person runs in a circle", "raises both arms over the head", "sits down on a chair",
     "side steps to the left"};
-
-// Multiply-adds of the work from an instruction to its first frame, counted from the
-// model sizes: text encoder on the real tokens, the mask transformer's iterations and the
-// residual passes (conditional + unconditional rows), the first decoded chunk.
-double first_frame_macs(const config::Config& c, int64_t text_tokens, int64_t tokens, int64_t memory,
-                        pipeline::TextToMotion& g, int64_t chunk_tokens) {
-  const double s = static_cast<double>(text_tokens), w = static_cast<double>(c.text.width);
-  const double text = static_cast<double>(c.text.layers) * (12 * s * w * w + 2 * s * s * w);
-  const auto transformer = [&](const config::Transformer& t, double passes, bool residual) {
-    const double r = static_cast<double>(t.compression), d = static_cast<double>(t.width), f = static_cast<double>(t.ffn_width);
-    const double length = static_cast<double>((memory + tokens + t.compression - 1) / t.compression * t.compression);
-    const double n = length / r, k = static_cast<double>(c.tokenizer.codebook_size);
-    double block = 4 * n * d * d + 2 * n * n * d + 2 * n * d * f;   // self-attention, FFN
-    if (t.condition == "cross_attention") block += 2 * n * d * d + 2 * n * s * d;
-    double pass = static_cast<double>(t.layers) * block + (r > 1 ? 2 * n * r * d * d : 0) + length * d * k;
-    if (residual) pass += length * d * d;
-    const double text_keys = t.condition == "cross_attention" ? static_cast<double>(t.layers) * 2 * s * d * d + s * w * d : 0;
-    return 2 * (passes * pass + text_keys);  // x2: the conditional and unconditional rows
-  };
-  const double mask = transformer(c.mask, static_cast<double>(c.generate.iterations), false);
-  const double residual = transformer(c.residual, static_cast<double>(c.tokenizer.num_quantizers - 1), true);
-  double decoder = 0;  // every decoder conv at the full frame rate: an upper bound
-  for (const auto& p : g.tokenizer()->decoder->named_parameters())
-    if (p.value().dim() == 3) decoder += static_cast<double>(p.value().numel()) * static_cast<double>(chunk_tokens * 4);
-  return text + mask + residual + decoder;
-}
-
-// Sustained GFLOP/s of float32 matrix products at the transformer's sizes.
-double matmul_gflops(int64_t rows, int64_t width, int64_t ffn) {
-  torch::InferenceMode inference;
-  const torch::Tensor a = torch::randn({rows, width}), b = torch::randn({width, ffn});
-  torch::Tensor c = torch::matmul(a, b);
-  int64_t n = 0;
-  const auto start = std::chrono::steady_clock::now();
-  double seconds = 0;
-  while (seconds < 0.5) {
-    c = torch::matmul(a, b);
-    ++n;
-    seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  }
-  return 2.0 * static_cast<double>(rows * width * ffn * n) / seconds / 1e9;
-}
 
 double percentile(std::vector<double> v, double q) {
   std::sort(v.begin(), v.end());
@@ -82,9 +41,8 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args)
   const int64_t blas_threads = args.count("blas-threads") ? args["blas-threads"].as<int64_t>() : c.threads;
   configure_threads(c.threads, blas_threads);
   seed_everything(c.seed);
-  std::filesystem::remove_all(std::filesystem::path(c.run_dir) / "text");  // a vocabulary of these prompts
   auto generator = pipeline::TextToMotion::untrained(c, device, kPrompts);
-  stream::MotionStream motion_stream(*generator, {c.generate.memory_tokens, 2}, [](const stream::FrameChunk&) {});
+  stream::MotionStream motion_stream(*generator, {2}, [](const stream::FrameChunk&) {});
 
   const double warmup = motion_stream.generate({kPrompts[0], seconds}).to_first_frame_s;  // allocations, caches
   std::vector<double> first;
@@ -99,9 +57,11 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args)
   for (const auto& p : kPrompts) text_tokens += static_cast<double>(generator->mask_text().token_ids(p).size());
   text_tokens /= static_cast<double>(kPrompts.size());
   const int64_t tokens = generator->tokens_for(seconds);
-  const double macs = first_frame_macs(c, std::llround(text_tokens), tokens, c.generate.memory_tokens, *generator, 2);
-  const int64_t rows = 2 * (c.generate.memory_tokens + tokens) / c.mask.compression;
-  const double gflops = matmul_gflops(rows, c.mask.width, c.mask.ffn_width);
+  const double macs =
+      stream::first_frame_macs(c, std::llround(text_tokens), tokens, c.generate.memory_tokens, *generator, 2);
+  const model::TransformerOptions& mask = c.mask.backbone();
+  const int64_t rows = 2 * (c.generate.memory_tokens + tokens) / mask.compression();
+  const double gflops = stream::matmul_gflops(rows, mask.width(), mask.ffn_width());
   const double bound = 2.0 * macs / (gflops * 1e9);
 
   nlohmann::json by_instruction;
@@ -139,6 +99,10 @@ int run_bench_stream(int argc, char** argv) {
       "blas-threads", "OpenBLAS threads (default: the config's threads)", cxxopts::value<int64_t>())(
       "json", "Also write the result as JSON to this file", cxxopts::value<std::string>());
   auto args = parse_or_throw(options, argc, argv);
+  // A benchmark never writes into a run directory of the user's: its text artifacts (a
+  // vocabulary of its prompts) go to a scratch directory, removed afterwards.
+  const ScratchDirectory scratch("motionstream_bench_stream");
+  const std::string scratch_run = "run_dir=" + scratch.path().string();
   if (!args.count("config")) {
     const std::filesystem::path paper = "configs/humanml3d/paper.yaml";  // like every config path: from the working directory
     if (!std::filesystem::exists(paper))
@@ -149,11 +113,10 @@ int run_bench_stream(int argc, char** argv) {
                                      "text.layers=12", "text.heads=8", "text.embed_dim=512", "text.trainable=true", "device=cpu"};
     if (args.count("set"))
       for (const auto& s : args["set"].as<std::vector<std::string>>()) sets.push_back(s);
-    if (args.count("run-dir")) sets.push_back("run_dir=" + args["run-dir"].as<std::string>());
-    else sets.push_back("run_dir=" + (std::filesystem::temp_directory_path() / "motionstream_bench").string());
+    sets.push_back(scratch_run);
     return run_with(config::load(paper, sets), args);
   }
-  return run_with(load_config(args), args);
+  return run_with(load_config(args, {scratch_run}), args);
 }
 
 const CommandRegistration registration("bench stream", "Streaming latency vs the compute bound (paper-size, random weights)",

@@ -1,7 +1,7 @@
 // motionstream config: print the resolved config, one value, or every key.
 #include <iostream>
 
-#include "src/cli/config_args.h"
+#include "src/cli/command_context.h"
 
 namespace ms::cli {
 namespace {

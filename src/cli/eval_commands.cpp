@@ -4,10 +4,8 @@
 #include "eval/composition_protocol.h"
 #include "eval/evaluator.h"
 #include "eval/t2m_protocol.h"
-#include "src/cli/config_args.h"
+#include "src/cli/command_context.h"
 #include "src/data/packed.h"
-#include "src/util/runtime.h"
-#include "train/tokenizer_stage.h"
 
 namespace ms::cli {
 namespace {
@@ -19,15 +17,13 @@ int run_eval_t2m(int argc, char** argv) {
   add_config_options(options);
   options.add_options()("split", "Split to evaluate", cxxopts::value<std::string>()->default_value("test"));
   auto args = parse_or_throw(options, argc, argv);
-  const config::Resolved resolved = load_config(args);
-  const config::Config& c = resolved.config;
-  const c10::Device device = resolve_device(c.device);
-  configure_threads(c.threads);
+  const CommandContext context(args);
+  const config::Config& c = context.config();
+  const c10::Device& device = context.device();
   eval::TextMotionEvaluator evaluator = eval::TextMotionEvaluator::load(c, device);
   pipeline::TextToMotion generator(c, device);
-  const data::DataOptions data_options = train::data_options(c);
-  const data::MotionDataset dataset = data::load_dataset(c.data.root, data_options);
-  const auto items = data::training_items(dataset, args["split"].as<std::string>(), data_options);
+  const data::MotionDataset dataset = data::load_dataset(c.data.root, c.data);
+  const auto items = data::training_items(dataset, args["split"].as<std::string>(), c.data);
   const eval::ProtocolReport report = eval::evaluate_text_to_motion(c, generator, evaluator, dataset, items);
   const auto dir = std::filesystem::path(c.run_dir) / "eval";
   std::cout << eval::write_report(report, dir, "t2m") << "written to " << (dir / "t2m.json").string() << "\n";
@@ -41,13 +37,12 @@ int run_eval_composition(int argc, char** argv) {
   add_config_options(options);
   options.add_options()("split", "Sequence split to evaluate", cxxopts::value<std::string>()->default_value("test"));
   auto args = parse_or_throw(options, argc, argv);
-  const config::Resolved resolved = load_config(args);
-  const config::Config& c = resolved.config;
-  const c10::Device device = resolve_device(c.device);
-  configure_threads(c.threads);
+  const CommandContext context(args);
+  const config::Config& c = context.config();
+  const c10::Device& device = context.device();
   eval::TextMotionEvaluator evaluator = eval::TextMotionEvaluator::load(c, device);
   pipeline::TextToMotion generator(c, device);
-  const data::MotionDataset dataset = data::load_dataset(c.data.root, train::data_options(c));
+  const data::MotionDataset dataset = data::load_dataset(c.data.root, c.data);
   const eval::ProtocolReport report =
       eval::evaluate_composition(c, generator, evaluator, dataset, args["split"].as<std::string>());
   const auto dir = std::filesystem::path(c.run_dir) / "eval";

@@ -2,14 +2,13 @@
 #include <cmath>
 #include <iostream>
 
-#include "src/cli/config_args.h"
+#include "src/cli/command_context.h"
 #include "src/export/bvh.h"
 #include "src/export/html_viewer.h"
 #include "src/motion/features.h"
 #include "src/pipeline/text_to_motion.h"
 #include "src/util/error.h"
 #include "src/util/npy.h"
-#include "src/util/runtime.h"
 
 namespace ms::cli {
 namespace {
@@ -35,26 +34,23 @@ int run_generate(int argc, char** argv) {
   const std::string format = out.extension().string();
   if (format != ".npy" && format != ".bvh" && format != ".html")
     throw UsageError("--out: '" + out.string() + "' must end in .npy, .bvh or .html");
-  const config::Resolved resolved = load_config(args);
-  const config::Config& c = resolved.config;
+  const CommandContext context(args, {"seed=" + std::to_string(args["seed"].as<int64_t>())});
+  const config::Config& c = context.config();
   const bool fixed_length = args.count("seconds") > 0;
+  const int64_t per_token = c.tokenizer.frames_per_token();
   if (fixed_length) {
     const double seconds = args["seconds"].as<double>();
-    const double shortest = 8.0 / c.data.fps, longest = static_cast<double>(c.data.max_frames / 4 * 4) / c.data.fps;
+    const double shortest = static_cast<double>(2 * per_token) / c.data.fps;
+    const double longest = static_cast<double>(c.data.max_frames / per_token * per_token) / c.data.fps;
     if (!(seconds >= shortest && seconds <= longest))
       throw UsageError("--seconds: " + std::to_string(seconds) + " is outside [" + std::to_string(shortest) + ", " +
                        std::to_string(longest) + "] (2 tokens .. data.max_frames at data.fps)");
   }
-  const c10::Device device = resolve_device(c.device);
-  configure_threads(c.threads);
-  pipeline::TextToMotion generator(c, device);
-  seed_everything(args["seed"].as<int64_t>());
+  pipeline::TextToMotion generator(c, context.device());
   const torch::Tensor lengths = fixed_length
                                     ? torch::full({1}, generator.tokens_for(args["seconds"].as<double>()), torch::kInt64)
                                     : generator.estimate_tokens({text});
-  const torch::Tensor codes = generator.generate_codes({text}, lengths);
-  const int64_t n = lengths[0].item<int64_t>();
-  const motion::FeatureMatrix features = generator.decode(codes[0].narrow(1, 0, n));
+  const motion::FeatureMatrix features = generator.generate({text}, lengths).front();
   const motion::JointMatrix joints = motion::recover_joints(features);
   if (format == ".npy") {
     write_npy<float>(out, {features.rows(), motion::kFeatureDim}, features.data());

@@ -6,35 +6,17 @@
 
 #include <fstream>
 #include <iostream>
-#include <thread>
 
-#include "src/cli/config_args.h"
+#include "src/cli/command_context.h"
 #include "src/export/bvh.h"
 #include "src/export/html_viewer.h"
 #include "src/stream/motion_stream.h"
 #include "src/util/error.h"
 #include "src/util/files.h"
 #include "src/util/npy.h"
-#include "src/util/runtime.h"
 
 namespace ms::cli {
 namespace {
-
-struct Recorded {
-  motion::FeatureMatrix features;
-  motion::JointMatrix joints;
-  std::vector<exporter::Segment> segments;
-};
-
-void append(Recorded& r, const stream::FrameChunk& chunk, const std::string& caption) {
-  const Eigen::Index at = r.features.rows(), n = chunk.features.rows();
-  r.features.conservativeResize(at + n, Eigen::NoChange);
-  r.features.bottomRows(n) = chunk.features;
-  r.joints.conservativeResize(at + n, Eigen::NoChange);
-  r.joints.bottomRows(n) = chunk.joints;
-  if (r.segments.size() <= static_cast<size_t>(chunk.segment)) r.segments.push_back({caption, at, at});
-  r.segments.back().end_frame = at + n;
-}
 
 int run_stream(int argc, char** argv) {
   cxxopts::Options options(argv[0],
@@ -52,66 +34,16 @@ int run_stream(int argc, char** argv) {
     file.open(prompts);
     if (!file) throw DataError(prompts + ": cannot open the instruction file");
   }
-  std::istream& input = prompts == "-" ? std::cin : file;
-  const std::string source = prompts == "-" ? "stdin" : prompts;
+  const CommandContext context(args);
+  const config::Config& c = context.config();
+  pipeline::TextToMotion generator(c, context.device());
 
-  const config::Resolved resolved = load_config(args);
-  const config::Config& c = resolved.config;
-  const c10::Device device = resolve_device(c.device);
-  configure_threads(c.threads);
-  seed_everything(c.seed);
-  pipeline::TextToMotion generator(c, device);
-
-  Recorded recorded;
-  std::vector<std::string> captions;
-  std::mutex captions_mutex;
-  stream::MotionStream motion_stream(generator, {c.generate.memory_tokens, 2}, [&](const stream::FrameChunk& chunk) {
-    std::lock_guard<std::mutex> lock(captions_mutex);
-    append(recorded, chunk, captions[static_cast<size_t>(chunk.segment)]);
-  });
-  // A file is checked whole before any work; standard input is read line by line as it
-  // arrives. Either way instructions are pushed from their own thread while frames are
-  // produced.
-  const auto parse = [&](const std::string& line, int line_number, std::vector<stream::Instruction>& into) {
-    const size_t first = line.find_first_not_of(" \t\r");
-    if (first == std::string::npos || line[first] == '#') return;
-    into.push_back(stream::parse_instruction(line, source + ":" + std::to_string(line_number)));
-  };
-  std::vector<stream::Instruction> from_file;
-  if (prompts != "-") {
-    int line_number = 0;
-    for (std::string line; std::getline(input, line);) parse(line, ++line_number, from_file);
-    if (from_file.empty()) throw UsageError(source + ": no instructions");
-  }
-  const auto push = [&](stream::Instruction instruction) {
-    {
-      std::lock_guard<std::mutex> lock(captions_mutex);
-      captions.push_back(instruction.text);
-    }
-    motion_stream.push(std::move(instruction));
-  };
-  std::string prompt_error;
-  std::thread reader([&] {
-    try {
-      if (prompts != "-") {
-        for (auto& instruction : from_file) push(std::move(instruction));
-      } else {
-        int line_number = 0;
-        for (std::string line; std::getline(input, line);) {
-          std::vector<stream::Instruction> parsed;
-          parse(line, ++line_number, parsed);
-          for (auto& instruction : parsed) push(std::move(instruction));
-        }
-      }
-    } catch (const UsageError& e) {
-      prompt_error = e.what();
-    }
-    motion_stream.close();
-  });
-  motion_stream.run();
-  reader.join();
-  if (!prompt_error.empty()) throw UsageError(prompt_error);
-  if (recorded.features.rows() == 0) throw UsageError(source + ": no instructions");
+  stream::Recording recording;
+  stream::MotionStream motion_stream(generator, {}, [&](const stream::FrameChunk& chunk) { recording.append(chunk); });
+  if (prompts == "-")
+    stream::stream_lines(motion_stream, std::cin, "stdin", false);
+  else
+    stream::stream_lines(motion_stream, file, prompts, true);
 
   nlohmann::json timing = nlohmann::json::array();
   for (size_t i = 0; i < motion_stream.timings().size(); ++i) {
@@ -121,13 +53,13 @@ int run_stream(int argc, char** argv) {
     timing.push_back({{"text", t.text}, {"frames", t.frames}, {"to_first_frame_s", t.to_first_frame_s},
                       {"to_last_frame_s", t.to_last_frame_s}});
   }
-  write_npy<float>(out / "motion.npy", {recorded.features.rows(), motion::kFeatureDim}, recorded.features.data());
-  write_npy<float>(out / "joints.npy", {recorded.joints.rows(), motion::kJoints, 3}, recorded.joints.data());
-  exporter::write_bvh(out / "motion.bvh", recorded.joints, c.data.fps);
-  exporter::write_html_viewer(out / "motion.html", recorded.joints, c.data.fps, recorded.segments, "motionstream");
+  write_npy<float>(out / "motion.npy", {recording.features.rows(), motion::kFeatureDim}, recording.features.data());
+  write_npy<float>(out / "joints.npy", {recording.joints.rows(), motion::kJoints, 3}, recording.joints.data());
+  exporter::write_bvh(out / "motion.bvh", recording.joints, c.data.fps);
+  exporter::write_html_viewer(out / "motion.html", recording.joints, c.data.fps, recording.segments, "motionstream");
   write_file_atomic(out / "timing.json", [&](std::ostream& s) { s << timing.dump(2) << "\n"; });
-  std::cout << "wrote " << (out / "motion.html").string() << " (" << recorded.features.rows() << " frames, "
-            << recorded.segments.size() << " segments) and motion.npy, joints.npy, motion.bvh, timing.json\n";
+  std::cout << "wrote " << (out / "motion.html").string() << " (" << recording.features.rows() << " frames, "
+            << recording.segments.size() << " segments) and motion.npy, joints.npy, motion.bvh, timing.json\n";
   return 0;
 }
 

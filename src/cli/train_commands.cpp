@@ -4,9 +4,8 @@
 #include <iostream>
 #include <memory>
 
-#include "eval/evaluator.h"
-#include "src/cli/config_args.h"
-#include "src/util/runtime.h"
+#include "src/cli/command_context.h"
+#include "train/evaluator_stage.h"
 #include "train/tokenizer_stage.h"
 #include "train/trainer.h"
 #include "train/transformer_stages.h"
@@ -14,29 +13,8 @@
 namespace ms::cli {
 namespace {
 
-train::TrainerOptions trainer_options(const config::Config& c, const config::TrainStage& s,
-                                      const c10::Device& device) {
-  train::TrainerOptions o;
-  o.steps = s.steps;
-  o.batch_size = s.batch_size;
-  o.lr = s.lr;
-  o.warmup_steps = s.warmup_steps;
-  o.lr_milestones = s.lr_milestones;
-  o.lr_gamma = s.lr_gamma;
-  o.weight_decay = s.weight_decay;
-  o.grad_clip = s.grad_clip;
-  o.checkpoint_every = s.checkpoint_every;
-  o.keep_checkpoints = s.keep_checkpoints;
-  o.validate_every = s.validate_every;
-  o.log_every = s.log_every;
-  o.seed = c.seed;
-  o.device = device;
-  o.validate();
-  return o;
-}
-
 using MakeStage = std::function<std::unique_ptr<train::Stage>(const config::Config&, const c10::Device&)>;
-using StageSettings = std::function<const config::TrainStage&(const config::Config&)>;
+using StageSettings = std::function<const train::TrainerOptions&(const config::Config&)>;
 
 int run_training(int argc, char** argv, const std::string& stage_name, const std::string& description,
                  const MakeStage& make_stage, const StageSettings& settings) {
@@ -44,15 +22,15 @@ int run_training(int argc, char** argv, const std::string& stage_name, const std
   add_config_options(options);
   options.add_options()("resume", "Continue from the newest checkpoint in the run directory");
   auto args = parse_or_throw(options, argc, argv);
-  const config::Resolved resolved = load_config(args);
-  const config::Config& c = resolved.config;
-  const c10::Device device = resolve_device(c.device);
-  configure_threads(c.threads);
-  seed_everything(c.seed);
+  const CommandContext context(args);
+  const config::Config& c = context.config();
   const std::filesystem::path run_dir = std::filesystem::path(c.run_dir) / stage_name;
-  std::unique_ptr<train::Stage> stage = make_stage(c, device);
-  train::Trainer trainer(*stage, trainer_options(c, settings(c), device), run_dir);
-  config::write_resolved(resolved, run_dir);
+  std::unique_ptr<train::Stage> stage = make_stage(c, context.device());
+  train::TrainerOptions trainer_options = settings(c);
+  trainer_options.seed = c.seed;
+  trainer_options.device = context.device();
+  train::Trainer trainer(*stage, trainer_options, run_dir);
+  config::write_resolved(context.resolved(), run_dir);
   const train::TrainResult result = args.count("resume") ? trainer.resume() : trainer.train();
   std::cout << (result.status == train::TrainStatus::kInterrupted ? "interrupted" : "finished") << " at step "
             << result.step << "; checkpoint " << result.checkpoint.string() << "\n";
@@ -72,24 +50,24 @@ CommandRegistration training_command(const std::string& stage_name, const std::s
 const CommandRegistration tokenizer = training_command<train::TokenizerStage>(
     "tokenizer", "Train the causal RVQ-VAE tokenizer",
     "Train the causal RVQ-VAE motion tokenizer (train.tokenizer, tokenizer.*).",
-    [](const config::Config& c) -> const config::TrainStage& { return c.train.tokenizer; });
+    [](const config::Config& c) -> const train::TrainerOptions& { return c.train.tokenizer; });
 const CommandRegistration mask = training_command<train::MaskStage>(
     "mask", "Train the mask transformer (base RVQ layer)",
     "Train the mask transformer on the trained tokenizer's tokens (train.mask, mask.*, text.*).",
-    [](const config::Config& c) -> const config::TrainStage& { return c.train.mask; });
+    [](const config::Config& c) -> const train::TrainerOptions& { return c.train.mask; });
 const CommandRegistration residual = training_command<train::ResidualStage>(
     "residual", "Train the residual transformer (RVQ layers 1..Q-1)",
     "Train the residual transformer on the trained tokenizer's tokens (train.residual, residual.*, text.*).",
-    [](const config::Config& c) -> const config::TrainStage& { return c.train.residual; });
+    [](const config::Config& c) -> const train::TrainerOptions& { return c.train.residual; });
 const CommandRegistration length = training_command<train::LengthStage>(
     "length", "Train the length estimator (text -> token count)",
     "Train the length estimator: pooled text feature -> number of motion tokens (train.length, length.*).",
-    [](const config::Config& c) -> const config::TrainStage& { return c.train.length; });
+    [](const config::Config& c) -> const train::TrainerOptions& { return c.train.length; });
 
-const CommandRegistration evaluator = training_command<eval::EvaluatorStage>(
+const CommandRegistration evaluator = training_command<train::EvaluatorStage>(
     "evaluator", "Train the text-motion matching evaluator",
     "Train the T2M text-motion matching evaluator contrastively on this dataset (train.evaluator, evaluator.*).",
-    [](const config::Config& c) -> const config::TrainStage& { return c.train.evaluator; });
+    [](const config::Config& c) -> const train::TrainerOptions& { return c.train.evaluator; });
 
 }  // namespace
 }  // namespace ms::cli

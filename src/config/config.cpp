@@ -1,5 +1,6 @@
 #include "src/config/config.h"
 
+#include <algorithm>
 #include <set>
 #include <sstream>
 
@@ -11,180 +12,215 @@ namespace ms::config {
 namespace fs = std::filesystem;
 namespace {
 
-void declare_stage(Schema& s, const std::string& name, TrainStage& stage, int64_t steps, int64_t batch,
-                   double lr) {
+// The key, help and range of every option; defaults are the fields' initial values.
+void declare_stage(Schema& s, const std::string& name, train::TrainerOptions& stage) {
   const std::string p = "train." + name + ".";
-  s.add<int64_t>(p + "steps", &stage.steps, steps, "Optimisation steps of the " + name + " stage.", {{1}, {}});
-  s.add<int64_t>(p + "batch_size", &stage.batch_size, batch, "Samples per step (summed over all ranks).",
+  s.add<int64_t>(p + "steps", &stage.steps, "Optimisation steps of the " + name + " stage.", {{1}, {}});
+  s.add<int64_t>(p + "batch_size", &stage.batch_size, "Samples per step (summed over all ranks).", {{1}, {}});
+  s.add<double>(p + "lr", &stage.lr, "Peak learning rate (AdamW).", {{0.0}, {1.0}});
+  s.add<int64_t>(p + "checkpoint_every", &stage.checkpoint_every, "Steps between checkpoints; the last step always saves.",
                  {{1}, {}});
-  s.add<double>(p + "lr", &stage.lr, lr, "Peak learning rate (AdamW).", {{0.0}, {1.0}});
-  s.add<int64_t>(p + "checkpoint_every", &stage.checkpoint_every, 1000,
-                 "Steps between checkpoints; the last step always saves.", {{1}, {}});
-  s.add<int64_t>(p + "warmup_steps", &stage.warmup_steps, 2000, "Linear learning-rate warm-up steps.", {{0}, {}});
-  s.add<std::vector<int64_t>>(p + "lr_milestones", &stage.lr_milestones, {},
-                              "Steps after which the learning rate is multiplied by lr_gamma.");
-  s.add<double>(p + "lr_gamma", &stage.lr_gamma, 0.1, "Step-decay factor at each milestone.", {{0.0}, {1.0}});
-  s.add<double>(p + "weight_decay", &stage.weight_decay, 0.0, "AdamW decoupled weight decay.", {{0.0}, {1.0}});
-  s.add<double>(p + "grad_clip", &stage.grad_clip, 1.0, "Max global gradient L2 norm (0 = off).", {{0.0}, {}});
-  s.add<int64_t>(p + "keep_checkpoints", &stage.keep_checkpoints, 3,
+  s.add<int64_t>(p + "warmup_steps", &stage.warmup_steps, "Linear learning-rate warm-up steps.", {{0}, {}});
+  s.add<std::vector<int64_t>>(p + "lr_milestones", &stage.lr_milestones,
+                              "Steps after which the learning rate is multiplied by lr_gamma (increasing).");
+  s.add<double>(p + "lr_gamma", &stage.lr_gamma, "Step-decay factor at each milestone.", {{0.0}, {1.0}});
+  s.add<double>(p + "weight_decay", &stage.weight_decay, "AdamW decoupled weight decay.", {{0.0}, {1.0}});
+  s.add<double>(p + "grad_clip", &stage.grad_clip, "Max global gradient L2 norm (0 = off).", {{0.0}, {}});
+  s.add<int64_t>(p + "keep_checkpoints", &stage.keep_checkpoints,
                  "Newest step checkpoints kept (best.pt is kept besides).", {{1}, {}});
-  s.add<int64_t>(p + "validate_every", &stage.validate_every, 5000, "Steps between validations (0 = never).",
-                 {{0}, {}});
-  s.add<int64_t>(p + "log_every", &stage.log_every, 50, "Steps between metrics-log lines.", {{1}, {}});
+  s.add<int64_t>(p + "validate_every", &stage.validate_every, "Steps between validations (0 = never).", {{0}, {}});
+  s.add<int64_t>(p + "log_every", &stage.log_every, "Steps between metrics-log lines.", {{1}, {}});
 }
 
-// THE declaration of every option: key, field, default, help, constraint.
-void declare_transformer(Schema& s, const std::string& name, config::Transformer& t, double condition_drop) {
+void declare_transformer(Schema& s, const std::string& name, model::TransformerOptions& t, double& condition_drop) {
   const std::string p = name + ".";
-  s.add<int64_t>(p + "width", &t.width, 384, "Model width d of the " + name + " transformer.", {{8}, {}});
-  s.add<int64_t>(p + "layers", &t.layers, 6, "Transformer blocks.", {{1}, {}});
-  s.add<int64_t>(p + "heads", &t.heads, 6, "Attention heads (must divide the width).", {{1}, {}});
-  s.add<int64_t>(p + "ffn_width", &t.ffn_width, 1024, "Hidden width of each block's feed-forward layer.", {{1}, {}});
-  s.add<double>(p + "dropout", &t.dropout, 0.1, "Dropout in attention, feed-forward and embeddings.", {{0.0}, {1.0}});
-  s.add<std::string>(p + "condition", &t.condition, "cross_attention",
-                     "Text injection: cross_attention, in_context (pooled text as a token) or adaln_zero.",
-                     {{}, {}, {"cross_attention", "in_context", "adaln_zero"}});
-  s.add<int64_t>(p + "compression", &t.compression, 2, "Token compression R: tokens merged per position (the paper: 1, 2 or 4).",
-                 {{1}, {8}});
-  s.add<double>(p + "condition_drop", &t.condition_drop, condition_drop,
+  s.add<int64_t>(p + "width", &t.width(), "Model width d of the " + name + " transformer.", {{8}, {}});
+  s.add<int64_t>(p + "layers", &t.layers(), "Transformer blocks.", {{1}, {}});
+  s.add<int64_t>(p + "heads", &t.heads(), "Attention heads (must divide the width).", {{1}, {}});
+  s.add<int64_t>(p + "ffn_width", &t.ffn_width(), "Hidden width of each block's feed-forward layer.", {{1}, {}});
+  s.add<double>(p + "dropout", &t.dropout(), "Dropout in attention, feed-forward and embeddings.", {{0.0}, {1.0}});
+  s.add_choice<model::ConditionMode>(p + "condition", &t.condition(),
+                                     {{"cross_attention", model::ConditionMode::kCrossAttention},
+                                      {"in_context", model::ConditionMode::kInContext},
+                                      {"adaln_zero", model::ConditionMode::kAdaLnZero}},
+                                     "Text injection: cross_attention, in_context (pooled text as a token) or adaln_zero.");
+  s.add<int64_t>(p + "compression", &t.compression(),
+                 "Token compression R: tokens merged per position (the paper: 1, 2 or 4).", {{1}, {8}});
+  s.add<double>(p + "condition_drop", &condition_drop,
                 "Probability of training without the text (classifier-free guidance).", {{0.0}, {1.0}});
 }
 
 void declare(Config& c, Schema& s) {
-  s.add<std::string>("run_dir", &c.run_dir, "runs/humanml3d",
-                     "Directory of this run: resolved config, logs, checkpoints, evaluations.");
-  s.add<std::string>("device", &c.device, "auto", "Compute device: auto (CUDA when available), cpu, cuda or cuda:N.",
+  s.add<std::string>("run_dir", &c.run_dir, "Directory of this run: resolved config, logs, checkpoints, evaluations.");
+  s.add<std::string>("device", &c.device, "Compute device: auto (CUDA when available), cpu, cuda or cuda:N.",
                      {{}, {}, {}, "auto|cpu|cuda(:[0-9]+)?", "auto, cpu, cuda or cuda:N"});
-  s.add<int64_t>("threads", &c.threads, 1,
+  s.add<int64_t>("threads", &c.threads,
                  "Intra-op CPU threads. 1 is fastest on 2 cores (more oversubscribe with OpenBLAS's own).",
                  {{1}, {1024}});
-  s.add<int64_t>("seed", &c.seed, 1234, "Seed of every random number generator of the run.", {{0}, {}});
+  s.add<int64_t>("seed", &c.seed, "Seed of every random number generator of the run.", {{0}, {}});
 
-  s.add<std::string>("data.root", &c.data.root, "data/HumanML3D",
+  s.add<std::string>("data.root", &c.data.root,
                      "A HumanML3D-layout folder or a file packed by `motionstream data pack` (.h5).");
-  s.add<std::string>("data.sequences", &c.data.sequences, "",
+  s.add<std::string>("data.sequences", &c.data.sequences,
                      "Composition sequences: a folder holding <split>.json (BABEL v1.0 format) and "
                      "features/<sid>.npy; empty for none.");
-  s.add<int64_t>("data.min_frames", &c.data.min_frames, 40, "Shortest motion (frames) used.", {{1}, {}});
-  s.add<int64_t>("data.max_frames", &c.data.max_frames, 196, "Longest motion (frames) used.", {{1}, {}});
-  s.add<double>("data.fps", &c.data.fps, 20.0, "Frame rate of the features (HumanML3D 20, BABEL 30).",
-                {{1.0}, {1000.0}});
-  s.add<std::string>("data.on_bad_clip", &c.data.on_bad_clip, "fail",
-                     "A clip that cannot be read: fail (stop, naming it) or skip (count and go on).",
-                     {{}, {}, {"fail", "skip"}});
-  s.add<double>("data.feat_bias", &c.data.feat_bias, 1.0,
+  s.add<int>("data.min_frames", &c.data.min_frames, "Shortest motion (frames) used.", {{1}, {}});
+  s.add<int>("data.max_frames", &c.data.max_frames, "Longest motion (frames) used.", {{1}, {}});
+  s.add<double>("data.fps", &c.data.fps, "Frame rate of the features (HumanML3D 20, BABEL 30).", {{1.0}, {1000.0}});
+  s.add_choice<data::BadClipPolicy>("data.on_bad_clip", &c.data.on_bad_clip,
+                                    {{"fail", data::BadClipPolicy::fail}, {"skip", data::BadClipPolicy::skip}},
+                                    "A clip that cannot be read: fail (stop, naming it) or skip (count and go on).");
+  s.add<double>("data.feat_bias", &c.data.feat_bias,
                 "Std divisor for the root (0..3) and foot-contact dims before normalising (1 = none).",
                 {{1e-6}, {1e6}});
 
-  s.add<int64_t>("tokenizer.width", &c.tokenizer.width, 512, "Channels of the causal conv encoder/decoder.",
-                 {{1}, {}});
-  s.add<int64_t>("tokenizer.down_t", &c.tokenizer.down_t, 2, "Downsampling blocks (each by `stride`).", {{1}, {6}});
-  s.add<int64_t>("tokenizer.stride", &c.tokenizer.stride, 2, "Temporal stride of each downsampling block.",
-                 {{2}, {4}});
-  s.add<int64_t>("tokenizer.depth", &c.tokenizer.depth, 3, "Residual blocks per ResNet1D.", {{1}, {}});
-  s.add<int64_t>("tokenizer.dilation_growth", &c.tokenizer.dilation_growth, 3,
+  model::MotionConvOptions& conv = c.tokenizer.conv();
+  model::ResidualVQOptions& vq = c.tokenizer.quantizer();
+  s.add<int64_t>("tokenizer.width", &conv.width(), "Channels of the causal conv encoder/decoder.", {{1}, {}});
+  s.add<int64_t>("tokenizer.down_t", &conv.down_t(),
+                 "Downsampling blocks (each by `stride`): stride^down_t frames per token.", {{1}, {6}});
+  s.add<int64_t>("tokenizer.stride", &conv.stride(), "Temporal stride of each downsampling block.", {{2}, {4}});
+  s.add<int64_t>("tokenizer.depth", &conv.depth(), "Residual blocks per ResNet1D.", {{1}, {}});
+  s.add<int64_t>("tokenizer.dilation_growth", &conv.dilation_growth(),
                  "Dilation ratio between residual blocks (3: dilations 9, 3, 1).", {{1}, {}});
-  s.add<int64_t>("tokenizer.code_dim", &c.tokenizer.code_dim, 8, "Dimension of each code (latent projected down).",
-                 {{1}, {}});
-  s.add<int64_t>("tokenizer.num_quantizers", &c.tokenizer.num_quantizers, 6, "Residual VQ layers.", {{1}, {}});
-  s.add<int64_t>("tokenizer.codebook_size", &c.tokenizer.codebook_size, 1024, "Codes per layer.", {{2}, {}});
-  s.add<std::string>("tokenizer.codebook_mode", &c.tokenizer.codebook_mode, "ema",
-                     "Codebook update: ema (EMA + dead-code reset) or loss (the paper's L_emb term).",
-                     {{}, {}, {"ema", "loss"}});
-  s.add<double>("tokenizer.ema_decay", &c.tokenizer.ema_decay, 0.99, "EMA decay of the codebooks.", {{0.0}, {1.0}});
-  s.add<double>("tokenizer.commitment_weight", &c.tokenizer.commitment_weight, 0.02, "Weight of the commitment loss.",
-                {{0.0}, {}});
-  s.add<double>("tokenizer.quantizer_dropout_prob", &c.tokenizer.quantizer_dropout_prob, 0.2,
+  s.add<int64_t>("tokenizer.code_dim", &conv.code_dim(), "Dimension of each code (latent projected down).", {{1}, {}});
+  s.add<int64_t>("tokenizer.num_quantizers", &vq.num_quantizers(), "Residual VQ layers.", {{1}, {}});
+  s.add<int64_t>("tokenizer.codebook_size", &vq.codebook_size(), "Codes per layer.", {{2}, {}});
+  s.add_choice<model::CodebookMode>("tokenizer.codebook_mode", &vq.codebook_mode(),
+                                    {{"ema", model::CodebookMode::kEma}, {"loss", model::CodebookMode::kLoss}},
+                                    "Codebook update: ema (EMA + dead-code reset) or loss (the paper's L_emb term).");
+  s.add<double>("tokenizer.ema_decay", &vq.ema_decay(), "EMA decay of the codebooks.", {{0.0}, {1.0}});
+  s.add<double>("tokenizer.commitment_weight", &vq.commitment_weight(), "Weight of the commitment loss.", {{0.0}, {}});
+  s.add<double>("tokenizer.quantizer_dropout_prob", &vq.quantizer_dropout_prob(),
                 "Probability per batch of keeping only the first k+1 RVQ layers.", {{0.0}, {1.0}});
-  s.add<double>("tokenizer.code_mask_fraction", &c.tokenizer.code_mask_fraction, 0.1,
+  s.add<double>("tokenizer.code_mask_fraction", &vq.code_mask_fraction(),
                 "Code masking: fraction of token positions per layer replaced by random codes in training "
                 "(0 = off; the paper does not state its value).",
                 {{0.0}, {1.0}});
-
-  s.add<std::string>("tokenizer.checkpoint", &c.tokenizer.checkpoint, "",
+  s.add<std::string>("tokenizer.checkpoint", &c.tokenizer.checkpoint,
                      "Tokenizer weights the later stages use; empty = RUN_DIR/tokenizer/checkpoints/best.pt.",
                      {{}, {}, {}, "", "", true});
-  declare_transformer(s, "mask", c.mask, 0.1);
-  declare_transformer(s, "residual", c.residual, 0.2);
-  s.add<int64_t>("length.hidden", &c.length_hidden, 512, "Hidden width of the length estimator's MLP.", {{2}, {}});
-  s.add<int64_t>("generate.iterations", &c.generate.iterations, 10, "Mask-transformer decoding iterations M.",
-                 {{1}, {}});
-  s.add<double>("generate.mask_guidance", &c.generate.mask_guidance, 4.0,
+
+  declare_transformer(s, "mask", c.mask.backbone(), c.mask.condition_drop());
+  declare_transformer(s, "residual", c.residual.backbone(), c.residual.condition_drop());
+  s.add<int64_t>("length.hidden", &c.length.hidden(), "Hidden width of the length estimator's MLP.", {{2}, {}});
+
+  model::GenerationOptions& g = c.generate;
+  s.add<int64_t>("generate.iterations", &g.iterations, "Mask-transformer decoding iterations M.", {{1}, {}});
+  s.add<double>("generate.mask_guidance", &g.mask_guidance,
                 "Classifier-free guidance scale of the mask transformer (1 = conditional only).", {{0.0}, {}});
-  s.add<double>("generate.residual_guidance", &c.generate.residual_guidance, 5.0,
+  s.add<double>("generate.residual_guidance", &g.residual_guidance,
                 "Classifier-free guidance scale of the residual transformer.", {{0.0}, {}});
-  s.add<double>("generate.temperature", &c.generate.temperature, 1.0, "Sampling temperature.", {{0.0}, {}});
-  s.add<double>("generate.top_k_fraction", &c.generate.top_k_fraction, 0.1,
+  s.add<double>("generate.temperature", &g.sampling.temperature, "Sampling temperature.", {{0.0}, {}});
+  s.add<double>("generate.top_k_fraction", &g.sampling.top_k_fraction,
                 "Keep this fraction of the highest logits before sampling (0 = all).", {{0.0}, {1.0}});
-  s.add<bool>("generate.gumbel", &c.generate.gumbel, true, "Gumbel-max sampling (false: multinomial).");
-  s.add<int64_t>("generate.memory_tokens", &c.generate.memory_tokens, 8,
+  s.add<bool>("generate.gumbel", &g.sampling.gumbel, "Gumbel-max sampling (false: multinomial).");
+  s.add<int64_t>("generate.memory_tokens", &g.memory_tokens,
                  "Memory tokens (the end of the motion so far) a new segment continues from; the "
                  "transformers are trained with up to this many. A multiple of mask/residual.compression.",
                  {{0}, {}});
 
-  s.add<std::string>("evaluator.glove", &c.evaluator.glove, "",
+  eval::EvaluatorOptions& net = c.evaluator.network;
+  s.add<std::string>("evaluator.glove", &c.evaluator.glove,
                      "GloVe subset folder (our_vab_data.npy, our_vab_words.pkl, our_vab_idx.pkl); empty = a word "
                      "embedding learned over the training captions.", {{}, {}, {}, "", "", true});
-  s.add<double>("evaluator.feat_bias", &c.evaluator.feat_bias, 25.0,
+  s.add<double>("evaluator.feat_bias", &c.evaluator.feat_bias,
                 "The evaluator's own normalisation: root and foot-contact std divided by this (T2M: 25).",
                 {{1e-6}, {1e6}});
-  s.add<int64_t>("evaluator.movement_width", &c.evaluator.movement_width, 512,
-                 "Movement encoder width (T2M: 512).", {{4}, {}});
-  s.add<int64_t>("evaluator.text_hidden", &c.evaluator.text_hidden, 512, "Text bi-GRU hidden size (T2M: 512).", {{4}, {}});
-  s.add<int64_t>("evaluator.motion_hidden", &c.evaluator.motion_hidden, 1024, "Motion bi-GRU hidden size (T2M: 1024).",
-                 {{4}, {}});
-  s.add<int64_t>("evaluator.embedding_dim", &c.evaluator.embedding_dim, 512, "Embedding size (T2M: 512).", {{2}, {}});
-  s.add<std::string>("eval.evaluator", &c.eval.evaluator, "",
+  s.add<int64_t>("evaluator.movement_width", &net.movement_width(), "Movement encoder width (T2M: 512).", {{4}, {}});
+  s.add<int64_t>("evaluator.text_hidden", &net.text_hidden(), "Text bi-GRU hidden size (T2M: 512).", {{4}, {}});
+  s.add<int64_t>("evaluator.motion_hidden", &net.motion_hidden(), "Motion bi-GRU hidden size (T2M: 1024).", {{4}, {}});
+  s.add<int64_t>("evaluator.embedding_dim", &net.embedding_dim(), "Embedding size (T2M: 512).", {{2}, {}});
+
+  eval::ProtocolOptions& e = c.eval;
+  s.add<std::string>("eval.evaluator", &e.evaluator,
                      "Evaluator run directory or checkpoint scoring this run (empty = RUN_DIR/evaluator), so one "
                      "evaluator can score every variant of a sweep.");
-  s.add<int64_t>("eval.repeats", &c.eval.repeats, 20, "Repetitions of a protocol (mean and 95% interval).", {{1}, {}});
-  s.add<int64_t>("eval.batch_size", &c.eval.batch_size, 32, "R-precision batch (rows per distance matrix).", {{2}, {}});
-  s.add<int64_t>("eval.diversity_pairs", &c.eval.diversity_pairs, 300, "Random pairs for Diversity.", {{1}, {}});
-  s.add<int64_t>("eval.mm_samples", &c.eval.mm_samples, 100, "Captions used for MultiModality (0 = skip it).",
-                 {{0}, {}});
-  s.add<int64_t>("eval.mm_repeats", &c.eval.mm_repeats, 30, "Motions generated per MultiModality caption.", {{2}, {}});
-  s.add<int64_t>("eval.mm_pairs", &c.eval.mm_pairs, 10, "Pairs per caption for MultiModality.", {{1}, {}});
-
-  s.add<int64_t>("eval.composition_repeats", &c.eval.composition_repeats, 10,
-                 "Repetitions of the composition protocol.", {{1}, {}});
-  s.add<int64_t>("eval.transition_window", &c.eval.transition_window, 60,
+  s.add<int64_t>("eval.repeats", &e.repeats, "Repetitions of a protocol (mean and 95% interval).", {{1}, {}});
+  s.add<int64_t>("eval.batch_size", &e.batch_size, "R-precision batch (rows per distance matrix).", {{2}, {}});
+  s.add<int64_t>("eval.diversity_pairs", &e.diversity_pairs, "Random pairs for Diversity.", {{1}, {}});
+  s.add<int64_t>("eval.mm_samples", &e.mm_samples, "Captions used for MultiModality (0 = skip it).", {{0}, {}});
+  s.add<int64_t>("eval.mm_repeats", &e.mm_repeats, "Motions generated per MultiModality caption.", {{2}, {}});
+  s.add<int64_t>("eval.mm_pairs", &e.mm_pairs, "Pairs per caption for MultiModality.", {{1}, {}});
+  s.add<int64_t>("eval.composition_repeats", &e.composition_repeats, "Repetitions of the composition protocol.",
+                 {{1}, {}});
+  s.add<int64_t>("eval.transition_window", &e.transition_window,
                  "Frames of each transition window, centred on a boundary (HumanML3D 60 at 20 fps, BABEL 30).",
                  {{4}, {}});
 
-  s.add<std::string>("text.encoder", &c.text.encoder, "clip",
+  text::TextEncoderOptions& t = c.text;
+  s.add<std::string>("text.encoder", &t.encoder,
                      "Text encoder: clip (frozen ViT-B/32 text tower) or small (the same architecture, smaller).",
                      {{}, {}, {"clip", "small"}});
-  s.add<std::string>("text.clip_weights", &c.text.clip_weights, "",
+  s.add<std::string>("text.clip_weights", &t.clip_weights,
                      "OpenAI's ViT-B-32.pt (TorchScript archive); required by text.encoder=clip.");
-  s.add<std::string>("text.merges", &c.text.merges, "",
+  s.add<std::string>("text.merges", &t.merges,
                      "CLIP's bpe_simple_vocab_16e6.txt.gz; required by clip; small: empty = a word vocabulary "
                      "built from the training captions.");
-  s.add<int64_t>("text.context_length", &c.text.context_length, 77, "Text tokens, start and end included.",
-                 {{3}, {}});
-  s.add<int64_t>("text.width", &c.text.width, 256, "Small encoder: width of its transformer.", {{8}, {}});
-  s.add<int64_t>("text.layers", &c.text.layers, 4, "Small encoder: transformer layers.", {{1}, {}});
-  s.add<int64_t>("text.heads", &c.text.heads, 4, "Small encoder: attention heads (must divide text.width).", {{1}, {}});
-  s.add<int64_t>("text.embed_dim", &c.text.embed_dim, 256, "Small encoder: size of the pooled text feature.",
-                 {{1}, {}});
-  s.add<bool>("text.trainable", &c.text.trainable, false,
+  s.add<int64_t>("text.context_length", &t.context_length, "Text tokens, start and end included.", {{3}, {}});
+  s.add<int64_t>("text.width", &t.width, "Small encoder: width of its transformer.", {{8}, {}});
+  s.add<int64_t>("text.layers", &t.layers, "Small encoder: transformer layers.", {{1}, {}});
+  s.add<int64_t>("text.heads", &t.heads, "Small encoder: attention heads (must divide text.width).", {{1}, {}});
+  s.add<int64_t>("text.embed_dim", &t.embed_dim, "Small encoder: size of the pooled text feature.", {{1}, {}});
+  s.add<bool>("text.trainable", &t.trainable,
               "Small encoder: train it jointly with each transformer (CLIP is always frozen).");
-  s.add<bool>("text.cache", &c.text.cache, true,
-              "Frozen encoder: compute every caption's features once into RUN_DIR/text/features.h5.");
+  s.add<bool>("text.cache", &t.cache, "Frozen encoder: compute every caption's features once into RUN_DIR/text/features.h5.");
 
-  declare_stage(s, "tokenizer", c.train.tokenizer, 200000, 256, 2e-4);
-  s.add<int64_t>("train.tokenizer.window", &c.train.tokenizer.window, 64, "Frames per training window.", {{8}, {}});
-  s.add<bool>("train.tokenizer.double_round", &c.train.tokenizer.double_round, true,
+  train::TokenizerTrainingOptions& tt = c.train.tokenizer;
+  declare_stage(s, "tokenizer", tt);
+  s.add<int64_t>("train.tokenizer.window", &tt.window, "Frames per training window (a multiple of the frames per token).",
+                 {{8}, {}});
+  s.add<bool>("train.tokenizer.double_round", &tt.double_round,
               "Double-round training: the window's tail is encoded afresh while the decoder continues.");
-  s.add<double>("train.tokenizer.position_loss_weight", &c.train.tokenizer.position_loss_weight, 0.5,
+  s.add<double>("train.tokenizer.position_loss_weight", &tt.position_loss_weight,
                 "Extra SmoothL1 weight on the root-relative joint positions (dims 4..66).", {{0.0}, {}});
   for (auto [name, stage] : {std::pair{"mask", &c.train.mask}, std::pair{"residual", &c.train.residual}}) {
-    declare_stage(s, name, *stage, 150000, 64, 2e-4);
-    s.add<double>(std::string("train.") + name + ".memory_prob", &stage->memory_prob, 0.5,
+    declare_stage(s, name, *stage);
+    s.add<double>(std::string("train.") + name + ".memory_prob", &stage->memory_prob,
                   "Share of samples with memory tokens in front (context from earlier in the motion or the "
                   "previous segment of a composition sequence).", {{0.0}, {1.0}});
   }
-  declare_stage(s, "length", c.train.length, 20000, 64, 1e-3);
-  declare_stage(s, "evaluator", c.train.evaluator, 100000, 32, 1e-4);
+  declare_stage(s, "length", c.train.length);
+  declare_stage(s, "evaluator", c.train.evaluator);
+}
+
+// What one key's range cannot say: relations between keys. Messages name the keys.
+void check_relations(const Config& c, const std::string& source) {
+  const auto fail = [&](const std::string& message) { throw UsageError(source + ": " + message); };
+  if (c.data.min_frames > c.data.max_frames)
+    fail("data.min_frames (" + std::to_string(c.data.min_frames) + ") is larger than data.max_frames (" +
+         std::to_string(c.data.max_frames) + ")");
+  const int64_t per_token = c.tokenizer.frames_per_token();
+  if (c.train.tokenizer.window % per_token != 0 || c.train.tokenizer.window < 2 * per_token)
+    fail("train.tokenizer.window (" + std::to_string(c.train.tokenizer.window) +
+         ") must be a multiple of the tokenizer's frames per token (tokenizer.stride^down_t = " +
+         std::to_string(per_token) + ") and hold at least 2 tokens");
+  if (c.data.max_frames < 2 * per_token)
+    fail("data.max_frames (" + std::to_string(c.data.max_frames) + ") holds fewer than 2 tokens of " +
+         std::to_string(per_token) + " frames");
+  for (const auto& [name, t] : {std::pair{"mask", c.mask.backbone()}, std::pair{"residual", c.residual.backbone()}}) {
+    const std::string key(name);
+    if (t.width() % t.heads() != 0)
+      fail(key + ".heads (" + std::to_string(t.heads()) + ") does not divide " + key + ".width (" +
+           std::to_string(t.width()) + ")");
+    if (c.generate.memory_tokens % t.compression() != 0)
+      fail("generate.memory_tokens (" + std::to_string(c.generate.memory_tokens) + ") is not a multiple of " + key +
+           ".compression (" + std::to_string(t.compression()) + ")");
+  }
+  if (c.text.width % c.text.heads != 0)
+    fail("text.heads (" + std::to_string(c.text.heads) + ") does not divide text.width (" +
+         std::to_string(c.text.width) + ")");
+  for (const auto& [name, stage] :
+       std::vector<std::pair<std::string, const train::TrainerOptions*>>{{"tokenizer", &c.train.tokenizer},
+                                                                         {"mask", &c.train.mask},
+                                                                         {"residual", &c.train.residual},
+                                                                         {"length", &c.train.length},
+                                                                         {"evaluator", &c.train.evaluator}}) {
+    const std::vector<int64_t>& m = stage->lr_milestones;
+    for (size_t i = 0; i < m.size(); ++i)
+      if (m[i] < 1 || (i > 0 && m[i] <= m[i - 1]))
+        fail("train." + name + ".lr_milestones must be positive and strictly increasing");
+  }
 }
 
 YAML::Node parse_yaml(const std::string& text, const std::string& source) {
@@ -229,19 +265,14 @@ Resolved load(const fs::path& file, const std::vector<std::string>& overrides) {
   }
   for (const auto& assignment : overrides) schema.apply_override(assignment);
   schema.validate_final();
-  if (r.config.data.min_frames > r.config.data.max_frames)
-    throw UsageError(r.source + ": data.min_frames (" + std::to_string(r.config.data.min_frames) +
-                     ") is larger than data.max_frames (" + std::to_string(r.config.data.max_frames) + ")");
+  check_relations(r.config, r.source);
+  // The official loader keeps sources a little longer than the model window.
+  r.config.data.max_source_frames = std::max(r.config.data.max_source_frames, r.config.data.max_frames);
   r.yaml = "# motionstream resolved config (from " + r.source + ")\n" + schema.to_yaml();
   return r;
 }
 
-Config defaults() {
-  Config c;
-  Schema schema;
-  declare(c, schema);
-  return c;
-}
+Config defaults() { return Config(); }
 
 std::string describe_keys() {
   Config c;

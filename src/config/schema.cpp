@@ -17,6 +17,7 @@ struct TypeInfo;
 template <>
 struct TypeInfo<bool> {
   static const char* name() { return "a boolean (true/false)"; }
+  static const char* plural() { return "booleans"; }
   static std::optional<bool> parse(const std::string& s) {
     if (s == "true" || s == "True" || s == "TRUE") return true;
     if (s == "false" || s == "False" || s == "FALSE") return false;
@@ -35,18 +36,21 @@ std::optional<Int> parse_integer(const std::string& s) {
 template <>
 struct TypeInfo<int> {
   static const char* name() { return "an integer"; }
+  static const char* plural() { return "integers"; }
   static std::optional<int> parse(const std::string& s) { return parse_integer<int>(s); }
 };
 
 template <>
 struct TypeInfo<int64_t> {
   static const char* name() { return "an integer"; }
+  static const char* plural() { return "integers"; }
   static std::optional<int64_t> parse(const std::string& s) { return parse_integer<int64_t>(s); }
 };
 
 template <>
 struct TypeInfo<double> {
   static const char* name() { return "a number"; }
+  static const char* plural() { return "numbers"; }
   static std::optional<double> parse(const std::string& s) {
     if (s.empty()) return std::nullopt;
     char* end = nullptr;
@@ -59,6 +63,7 @@ struct TypeInfo<double> {
 template <>
 struct TypeInfo<std::string> {
   static const char* name() { return "a string"; }
+  static const char* plural() { return "strings"; }
   static std::optional<std::string> parse(const std::string& s) { return s; }
 };
 
@@ -67,10 +72,15 @@ std::string to_text(const T& v) {
   if constexpr (std::is_same_v<T, bool>) return v ? "true" : "false";
   else if constexpr (std::is_same_v<T, std::string>) return v;
   else if constexpr (std::is_same_v<T, double>) {
-    std::ostringstream out;
-    out.precision(17);
-    out << v;
-    std::string s = out.str();
+    // The shortest text that reads back as the same double: 0.99, not 0.98999999999999999.
+    std::string s;
+    for (int precision = 1; precision <= 17; ++precision) {
+      std::ostringstream out;
+      out.precision(precision);
+      out << v;
+      s = out.str();
+      if (std::strtod(s.c_str(), nullptr) == v) break;
+    }
     // Keep a float a float when read back ("1" would still parse, but say what it is).
     if (s.find_first_of(".eEn") == std::string::npos) s += ".0";
     return s;
@@ -95,7 +105,7 @@ struct Codec {  // scalars
 
 template <typename T>
 struct Codec<std::vector<T>> {
-  static const std::string type_name() { return std::string("a list of ") + TypeInfo<T>::name() + "s"; }
+  static const std::string type_name() { return std::string("a list of ") + TypeInfo<T>::plural(); }
   static std::vector<T> decode(const YAML::Node& node, const std::string& key, const std::string& where) {
     if (!node.IsSequence())
       throw UsageError(where + ": key '" + key + "' expects " + type_name() + " like [1, 2]");
@@ -125,11 +135,8 @@ void check_constraint(const T& v, const Constraint<T>& c, const std::string& key
       throw UsageError(where + ": key '" + key + "' must be in " + range + ", got " + to_text(v));
     }
   } else if constexpr (std::is_same_v<T, std::string>) {
-    if (!c.one_of.empty() && std::find(c.one_of.begin(), c.one_of.end(), v) == c.one_of.end()) {
-      std::string allowed;
-      for (const auto& a : c.one_of) allowed += (allowed.empty() ? "" : " | ") + a;
-      throw UsageError(where + ": key '" + key + "' must be one of " + allowed + ", got '" + v + "'");
-    }
+    if (!c.one_of.empty() && std::find(c.one_of.begin(), c.one_of.end(), v) == c.one_of.end())
+      Schema::not_one_of(key, c.one_of, v, where);
     if (!c.pattern.empty() && !std::regex_match(v, std::regex(c.pattern)))
       throw UsageError(where + ": key '" + key + "' must be " + c.pattern_help + ", got '" + v + "'");
   }
@@ -158,16 +165,26 @@ size_t edit_distance(const std::string& a, const std::string& b) {
   return row[b.size()];
 }
 
+void Schema::not_one_of(const std::string& key, const std::vector<std::string>& names, const std::string& value,
+                        const std::string& where) {
+  std::string allowed;
+  for (const auto& name : names) allowed += (allowed.empty() ? "" : " | ") + name;
+  throw UsageError(where + ": key '" + key + "' must be one of " + allowed + ", got '" + value + "'");
+}
+
+void Schema::add_option(std::unique_ptr<Option> option) {
+  if (by_key_.count(option->key)) throw std::logic_error("config option declared twice: " + option->key);
+  by_key_[option->key] = option.get();
+  options_.push_back(std::move(option));
+}
+
 template <typename T>
-void Schema::add(const std::string& key, T* field, T default_value, const std::string& help,
-                 Constraint<T> constraint) {
-  if (by_key_.count(key)) throw std::logic_error("config option declared twice: " + key);
-  *field = default_value;
+void Schema::add(const std::string& key, T* field, const std::string& help, Constraint<T> constraint) {
   auto option = std::make_unique<Option>();
   option->key = key;
   option->help = help;
   option->type_name = Codec<T>::type_name();
-  option->default_text = Codec<T>::text(default_value);
+  option->default_text = Codec<T>::text(*field);
   option->assign = [field, constraint, key](const YAML::Node& node, const std::string& at) {
     T value = Codec<T>::decode(node, key, at);
     check_constraint(value, constraint, key, at);
@@ -180,8 +197,7 @@ void Schema::add(const std::string& key, T* field, T default_value, const std::s
         throw UsageError(at + ": key '" + key + "' names '" + *field + "', which does not exist");
     }
   };
-  by_key_[key] = option.get();
-  options_.push_back(std::move(option));
+  add_option(std::move(option));
 }
 
 bool Schema::is_section(const std::string& path) const {
@@ -302,15 +318,12 @@ std::string Schema::describe() const {
   return out.str();
 }
 
-template void Schema::add<bool>(const std::string&, bool*, bool, const std::string&, Constraint<bool>);
-template void Schema::add<int>(const std::string&, int*, int, const std::string&, Constraint<int>);
-template void Schema::add<int64_t>(const std::string&, int64_t*, int64_t, const std::string&, Constraint<int64_t>);
-template void Schema::add<double>(const std::string&, double*, double, const std::string&, Constraint<double>);
-template void Schema::add<std::string>(const std::string&, std::string*, std::string, const std::string&,
-                                       Constraint<std::string>);
-template void Schema::add<std::vector<int64_t>>(const std::string&, std::vector<int64_t>*, std::vector<int64_t>,
-                                                const std::string&, Constraint<std::vector<int64_t>>);
-template void Schema::add<std::vector<double>>(const std::string&, std::vector<double>*, std::vector<double>,
-                                               const std::string&, Constraint<std::vector<double>>);
+template void Schema::add<bool>(const std::string&, bool*, const std::string&, Constraint<bool>);
+template void Schema::add<int>(const std::string&, int*, const std::string&, Constraint<int>);
+template void Schema::add<int64_t>(const std::string&, int64_t*, const std::string&, Constraint<int64_t>);
+template void Schema::add<double>(const std::string&, double*, const std::string&, Constraint<double>);
+template void Schema::add<std::string>(const std::string&, std::string*, const std::string&, Constraint<std::string>);
+template void Schema::add<std::vector<int64_t>>(const std::string&, std::vector<int64_t>*, const std::string&,
+                                                Constraint<std::vector<int64_t>>);
 
 }  // namespace ms::config

@@ -11,7 +11,9 @@
 #include <map>
 #include <memory>
 #include <optional>
+#include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace ms::config {
@@ -28,10 +30,14 @@ struct Constraint {
 
 class Schema {
  public:
-  // Declares `key` (dotted path) bound to `field`, sets the field to `default_value`.
+  // Declares `key` (dotted path) bound to `field`; the field's current value is the
+  // default (the initial value its Options struct gives it).
   template <typename T>
-  void add(const std::string& key, T* field, T default_value, const std::string& help,
-           Constraint<T> constraint = {});
+  void add(const std::string& key, T* field, const std::string& help, Constraint<T> constraint = {});
+  // The same for an enum field written as one of `names` (name, value).
+  template <typename E>
+  void add_choice(const std::string& key, E* field, const std::vector<std::pair<std::string, E>>& names,
+                  const std::string& help);
 
   // Applies every key of a YAML map (nested maps are sections); `source` is the file
   // name used in messages. A top-level `base:` is not handled here (see loader).
@@ -47,6 +53,10 @@ class Schema {
   std::string describe() const;
   std::vector<std::string> keys() const;
 
+  // A UsageError at `where`: `key` must be one of `names`, got `value`.
+  [[noreturn]] static void not_one_of(const std::string& key, const std::vector<std::string>& names,
+                                      const std::string& value, const std::string& where);
+
  private:
   struct Option {
     std::string key, help, type_name, default_text, source = "default";
@@ -54,6 +64,7 @@ class Schema {
     std::function<YAML::Node()> value;
     std::function<void(const std::string& where)> validate_final;
   };
+  void add_option(std::unique_ptr<Option> option);
   void apply_node(const std::string& prefix, const YAML::Node& node, const std::string& source);
   bool is_section(const std::string& path) const;
   [[noreturn]] void unknown_key(const std::string& path, const std::string& where) const;
@@ -61,6 +72,36 @@ class Schema {
   std::vector<std::unique_ptr<Option>> options_;  // declaration order
   std::map<std::string, Option*> by_key_;
 };
+
+template <typename E>
+void Schema::add_choice(const std::string& key, E* field, const std::vector<std::pair<std::string, E>>& names,
+                        const std::string& help) {
+  const auto name_of = [names, key](E value) {
+    for (const auto& [name, v] : names)
+      if (v == value) return name;
+    throw std::logic_error("config option " + key + ": a value without a name");
+  };
+  auto option = std::make_unique<Option>();
+  option->key = key;
+  option->help = help;
+  std::vector<std::string> all;
+  for (const auto& entry : names) all.push_back(entry.first);
+  option->type_name = "one of";
+  for (size_t i = 0; i < all.size(); ++i) option->type_name += (i ? " | " : " ") + all[i];
+  option->default_text = name_of(*field);
+  option->assign = [field, names, all, key](const YAML::Node& node, const std::string& at) {
+    const std::string value = node.IsScalar() ? node.Scalar() : std::string("a non-scalar value");
+    for (const auto& [name, v] : names)
+      if (name == value) {
+        *field = v;
+        return;
+      }
+    not_one_of(key, all, value, at);
+  };
+  option->value = [field, name_of] { return YAML::Node(name_of(*field)); };
+  option->validate_final = [](const std::string&) {};
+  add_option(std::move(option));
+}
 
 // "file:line" for a node from `source`.
 std::string where(const std::string& source, const YAML::Node& node);

@@ -5,8 +5,8 @@
 // a strided conv emits an output as soon as the last frame of its stride block arrives.
 // The left padding is therefore (k−1)·dilation + 1 − stride, which is (k−1)·dilation for
 // stride 1. (Padding (k−1)·dilation on a strided conv would end the window at stride·t and
-// leave the last stride−1 frames of every block to the next output: a token of 4 frames
-// would then only see the first of them.)
+// leave the last stride−1 frames of every block to the next output: a token of several
+// frames would then only see the first of them.)
 #pragma once
 #include <torch/torch.h>
 

@@ -1,6 +1,6 @@
 #include "src/model/conditioned_transformer.h"
 
-#include "src/text/text_transformer.h"
+#include "src/model/text_features.h"
 #include "src/util/error.h"
 
 namespace ms::model {
@@ -88,7 +88,7 @@ void ConditionedTransformerImpl::reset() {
   final_norm = register_module("final_norm", torch::nn::LayerNorm(torch::nn::LayerNormOptions({w})));
 }
 
-TextContext ConditionedTransformerImpl::encode_text(const text::TextFeatures& text, const torch::Tensor& drop) {
+TextContext ConditionedTransformerImpl::encode_text(const TextFeatures& text, const torch::Tensor& drop) {
   TextContext context;
   const int64_t b = text.pooled.size(0);
   if (options.condition() != ConditionMode::kCrossAttention) {

@@ -1,4 +1,4 @@
-// The backbone the mask and residual transformers share (DESIGN §3-4): a pre-norm
+// The backbone the mask and residual transformers share (paper §3.2-3.3): a pre-norm
 // transformer over motion-token embeddings, conditioned on text in one of three ways,
 // with optional token compression and a memory segment.
 //
@@ -23,29 +23,10 @@
 #include <vector>
 
 #include "src/model/attention.h"
-
-namespace ms::text {
-struct TextFeatures;
-}
+#include "src/model/text_features.h"
+#include "src/model/transformer_options.h"
 
 namespace ms::model {
-
-enum class ConditionMode { kCrossAttention, kInContext, kAdaLnZero };
-// "cross_attention" | "in_context" | "adaln_zero"; else a UsageError naming `key`.
-ConditionMode parse_condition_mode(const std::string& value, const std::string& key);
-
-struct TransformerOptions {
-  TORCH_ARG(int64_t, width) = 384;
-  TORCH_ARG(int64_t, layers) = 6;
-  TORCH_ARG(int64_t, heads) = 6;
-  TORCH_ARG(int64_t, ffn_width) = 1024;
-  TORCH_ARG(double, dropout) = 0.1;
-  TORCH_ARG(ConditionMode, condition) = ConditionMode::kCrossAttention;
-  TORCH_ARG(int64_t, compression) = 2;        // R
-  TORCH_ARG(int64_t, max_tokens) = 64;        // memory + target tokens, before compression
-  TORCH_ARG(int64_t, text_width) = 512;       // the text encoder's token states
-  TORCH_ARG(int64_t, text_pooled_dim) = 512;  // the text encoder's pooled feature
-};
 
 // The text a batch is conditioned on, projected once per batch (or once per generated
 // segment: the cross-attention keys and values are reused by every decoding iteration).
@@ -79,7 +60,7 @@ class ConditionedTransformerImpl : public torch::nn::Cloneable<ConditionedTransf
 
   // Text features -> the context the blocks read. `drop` (B) bool, optional: samples
   // whose condition is replaced by the learned null condition (classifier-free guidance).
-  TextContext encode_text(const text::TextFeatures& text, const torch::Tensor& drop = {});
+  TextContext encode_text(const TextFeatures& text, const torch::Tensor& drop = {});
 
   // `embeddings` (B, L, width), L a multiple of R; `memory_lengths` (B) int64, multiples
   // of R; `padding` (B, L) bool, true = padding. -> (B, L, width) final states.

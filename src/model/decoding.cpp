@@ -3,7 +3,7 @@
 #include <cmath>
 #include <limits>
 
-#include "src/text/text_transformer.h"
+#include "src/model/text_features.h"
 
 namespace ms::model {
 
@@ -12,7 +12,7 @@ namespace {
 // Rank of each entry of `scores` within its row, 0 = lowest.
 torch::Tensor ranks(const torch::Tensor& scores) { return scores.argsort(/*dim=*/1, /*descending=*/false).argsort(1, false); }
 
-text::TextFeatures repeat_twice(const text::TextFeatures& f) {
+TextFeatures repeat_twice(const TextFeatures& f) {
   return {torch::cat({f.pooled, f.pooled}), torch::cat({f.tokens, f.tokens}),
           torch::cat({f.padding_mask, f.padding_mask})};
 }
@@ -57,7 +57,7 @@ torch::Tensor sample_codes(const torch::Tensor& logits_in, const SamplingOptions
   return torch::multinomial(probs.view({-1, probs.size(-1)}), 1).view(logits.sizes().slice(0, logits.dim() - 1));
 }
 
-TextContext guidance_context(ConditionedTransformer& backbone, const text::TextFeatures& text) {
+TextContext guidance_context(ConditionedTransformer& backbone, const TextFeatures& text) {
   const int64_t b = text.pooled.size(0);
   const torch::Tensor drop =
       torch::cat({torch::zeros({b}, torch::kBool), torch::ones({b}, torch::kBool)}).to(text.pooled.device());
@@ -65,7 +65,7 @@ TextContext guidance_context(ConditionedTransformer& backbone, const text::TextF
 }
 
 torch::Tensor decode_base_layer(MaskTransformer& model, const TextContext& text, const torch::Tensor& memory,
-                                const torch::Tensor& target_lengths, const MaskDecodingOptions& options) {
+                                const torch::Tensor& target_lengths, const GenerationOptions& options) {
   const int64_t b = target_lengths.size(0), m = memory.size(1), r = model->options.backbone().compression();
   const int64_t longest = target_lengths.max().item<int64_t>();
   const int64_t length = (m + longest + r - 1) / r * r;
@@ -85,7 +85,7 @@ torch::Tensor decode_base_layer(MaskTransformer& model, const TextContext& text,
     const torch::Tensor masked = ranks(scores).lt(count.unsqueeze(1).to(ids.device())) & target;
     ids = torch::where(masked, torch::full_like(ids, model->options.mask_id()), ids);
     const torch::Tensor both = model(torch::cat({ids, ids}), memory_lengths_2, text);
-    const torch::Tensor logits = guided(both.narrow(0, 0, b), both.narrow(0, b, b), options.guidance);
+    const torch::Tensor logits = guided(both.narrow(0, 0, b), both.narrow(0, b, b), options.mask_guidance);
     const torch::Tensor predicted = sample_codes(logits, options.sampling);
     ids = torch::where(masked, predicted, ids);
     scores = torch::softmax(logits, -1).gather(2, predicted.unsqueeze(2)).squeeze(2).masked_fill(~masked, pinned);
@@ -95,14 +95,14 @@ torch::Tensor decode_base_layer(MaskTransformer& model, const TextContext& text,
 
 torch::Tensor decode_residual_layers(ResidualTransformer& model, const TextContext& text, torch::Tensor codes,
                                      const torch::Tensor& memory_lengths, const torch::Tensor& padding,
-                                     const torch::Tensor& target, const ResidualDecodingOptions& options) {
+                                     const torch::Tensor& target, const GenerationOptions& options) {
   const int64_t b = codes.size(0), q = codes.size(1);
   const torch::Tensor memory_lengths_2 = torch::cat({memory_lengths, memory_lengths});
   const torch::Tensor padding_2 = torch::cat({padding, padding});
   for (int64_t k = 1; k < q; ++k) {
     const torch::Tensor layers = torch::full({2 * b}, k, codes.options());
     const torch::Tensor both = model(torch::cat({codes, codes}), layers, memory_lengths_2, padding_2, text);
-    const torch::Tensor logits = guided(both.narrow(0, 0, b), both.narrow(0, b, b), options.guidance);
+    const torch::Tensor logits = guided(both.narrow(0, 0, b), both.narrow(0, b, b), options.residual_guidance);
     codes.select(1, k).copy_(torch::where(target, sample_codes(logits, options.sampling), codes.select(1, k)));
   }
   return codes;

@@ -1,11 +1,12 @@
 // Training corruption and inference decoding for the mask and residual transformers
-// (DESIGN §3-4), after MoMask: cosine masking schedule, 80/10/10 corruption,
+// (paper §3.2-3.3), after MoMask: cosine masking schedule, 80/10/10 corruption,
 // classifier-free guidance with the conditional and unconditional passes batched,
 // top-k filtering, Gumbel-max or multinomial sampling, confidence-based re-masking.
 // Randomness comes from LibTorch's default generator: seed it for a reproducible run.
 #pragma once
 #include <torch/torch.h>
 
+#include "src/model/generation_options.h"
 #include "src/model/mask_transformer.h"
 #include "src/model/residual_transformer.h"
 
@@ -21,41 +22,24 @@ struct MaskedTokens {
 MaskedTokens corrupt_for_training(const torch::Tensor& ids, const torch::Tensor& target_mask, int64_t codebook_size,
                                   int64_t mask_id);
 
-struct SamplingOptions {
-  double temperature = 1.0;
-  double top_k_fraction = 0.1;  // keep the top 10 % of logits (0 = no filtering)
-  bool gumbel = true;           // Gumbel-max sampling; false = multinomial over the softmax
-};
-
 // uncond + scale · (cond − uncond); scale 1 gives the conditional logits exactly.
 torch::Tensor guided(const torch::Tensor& conditional, const torch::Tensor& unconditional, double scale);
 // Codes drawn from (B, L, K) logits.
 torch::Tensor sample_codes(const torch::Tensor& logits, const SamplingOptions& options);
 
 // The batch for guided decoding: B conditional then B unconditional contexts.
-TextContext guidance_context(ConditionedTransformer& backbone, const text::TextFeatures& text);
-
-struct MaskDecodingOptions {
-  int64_t iterations = 10;
-  double guidance = 4.0;
-  SamplingOptions sampling;
-};
+TextContext guidance_context(ConditionedTransformer& backbone, const TextFeatures& text);
 
 // Base-layer codes after `memory` (B, M) for `target_lengths` (B) tokens: (B, L) with the
 // memory in front, the target after it and [PAD] beyond, L a multiple of R. The memory
 // is never changed. `text` from guidance_context (2B rows).
 torch::Tensor decode_base_layer(MaskTransformer& model, const TextContext& text, const torch::Tensor& memory,
-                                const torch::Tensor& target_lengths, const MaskDecodingOptions& options);
-
-struct ResidualDecodingOptions {
-  double guidance = 5.0;
-  SamplingOptions sampling;
-};
+                                const torch::Tensor& target_lengths, const GenerationOptions& options);
 
 // Layers 1..Q-1 for `codes` (B, Q, L) whose layer 0 is filled (memory positions: every
 // layer); `target` (B, L) bool marks the positions to fill. Returns the filled codes.
 torch::Tensor decode_residual_layers(ResidualTransformer& model, const TextContext& text, torch::Tensor codes,
                                      const torch::Tensor& memory_lengths, const torch::Tensor& padding,
-                                     const torch::Tensor& target, const ResidualDecodingOptions& options);
+                                     const torch::Tensor& target, const GenerationOptions& options);
 
 }  // namespace ms::model

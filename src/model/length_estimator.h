@@ -1,16 +1,11 @@
-// The length estimator (DESIGN §3): pooled text feature -> a distribution over the
+// The length estimator (MoMask, T2M): pooled text feature -> a distribution over the
 // number of motion tokens (0..max_tokens), an MLP as in MoMask/T2M.
 #pragma once
 #include <torch/torch.h>
 
-namespace ms::model {
+#include "src/model/transformer_options.h"
 
-struct LengthEstimatorOptions {
-  TORCH_ARG(int64_t, text_dim) = 512;
-  TORCH_ARG(int64_t, hidden) = 512;
-  TORCH_ARG(int64_t, max_tokens) = 49;
-  TORCH_ARG(double, dropout) = 0.2;
-};
+namespace ms::model {
 
 class LengthEstimatorImpl : public torch::nn::Cloneable<LengthEstimatorImpl> {
  public:

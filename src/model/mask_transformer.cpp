@@ -6,6 +6,8 @@ MaskTransformerImpl::MaskTransformerImpl(MaskTransformerOptions options_) : opti
 
 void MaskTransformerImpl::reset() {
   const int64_t w = options.backbone().width();
+  TORCH_CHECK(options.codebook_size() >= 2, "a mask transformer needs the tokenizer's codebook size, got ",
+              options.codebook_size());
   token_embedding = register_module("token_embedding", torch::nn::Embedding(options.codebook_size() + 2, w));
   {
     torch::NoGradGuard no_grad;

@@ -1,4 +1,4 @@
-// The mask transformer (DESIGN §3): predicts the base RVQ layer's tokens from a partly
+// The mask transformer (paper §3.2; MoMask's masked transformer): predicts the base RVQ layer's tokens from a partly
 // masked sequence, conditioned on text, with memory tokens in front.
 // Input vocabulary: the codebook's K codes, then [MASK] = K and [PAD] = K + 1.
 #pragma once
@@ -7,15 +7,6 @@
 #include "src/model/conditioned_transformer.h"
 
 namespace ms::model {
-
-struct MaskTransformerOptions {
-  TORCH_ARG(int64_t, codebook_size) = 1024;
-  TORCH_ARG(TransformerOptions, backbone);
-
- public:
-  int64_t mask_id() const { return codebook_size_; }
-  int64_t pad_id() const { return codebook_size_ + 1; }
-};
 
 class MaskTransformerImpl : public torch::nn::Cloneable<MaskTransformerImpl> {
  public:

@@ -20,6 +20,16 @@ torch::Tensor UpsampleBlockImpl::stream(const torch::Tensor& chunk, UpsampleBloc
   return conv->stream(upsampled, state.conv);
 }
 
+int64_t DecoderState::elements() const {
+  const auto held = [](const CausalConv1dState& s) { return s.pending.defined() ? s.pending.numel() : int64_t{0}; };
+  int64_t n = held(input) + held(output) + held(final);
+  for (const auto& block : blocks) {
+    n += held(block.conv);
+    for (const auto& conv : block.resnet.blocks) n += held(conv);
+  }
+  return n;
+}
+
 MotionDecoderImpl::MotionDecoderImpl(MotionConvOptions options_) : options(std::move(options_)) { reset(); }
 
 void MotionDecoderImpl::reset() {

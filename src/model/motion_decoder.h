@@ -1,15 +1,16 @@
-// Causal motion decoder: latents (B, T', code_dim) -> features (B, 4·T', input_dim).
+// Causal motion decoder: latents (B, T', code_dim) -> features (B, F·T', input_dim), with
+// F = stride^down_t frames per latent (4 in the paper).
 // 1x1 projection code_dim -> width, conv(k3)+ReLU, down_t x [ResNet1D -> nearest x stride
 // upsampling -> causal conv(k3)], conv(k3)+ReLU, conv(k3) -> input_dim.
-// Every conv is stride 1 and causal, so frames 4t..4t+3 come out as soon as latent t
-// arrives, and decoded frame f depends on latents <= floor(f / 4) only.
+// Every conv is stride 1 and causal, so frames F·t..F·t+F−1 come out as soon as latent t
+// arrives, and decoded frame f depends on latents <= floor(f / F) only.
 #pragma once
 #include <torch/torch.h>
 
 #include <vector>
 
 #include "src/model/causal_conv.h"
-#include "src/model/motion_conv_options.h"
+#include "src/model/tokenizer_options.h"
 #include "src/model/resnet1d.h"
 
 namespace ms::model {
@@ -40,6 +41,9 @@ struct DecoderState {
   std::vector<UpsampleBlockState> blocks;
   CausalConv1dState output;
   CausalConv1dState final;
+
+  // Tensor elements held: what streaming carries from one chunk to the next.
+  int64_t elements() const;
 };
 
 class MotionDecoderImpl : public torch::nn::Cloneable<MotionDecoderImpl> {

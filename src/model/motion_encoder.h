@@ -1,4 +1,5 @@
-// Causal motion encoder: features (B, T, input_dim) -> latents (B, T / 4, code_dim).
+// Causal motion encoder: features (B, T, input_dim) -> latents (B, T / F, code_dim), F =
+// stride^down_t frames per latent (4 in the paper).
 // Conv(k3)+ReLU, down_t x [strided causal conv (k = 2·stride) -> ResNet1D], conv(k3),
 // then a 1x1 projection down to the code dimension. Latent t sees frames <= 4t+3 only.
 #pragma once
@@ -7,7 +8,7 @@
 #include <vector>
 
 #include "src/model/causal_conv.h"
-#include "src/model/motion_conv_options.h"
+#include "src/model/tokenizer_options.h"
 #include "src/model/resnet1d.h"
 
 namespace ms::model {
@@ -44,7 +45,7 @@ class MotionEncoderImpl : public torch::nn::Cloneable<MotionEncoderImpl> {
 
   // (B, T, input_dim) -> (B, floor(T / frames_per_latent), code_dim)
   torch::Tensor forward(const torch::Tensor& features);
-  // Any chunk of frames -> the latents it completes (a chunk not aligned to 4 frames keeps
+  // Any chunk of frames -> the latents it completes (a chunk not aligned to F frames keeps
   // its remainder in `state` until the next one).
   torch::Tensor stream(const torch::Tensor& chunk, EncoderState& state);
 

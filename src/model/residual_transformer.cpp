@@ -9,6 +9,8 @@ ResidualTransformerImpl::ResidualTransformerImpl(ResidualTransformerOptions opti
 void ResidualTransformerImpl::reset() {
   const int64_t w = options.backbone().width(), q = options.num_quantizers();
   TORCH_CHECK(q >= 2, "a residual transformer needs at least 2 RVQ layers, got ", q);
+  TORCH_CHECK(options.codebook_size() >= 2, "a residual transformer needs the tokenizer's codebook size, got ",
+              options.codebook_size());
   code_embeddings = register_parameter("code_embeddings", torch::randn({q, options.codebook_size(), w}) * 0.02);
   layer_embedding = register_module("layer_embedding", torch::nn::Embedding(q, w));
   {

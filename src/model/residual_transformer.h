@@ -1,4 +1,4 @@
-// The residual transformer (DESIGN §4): predicts RVQ layer k in 1..Q-1 at every position
+// The residual transformer (paper §3.3; MoMask's residual transformer): predicts RVQ layer k in 1..Q-1 at every position
 // in parallel from the sum of the embeddings of layers 0..k-1, a learned indicator of k,
 // and the text. Memory positions also see their layer-k codes (they are given).
 //
@@ -11,12 +11,6 @@
 #include "src/model/conditioned_transformer.h"
 
 namespace ms::model {
-
-struct ResidualTransformerOptions {
-  TORCH_ARG(int64_t, codebook_size) = 1024;
-  TORCH_ARG(int64_t, num_quantizers) = 6;
-  TORCH_ARG(TransformerOptions, backbone);
-};
 
 class ResidualTransformerImpl : public torch::nn::Cloneable<ResidualTransformerImpl> {
  public:

@@ -12,35 +12,9 @@
 #include <string>
 #include <vector>
 
+#include "src/model/tokenizer_options.h"
+
 namespace ms::model {
-
-enum class CodebookMode {
-  kEma,   // codebook = EMA of the vectors assigned to each code; no codebook loss
-  kLoss,  // codebook is a parameter trained by ||sg(x) - q||^2 (L_emb)
-};
-// "ema" | "loss"; anything else is a UsageError naming the value.
-CodebookMode parse_codebook_mode(const std::string& name);
-std::string to_string(CodebookMode mode);
-
-struct ResidualVQOptions {
-  ResidualVQOptions(int64_t code_dim, int64_t num_quantizers, int64_t codebook_size)
-      : code_dim_(code_dim), num_quantizers_(num_quantizers), codebook_size_(codebook_size) {}
-  TORCH_ARG(int64_t, code_dim);
-  TORCH_ARG(int64_t, num_quantizers);
-  TORCH_ARG(int64_t, codebook_size);
-  TORCH_ARG(CodebookMode, codebook_mode) = CodebookMode::kEma;
-  TORCH_ARG(double, ema_decay) = 0.99;
-  // Laplace smoothing of the EMA counts, so a rarely used code never divides by ~0.
-  TORCH_ARG(double, laplace_epsilon) = 1e-5;
-  // A code whose EMA count falls below this is dead and gets reset.
-  TORCH_ARG(double, dead_code_threshold) = 1.0;
-  TORCH_ARG(double, commitment_weight) = 0.02;
-  // Per training batch: with this probability keep only the first k+1 layers, k uniform.
-  TORCH_ARG(double, quantizer_dropout_prob) = 0.2;
-  // Per training batch and layer: this fraction of positions (Bernoulli per position)
-  // gets a uniformly random code of that layer's codebook before decoding.
-  TORCH_ARG(double, code_mask_fraction) = 0.0;
-};
 
 struct ResidualVQOutput {
   // (B, T, code_dim): the decoder's input. Value: the sum of the active layers' codes
@@ -61,7 +35,7 @@ struct CodeStatistics {
   torch::Tensor sums;    // (K, code_dim) sum of those vectors
 };
 // Called in place on every training batch's statistics before they update the EMA; a
-// data-parallel run sums them over ranks here (DESIGN §11) so every rank's codebook agrees.
+// data-parallel run sums them over ranks here so every rank's codebook agrees.
 using StatisticsReducer = std::function<void(CodeStatistics&)>;
 
 class ResidualVQImpl : public torch::nn::Cloneable<ResidualVQImpl> {

@@ -6,56 +6,37 @@
 
 namespace ms::model {
 
-MotionConvOptions TokenizerOptions::conv_options() const {
-  return MotionConvOptions()
-      .input_dim(input_dim_)
-      .width(width_)
-      .code_dim(code_dim_)
-      .down_t(down_t_)
-      .stride(stride_)
-      .depth(depth_)
-      .dilation_growth(dilation_growth_);
-}
-
-ResidualVQOptions TokenizerOptions::rvq_options() const {
-  return ResidualVQOptions(code_dim_, num_quantizers_, codebook_size_)
-      .codebook_mode(codebook_mode_)
-      .ema_decay(ema_decay_)
-      .laplace_epsilon(laplace_epsilon_)
-      .dead_code_threshold(dead_code_threshold_)
-      .commitment_weight(commitment_weight_)
-      .quantizer_dropout_prob(quantizer_dropout_prob_)
-      .code_mask_fraction(code_mask_fraction_);
-}
-
 void TokenizerOptions::validate() const {
   auto require = [](bool ok, const std::string& what) {
     if (!ok) throw UsageError("tokenizer option " + what);
   };
-  require(input_dim_ > 0, "input_dim must be positive");
-  require(width_ > 0, "width must be positive");
-  require(down_t_ >= 0, "down_t must be >= 0");
-  require(stride_ > 0, "stride must be positive");
-  require(depth_ > 0, "depth must be positive");
-  require(dilation_growth_ > 0, "dilation_growth must be positive");
-  require(code_dim_ > 0, "code_dim must be positive");
-  require(num_quantizers_ > 0, "num_quantizers must be positive");
-  require(codebook_size_ > 1, "codebook_size must be at least 2");
-  require(ema_decay_ >= 0.0 && ema_decay_ < 1.0, "ema_decay must be in [0, 1)");
-  require(laplace_epsilon_ >= 0.0, "laplace_epsilon must be >= 0");
-  require(dead_code_threshold_ >= 0.0, "dead_code_threshold must be >= 0");
-  require(commitment_weight_ >= 0.0, "commitment_weight must be >= 0");
-  require(quantizer_dropout_prob_ >= 0.0 && quantizer_dropout_prob_ <= 1.0, "quantizer_dropout_prob must be in [0, 1]");
-  require(code_mask_fraction_ >= 0.0 && code_mask_fraction_ <= 1.0, "code_mask_fraction must be in [0, 1]");
+  const MotionConvOptions& c = conv_;
+  const ResidualVQOptions& q = quantizer_;
+  require(c.input_dim() > 0, "input_dim must be positive");
+  require(c.width() > 0, "width must be positive");
+  require(c.down_t() >= 0, "down_t must be >= 0");
+  require(c.stride() > 0, "stride must be positive");
+  require(c.depth() > 0, "depth must be positive");
+  require(c.dilation_growth() > 0, "dilation_growth must be positive");
+  require(c.code_dim() > 0, "code_dim must be positive");
+  require(q.num_quantizers() > 0, "num_quantizers must be positive");
+  require(q.codebook_size() > 1, "codebook_size must be at least 2");
+  require(q.ema_decay() >= 0.0 && q.ema_decay() < 1.0, "ema_decay must be in [0, 1)");
+  require(q.laplace_epsilon() >= 0.0, "laplace_epsilon must be >= 0");
+  require(q.dead_code_threshold() >= 0.0, "dead_code_threshold must be >= 0");
+  require(q.commitment_weight() >= 0.0, "commitment_weight must be >= 0");
+  require(q.quantizer_dropout_prob() >= 0.0 && q.quantizer_dropout_prob() <= 1.0,
+          "quantizer_dropout_prob must be in [0, 1]");
+  require(q.code_mask_fraction() >= 0.0 && q.code_mask_fraction() <= 1.0, "code_mask_fraction must be in [0, 1]");
 }
 
 TokenizerImpl::TokenizerImpl(TokenizerOptions options_) : options(std::move(options_)) { reset(); }
 
 void TokenizerImpl::reset() {
   options.validate();
-  encoder = register_module("encoder", MotionEncoder(options.conv_options()));
+  encoder = register_module("encoder", MotionEncoder(options.conv()));
   quantizer = register_module("quantizer", ResidualVQ(options.rvq_options()));
-  decoder = register_module("decoder", MotionDecoder(options.conv_options()));
+  decoder = register_module("decoder", MotionDecoder(options.conv()));
 }
 
 TokenizerOutput TokenizerImpl::quantize_and_decode(const torch::Tensor& latents) {

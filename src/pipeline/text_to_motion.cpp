@@ -3,39 +3,12 @@
 #include <algorithm>
 #include <cmath>
 
-#include "src/util/eigen_torch.h"
+#include "src/motion/eigen_torch.h"
+#include "src/runtime/model_factory.h"
+#include "src/runtime/trained_run.h"
 #include "src/util/error.h"
-#include "train/checkpoint.h"
-#include "train/tokenizer_stage.h"
-#include "train/transformer_stages.h"
 
 namespace ms::pipeline {
-
-namespace fs = std::filesystem;
-
-namespace {
-
-// The stage's text encoder: its own trained copy (stored in the stage checkpoint) or the
-// run's frozen one, shared by every stage.
-std::shared_ptr<text::TextEncoder> stage_text_encoder(const config::Config& c, std::shared_ptr<text::TextEncoder>& frozen) {
-  if (!c.text.trainable && frozen) return frozen;
-  auto encoder = text::TextEncoder::create(c.text, fs::path(c.run_dir) / "text", {});
-  if (!c.text.trainable) frozen = encoder;
-  return encoder;
-}
-
-void load_stage(const config::Config& c, const std::string& stage, std::shared_ptr<torch::nn::Module> module,
-                text::TextEncoder& text, const c10::Device& device) {
-  train::NamedModules modules = {{stage, module}};
-  if (text.trainable()) modules.emplace_back("text", text.model.ptr());
-  train::load_module_weights(train::trained_checkpoint(fs::path(c.run_dir) / stage, stage), modules, device);
-  module->to(device);
-  module->eval();
-  text.model->to(device);
-  text.model->eval();
-}
-
-}  // namespace
 
 TextToMotion::TextToMotion(const config::Config& c, const c10::Device& device) : TextToMotion(c, device, nullptr) {}
 
@@ -46,14 +19,13 @@ std::unique_ptr<TextToMotion> TextToMotion::untrained(const config::Config& c, c
 
 // `captions` null: load every stage of the run; else random weights.
 TextToMotion::TextToMotion(const config::Config& c, const c10::Device& device, const std::vector<std::string>* captions)
-    : config_(c), device_(device), max_tokens_(c.data.max_frames / 4) {
+    : config_(c), device_(device), max_tokens_(runtime::max_target_tokens(c)) {
   const bool trained = captions == nullptr;
-  const fs::path tokens = fs::path(c.run_dir) / "tokens";
   if (trained) {
-    tokenizer_ = train::load_trained_tokenizer(c, device);
-    normalizer_ = std::make_unique<data::Normalizer>(data::load_normalizer(tokens / "mean.npy", tokens / "std.npy"));
+    tokenizer_ = runtime::load_trained_tokenizer(c, device);
+    normalizer_ = std::make_unique<data::Normalizer>(runtime::load_run_normalizer(c));
   } else {
-    tokenizer_ = model::Tokenizer(train::tokenizer_options(c));
+    tokenizer_ = model::Tokenizer(runtime::tokenizer_options(c));
     tokenizer_->to(device);
     tokenizer_->eval();
     normalizer_ = std::make_unique<data::Normalizer>(Eigen::VectorXf::Zero(motion::kFeatureDim),
@@ -61,34 +33,27 @@ TextToMotion::TextToMotion(const config::Config& c, const c10::Device& device, c
   }
   std::shared_ptr<text::TextEncoder> frozen;
   const auto encoder = [&] {
-    if (trained) return stage_text_encoder(c, frozen);
-    auto e = text::TextEncoder::create(c.text, fs::path(c.run_dir) / "text", *captions);
-    e->model->to(device);
+    if (trained) return runtime::stage_text_encoder(c, frozen, device);
+    auto e = runtime::create_text_encoder(c, *captions, device);
     e->model->eval();
     return e;
   };
   const auto prepare = [&](const std::string& stage, std::shared_ptr<torch::nn::Module> module, text::TextEncoder& text) {
-    if (trained) return load_stage(c, stage, module, text, device);
+    if (trained) return runtime::load_trained_stage(c, stage, module, text, device);
     module->to(device);
     module->eval();
   };
   mask_text_ = encoder();
-  mask_ = model::MaskTransformer(train::mask_options(c, *mask_text_));
+  mask_ = model::MaskTransformer(runtime::mask_options(c, *mask_text_));
   prepare("mask", mask_.ptr(), *mask_text_);
   residual_text_ = trained || c.text.trainable ? encoder() : mask_text_;  // frozen encoders are shared
-  residual_ = model::ResidualTransformer(train::residual_options(c, *residual_text_));
+  residual_ = model::ResidualTransformer(runtime::residual_options(c, *residual_text_));
   prepare("residual", residual_.ptr(), *residual_text_);
   if (!trained) {
     length_text_ = mask_text_;
-    length_ = model::LengthEstimator(train::length_options(c, *length_text_));
+    length_ = model::LengthEstimator(runtime::length_options(c, *length_text_));
     prepare("length", length_.ptr(), *length_text_);
   }
-
-  mask_decoding_.iterations = c.generate.iterations;
-  mask_decoding_.guidance = c.generate.mask_guidance;
-  mask_decoding_.sampling = {c.generate.temperature, c.generate.top_k_fraction, c.generate.gumbel};
-  residual_decoding_.guidance = c.generate.residual_guidance;
-  residual_decoding_.sampling = mask_decoding_.sampling;
 }
 
 int64_t TextToMotion::tokens_for(double seconds) const {
@@ -99,9 +64,12 @@ torch::Tensor TextToMotion::estimate_tokens(const std::vector<std::string>& capt
   torch::InferenceMode inference;
   if (!length_) {
     std::shared_ptr<text::TextEncoder> frozen = config_.text.trainable ? nullptr : mask_text_;
-    length_text_ = stage_text_encoder(config_, frozen);
-    length_ = model::LengthEstimator(train::length_options(config_, *length_text_));
-    load_stage(config_, "length", length_.ptr(), *length_text_, device_);
+    // Kept only once loaded: a run without a length estimator stays without one.
+    auto text = runtime::stage_text_encoder(config_, frozen, device_);
+    model::LengthEstimator length(runtime::length_options(config_, *text));
+    runtime::load_trained_stage(config_, "length", length.ptr(), *text, device_);
+    length_text_ = std::move(text);
+    length_ = std::move(length);
   }
   const torch::Tensor probs = torch::softmax(length_(length_text_->encode(captions).pooled), -1);
   return torch::multinomial(probs, 1).squeeze(1).clamp_min(2);
@@ -110,7 +78,7 @@ torch::Tensor TextToMotion::estimate_tokens(const std::vector<std::string>& capt
 torch::Tensor TextToMotion::generate_codes(const std::vector<std::string>& captions, const torch::Tensor& target_tokens,
                                            const torch::Tensor& memory) {
   torch::InferenceMode inference;
-  const int64_t b = static_cast<int64_t>(captions.size()), q = tokenizer_->options.num_quantizers();
+  const int64_t b = static_cast<int64_t>(captions.size()), q = tokenizer_->options.quantizer().num_quantizers();
   const torch::Tensor lengths = target_tokens.to(device_, torch::kInt64);
   const torch::Tensor memory_codes =
       memory.defined() ? memory.to(device_, torch::kInt64) : torch::zeros({b, q, 0}, lengths.options());
@@ -118,7 +86,7 @@ torch::Tensor TextToMotion::generate_codes(const std::vector<std::string>& capti
 
   const text::TextFeatures mask_text = mask_text_->encode(captions);
   const model::TextContext mask_context = model::guidance_context(mask_->backbone, mask_text);
-  const torch::Tensor base = model::decode_base_layer(mask_, mask_context, memory_codes.select(1, 0), lengths, mask_decoding_);
+  const torch::Tensor base = model::decode_base_layer(mask_, mask_context, memory_codes.select(1, 0), lengths, config_.generate);
 
   const int64_t r = residual_->options.backbone().compression();
   const int64_t length = (base.size(1) + r - 1) / r * r;  // the two transformers may compress differently
@@ -131,8 +99,17 @@ torch::Tensor TextToMotion::generate_codes(const std::vector<std::string>& capti
   const text::TextFeatures residual_text = residual_text_.get() == mask_text_.get() ? mask_text : residual_text_->encode(captions);
   const model::TextContext residual_context = model::guidance_context(residual_->backbone, residual_text);
   codes = model::decode_residual_layers(residual_, residual_context, codes, torch::full({b}, m, lengths.options()),
-                                        padding, target, residual_decoding_);
+                                        padding, target, config_.generate);
   return codes.masked_fill(padding.unsqueeze(1), 0);
+}
+
+std::vector<motion::FeatureMatrix> TextToMotion::generate(const std::vector<std::string>& captions,
+                                                          const torch::Tensor& target_tokens) {
+  const torch::Tensor codes = generate_codes(captions, target_tokens);
+  const torch::Tensor lengths = target_tokens.to(torch::kCPU, torch::kInt64);
+  std::vector<motion::FeatureMatrix> motions;
+  for (int64_t b = 0; b < codes.size(0); ++b) motions.push_back(decode(codes[b].narrow(1, 0, lengths[b].item<int64_t>())));
+  return motions;
 }
 
 motion::FeatureMatrix TextToMotion::decode(const torch::Tensor& codes) {

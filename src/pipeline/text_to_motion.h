@@ -1,4 +1,4 @@
-// Text-to-motion inference from a trained run directory (DESIGN §3-4): the length
+// Text-to-motion inference from a trained run directory (paper §3.2-3.3): the length
 // estimator (when no length is given), the mask transformer's iterative decoding of the
 // base layer, the residual transformer's layers 1..Q-1, then the tokenizer's decoder,
 // de-normalisation and joint recovery. Memory codes (the end of a motion already
@@ -41,7 +41,12 @@ class TextToMotion {
   torch::Tensor generate_codes(const std::vector<std::string>& captions, const torch::Tensor& target_tokens,
                                const torch::Tensor& memory = {});
 
-  // (Q, L) codes -> de-normalised features (4·L, 263), whole sequence.
+  // One motion per caption, of target_tokens[b] tokens: generate_codes, then each row
+  // decoded on its own (de-normalised features, frames_per_token() per token).
+  std::vector<motion::FeatureMatrix> generate(const std::vector<std::string>& captions,
+                                              const torch::Tensor& target_tokens);
+
+  // (Q, L) codes -> de-normalised features (frames_per_token()·L, 263), whole sequence.
   motion::FeatureMatrix decode(const torch::Tensor& codes);
 
   int64_t frames_per_token() const { return tokenizer_->options.frames_per_token(); }
@@ -50,6 +55,7 @@ class TextToMotion {
   int64_t tokens_for(double seconds) const;
   int64_t max_tokens() const { return max_tokens_; }
   int64_t compression() const { return mask_->options.backbone().compression(); }
+  int64_t memory_tokens() const { return config_.generate.memory_tokens; }
   text::TextEncoder& mask_text() { return *mask_text_; }
   model::Tokenizer& tokenizer() { return tokenizer_; }
   const data::Normalizer& normalizer() const { return *normalizer_; }
@@ -66,8 +72,6 @@ class TextToMotion {
   model::ResidualTransformer residual_{nullptr};
   model::LengthEstimator length_{nullptr};
   std::unique_ptr<data::Normalizer> normalizer_;
-  model::MaskDecodingOptions mask_decoding_;
-  model::ResidualDecodingOptions residual_decoding_;
 };
 
 }  // namespace ms::pipeline

@@ -1,8 +1,11 @@
 #include "src/stream/motion_stream.h"
 
 #include <cmath>
+#include <istream>
+#include <memory>
+#include <thread>
 
-#include "src/util/eigen_torch.h"
+#include "src/motion/eigen_torch.h"
 #include "src/util/error.h"
 
 namespace ms::stream {
@@ -38,9 +41,10 @@ Instruction parse_instruction(const std::string& line, const std::string& where)
 
 MotionStream::MotionStream(pipeline::TextToMotion& generator, StreamOptions options, FrameCallback on_frames)
     : generator_(generator), options_(options), on_frames_(std::move(on_frames)) {
-  if (options_.memory_tokens % generator_.compression() != 0)
-    throw UsageError("generate.memory_tokens: " + std::to_string(options_.memory_tokens) +
+  if (generator_.memory_tokens() % generator_.compression() != 0)
+    throw UsageError("generate.memory_tokens: " + std::to_string(generator_.memory_tokens()) +
                      " is not a multiple of the compression " + std::to_string(generator_.compression()));
+  if (options_.chunk_tokens < 1) throw UsageError("stream chunks must hold at least 1 token");
 }
 
 void MotionStream::push(Instruction instruction) {
@@ -69,7 +73,12 @@ void MotionStream::run() {
       next = std::move(queue_.front());
       queue_.pop_front();
     }
-    generate(next);
+    try {
+      generate(next);
+    } catch (...) {
+      close();
+      throw;
+    }
   }
 }
 
@@ -91,6 +100,7 @@ SegmentTiming MotionStream::generate(const Instruction& instruction) {
     const torch::Tensor frames = generator_.tokenizer()->detokenize_stream(fresh.narrow(2, first, n), decoder_)[0];
     FrameChunk chunk;
     chunk.segment = segment;
+    chunk.text = instruction.text;
     chunk.first_frame = frames_emitted_;
     chunk.features = generator_.normalizer().denormalize(to_feature_matrix(frames));
     chunk.joints = motion::recover_joints(chunk.features, root_);
@@ -105,10 +115,97 @@ SegmentTiming MotionStream::generate(const Instruction& instruction) {
   // Keep the newest memory_tokens tokens (a multiple of R): the only history carried.
   const torch::Tensor history = m > 0 ? torch::cat({memory_, fresh}, 2) : fresh;
   const int64_t r = generator_.compression();
-  const int64_t keep = std::min(options_.memory_tokens, history.size(2) / r * r);
+  const int64_t keep = std::min(generator_.memory_tokens(), history.size(2) / r * r);
   memory_ = keep > 0 ? history.narrow(2, history.size(2) - keep, keep).clone() : torch::Tensor();
   timings_.push_back(timing);
   return timing;
+}
+
+int64_t MotionStream::state_elements() const {
+  return (memory_.defined() ? memory_.numel() : 0) + decoder_.elements();
+}
+
+void Recording::append(const FrameChunk& chunk) {
+  const Eigen::Index at = features.rows(), n = chunk.features.rows();
+  features.conservativeResize(at + n, Eigen::NoChange);
+  features.bottomRows(n) = chunk.features;
+  joints.conservativeResize(at + n, Eigen::NoChange);
+  joints.bottomRows(n) = chunk.joints;
+  if (segments.size() <= static_cast<size_t>(chunk.segment)) segments.push_back({chunk.text, at, at});
+  segments.back().end_frame = at + n;
+}
+
+motion::FeatureMatrix Recording::segment_features(size_t segment) const {
+  const exporter::Segment& s = segments.at(segment);
+  return features.middleRows(s.first_frame, s.end_frame - s.first_frame);
+}
+
+namespace {
+
+// What the reader thread shares with the streaming thread; it outlives both.
+struct Feed {
+  std::mutex mutex;
+  MotionStream* stream = nullptr;  // null once the streaming side has given up
+  std::string error;               // the input's first problem
+};
+
+// Parses one line into `into`; blank lines and comments give nothing.
+void parse_line(const std::string& line, const std::string& where, std::vector<Instruction>& into) {
+  const size_t first = line.find_first_not_of(" \t\r");
+  if (first == std::string::npos || line[first] == '#') return;
+  into.push_back(parse_instruction(line, where));
+}
+
+}  // namespace
+
+void stream_lines(MotionStream& stream, std::istream& input, const std::string& source, bool check_first) {
+  std::vector<Instruction> parsed;
+  int line_number = 0;
+  if (check_first) {
+    for (std::string line; std::getline(input, line);) parse_line(line, source + ":" + std::to_string(++line_number), parsed);
+    if (parsed.empty()) throw UsageError(source + ": no instructions");
+  }
+  auto feed = std::make_shared<Feed>();
+  feed->stream = &stream;
+  const auto push = [feed](std::vector<Instruction>& instructions) {
+    std::lock_guard<std::mutex> lock(feed->mutex);
+    if (!feed->stream) return false;
+    for (auto& instruction : instructions) feed->stream->push(std::move(instruction));
+    instructions.clear();
+    return true;
+  };
+  std::thread reader([feed, push, parsed, check_first, &input, source, line_number]() mutable {
+    try {
+      if (check_first) {
+        push(parsed);
+      } else {
+        for (std::string line; std::getline(input, line);) {
+          parse_line(line, source + ":" + std::to_string(++line_number), parsed);
+          if (!push(parsed)) return;
+        }
+      }
+    } catch (const UsageError& e) {
+      std::lock_guard<std::mutex> lock(feed->mutex);
+      feed->error = e.what();
+    }
+    std::lock_guard<std::mutex> lock(feed->mutex);
+    if (feed->stream) feed->stream->close();
+  });
+  try {
+    stream.run();
+  } catch (...) {
+    {
+      std::lock_guard<std::mutex> lock(feed->mutex);
+      feed->stream = nullptr;
+    }
+    // A reader of a file only pushes what it holds; one of a pipe may wait for input forever.
+    if (check_first) reader.join();
+    else reader.detach();
+    throw;
+  }
+  reader.join();
+  if (!feed->error.empty()) throw UsageError(feed->error);
+  if (stream.timings().empty()) throw UsageError(source + ": no instructions");
 }
 
 }  // namespace ms::stream

@@ -14,10 +14,12 @@
 #include <cstdint>
 #include <deque>
 #include <functional>
+#include <iosfwd>
 #include <mutex>
 #include <string>
 #include <vector>
 
+#include "src/export/html_viewer.h"
 #include "src/model/motion_decoder.h"
 #include "src/motion/features.h"
 #include "src/pipeline/text_to_motion.h"
@@ -32,6 +34,7 @@ struct Instruction {
 // Frames as they are decoded.
 struct FrameChunk {
   int64_t segment = 0;      // index of the instruction
+  std::string text;         // the instruction's text
   int64_t first_frame = 0;  // index of the chunk's first frame in the whole stream
   motion::FeatureMatrix features;  // de-normalised, HumanML3D layout
   motion::JointMatrix joints;      // global, continuous across segments
@@ -46,23 +49,27 @@ struct SegmentTiming {
 };
 
 struct StreamOptions {
-  int64_t memory_tokens = 8;  // a multiple of the transformers' compression
-  int64_t chunk_tokens = 2;   // tokens decoded (4 frames each) per emitted chunk
+  int64_t chunk_tokens = 2;  // tokens decoded (frames_per_token() frames each) per emitted chunk
 };
 
 class MotionStream {
  public:
   using FrameCallback = std::function<void(const FrameChunk&)>;
+  // The memory is the generator's generate.memory_tokens (a multiple of its compression).
   MotionStream(pipeline::TextToMotion& generator, StreamOptions options, FrameCallback on_frames);
 
   void push(Instruction instruction);  // thread-safe
   void close();                        // no more instructions; run() returns once drained
-  // Takes instructions until close() and the queue is empty; blocks while waiting.
+  // Takes instructions until close() and the queue is empty; blocks while waiting. An
+  // error while generating closes the stream and propagates from here.
   void run();
   // One instruction, now (run() calls this); returns its timing.
   SegmentTiming generate(const Instruction& instruction);
 
   const std::vector<SegmentTiming>& timings() const { return timings_; }
+  // Tensor elements of the state carried between instructions (memory codes and the
+  // decoder's state): bounded, whatever the number of instructions streamed.
+  int64_t state_elements() const;
 
  private:
   pipeline::TextToMotion& generator_;
@@ -80,6 +87,25 @@ class MotionStream {
   int64_t segments_ = 0, frames_emitted_ = 0;
   std::vector<SegmentTiming> timings_;
 };
+
+// The whole stream kept as it is emitted, with each segment's caption and frames.
+struct Recording {
+  motion::FeatureMatrix features = motion::FeatureMatrix(0, motion::kFeatureDim);
+  motion::JointMatrix joints = motion::JointMatrix(0, motion::kJoints * 3);
+  std::vector<exporter::Segment> segments;
+
+  void append(const FrameChunk& chunk);
+  motion::FeatureMatrix segment_features(size_t segment) const;
+};
+
+// Streams the instructions of `input` (one per line, see parse_instruction; blank lines
+// and `#` comments skipped) through `stream`: a reader thread pushes them while this
+// thread produces frames. `source` names the input in messages ("file:line"). With
+// `check_first` the whole input is parsed before any work (a file); otherwise lines are
+// taken as they arrive (a pipe; then `input` must live as long as the process, as
+// std::cin does, since a reader blocked on it is left behind when generation fails).
+// Errors in the input or while generating come out of here as the usual exceptions.
+void stream_lines(MotionStream& stream, std::istream& input, const std::string& source, bool check_first);
 
 // "text" or "text | seconds" -> an Instruction; UsageError naming `where` otherwise.
 Instruction parse_instruction(const std::string& line, const std::string& where);

@@ -14,7 +14,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-void check_options(const config::Text& o) {
+void check_options(const TextEncoderOptions& o) {
   if (o.encoder == "clip") {
     if (o.clip_weights.empty()) throw UsageError("text.clip_weights: required by text.encoder=clip (OpenAI's ViT-B-32.pt)");
     if (o.merges.empty()) throw UsageError("text.merges: required by text.encoder=clip (bpe_simple_vocab_16e6.txt.gz)");
@@ -45,7 +45,7 @@ void load_or_save_frozen(TextTransformer& model, const fs::path& path) {
 
 }  // namespace
 
-std::shared_ptr<TextEncoder> TextEncoder::create(const config::Text& options, const fs::path& artifacts,
+std::shared_ptr<TextEncoder> TextEncoder::create(const TextEncoderOptions& options, const fs::path& artifacts,
                                                  const std::vector<std::string>& training_captions) {
   check_options(options);
   std::shared_ptr<TextEncoder> encoder(new TextEncoder());

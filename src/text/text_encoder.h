@@ -1,4 +1,4 @@
-// The one text-encoder interface every stage uses (DESIGN §5), chosen by `text.encoder`:
+// The one text-encoder interface every stage uses, chosen by `text.encoder`:
 //   clip  — OpenAI's ViT-B/32 text tower, frozen, CLIP's BPE tokenizer;
 //   small — the same architecture at config sizes, over CLIP's BPE when `text.merges`
 //           is given, else over a word vocabulary of the training captions; trained
@@ -17,7 +17,7 @@
 #include <string>
 #include <vector>
 
-#include "src/config/config.h"
+#include "src/text/text_encoder_options.h"
 #include "src/text/clip_tokenizer.h"
 #include "src/text/text_transformer.h"
 #include "src/text/word_vocabulary.h"
@@ -31,7 +31,7 @@ class TextEncoder {
   // `artifacts`: RUN_DIR/text. `training_captions` build the word vocabulary the first
   // time (ignored when it exists or BPE is used). Problems with the config are
   // UsageErrors naming the key; with the files, DataErrors naming the file.
-  static std::shared_ptr<TextEncoder> create(const config::Text& options, const std::filesystem::path& artifacts,
+  static std::shared_ptr<TextEncoder> create(const TextEncoderOptions& options, const std::filesystem::path& artifacts,
                                              const std::vector<std::string>& training_captions);
 
   // Features of a batch, on the model's device. Padded states are zero, so a caption's

@@ -1,4 +1,4 @@
-// CLIP's text tower (Radford et al. 2021; DESIGN §5): token + positional embeddings,
+// CLIP's text tower (Radford et al. 2021): token + positional embeddings,
 // pre-norm residual blocks with causal self-attention and a QuickGELU MLP, a final
 // LayerNorm, and `text_projection` applied to the state at the end token. The same
 // architecture at smaller sizes is the project's small trainable text encoder.
@@ -12,6 +12,7 @@
 #include <cstdint>
 
 #include "src/model/attention.h"
+#include "src/model/text_features.h"
 
 namespace ms::text {
 
@@ -25,12 +26,7 @@ struct TextTransformerOptions {
   TORCH_ARG(int64_t, embed_dim) = 512;  // columns of text_projection: the pooled feature's size
 };
 
-// A batch of encoded captions.
-struct TextFeatures {
-  torch::Tensor pooled;        // (B, embed_dim): projected state at each caption's end token
-  torch::Tensor tokens;        // (B, L, width): final-LayerNorm states, L = longest caption in the batch
-  torch::Tensor padding_mask;  // (B, L) bool, true after a caption's end token
-};
+using model::TextFeatures;
 
 class ClipMlpImpl : public torch::nn::Cloneable<ClipMlpImpl> {
  public:

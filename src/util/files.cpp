@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <cstdlib>
 #include <cstring>
 #include <fstream>
 #include <sstream>
@@ -53,6 +54,17 @@ std::string read_file(const fs::path& path) {
   std::ostringstream buffer;
   buffer << in.rdbuf();
   return buffer.str();
+}
+
+ScratchDirectory::ScratchDirectory(const std::string& prefix) {
+  std::string pattern = (std::filesystem::temp_directory_path() / (prefix + "_XXXXXX")).string();
+  if (!mkdtemp(pattern.data())) throw DataError(pattern + ": cannot make a scratch directory: " + std::strerror(errno));
+  path_ = pattern;
+}
+
+ScratchDirectory::~ScratchDirectory() {
+  std::error_code ignored;  // nothing of value is in it; never throw from a destructor
+  std::filesystem::remove_all(path_, ignored);
 }
 
 }  // namespace ms

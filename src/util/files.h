@@ -16,4 +16,18 @@ void write_file_atomic(const std::filesystem::path& path,
 // Whole file as bytes; DataError naming the file when it cannot be read.
 std::string read_file(const std::filesystem::path& path);
 
+// A new, empty directory under the system's temporary directory, removed with everything
+// in it when this object goes.
+class ScratchDirectory {
+ public:
+  explicit ScratchDirectory(const std::string& prefix);
+  ~ScratchDirectory();
+  ScratchDirectory(const ScratchDirectory&) = delete;
+  ScratchDirectory& operator=(const ScratchDirectory&) = delete;
+  const std::filesystem::path& path() const { return path_; }
+
+ private:
+  std::filesystem::path path_;
+};
+
 }  // namespace ms

@@ -1,5 +1,6 @@
 // Checkpoint files: torch archives written atomically, module tensors checked name by
-// name and shape by shape on load, and the run directory's retention rules.
+// name and shape by shape on load, and the run directory's retention rules. Training
+// writes them; generation, streaming and evaluation read them.
 //
 // Layout of a trainer checkpoint (keys of the top-level archive):
 //   format, step, [best_score]            scalars
@@ -15,9 +16,12 @@
 #include <utility>
 #include <vector>
 
-#include "train/stage.h"
+#include <memory>
 
-namespace ms::train {
+namespace ms::runtime {
+
+// Modules by name; the names prefix their tensors in checkpoints ("tokenizer.encoder...").
+using NamedModules = std::vector<std::pair<std::string, std::shared_ptr<torch::nn::Module>>>;
 
 constexpr int64_t kCheckpointFormat = 1;
 
@@ -65,4 +69,4 @@ class CheckpointDirectory {
   std::filesystem::path dir_;
 };
 
-}  // namespace ms::train
+}  // namespace ms::runtime

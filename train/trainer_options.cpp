@@ -1,4 +1,4 @@
-#include "train/options.h"
+#include "train/trainer_options.h"
 
 #include <string>
 

@@ -1,4 +1,6 @@
-#include "src/cli/config_args.h"
+#include "src/cli/command_context.h"
+
+#include "src/util/runtime.h"
 
 namespace ms::cli {
 
@@ -9,12 +11,21 @@ void add_config_options(cxxopts::Options& options) {
       ("run-dir", "Run directory (same as --set run_dir=DIR)", cxxopts::value<std::string>());
 }
 
-config::Resolved load_config(const cxxopts::ParseResult& args) {
+config::Resolved load_config(const cxxopts::ParseResult& args, const std::vector<std::string>& extra) {
   std::vector<std::string> overrides;
   if (args.count("set")) overrides = args["set"].as<std::vector<std::string>>();
   if (args.count("run-dir")) overrides.push_back("run_dir=" + args["run-dir"].as<std::string>());
+  overrides.insert(overrides.end(), extra.begin(), extra.end());
   const std::string file = args.count("config") ? args["config"].as<std::string>() : "";
   return config::load(file, overrides);
+}
+
+CommandContext::CommandContext(const cxxopts::ParseResult& args, const std::vector<std::string>& extra,
+                               int64_t blas_threads)
+    : resolved_(load_config(args, extra)), device_(resolve_device(resolved_.config.device)) {
+  const config::Config& c = resolved_.config;
+  configure_threads(c.threads, blas_threads > 0 ? blas_threads : c.threads);
+  seed_everything(c.seed);
 }
 
 }  // namespace ms::cli

@@ -1,4 +1,4 @@
-#include "train/checkpoint.h"
+#include "src/runtime/checkpoint.h"
 
 #include <fmt/format.h>
 #include <fmt/ranges.h>
@@ -10,7 +10,7 @@
 #include "src/util/error.h"
 #include "src/util/files.h"
 
-namespace ms::train {
+namespace ms::runtime {
 namespace fs = std::filesystem;
 
 namespace {
@@ -142,4 +142,4 @@ std::filesystem::path trained_checkpoint(const std::filesystem::path& stage_dir,
   throw UsageError("no " + stage + " checkpoint in " + dir.path().string() + " (run `motionstream train " + stage + "`)");
 }
 
-}  // namespace ms::train
+}  // namespace ms::runtime

@@ -1,0 +1,35 @@
+// What every config-driven command starts with: the shared options (--config, --set
+// repeatable, --run-dir as a shortcut for --set run_dir=...), the resolved config, and
+// the process settings it names — device, CPU threads, seeds — applied once, here.
+#pragma once
+#include <c10/core/Device.h>
+
+#include <string>
+#include <vector>
+
+#include "src/cli/command.h"
+#include "src/config/config.h"
+
+namespace ms::cli {
+
+void add_config_options(cxxopts::Options& options);
+// The config the shared options name, with `extra` overrides ("key=value") last.
+config::Resolved load_config(const cxxopts::ParseResult& args, const std::vector<std::string>& extra = {});
+
+class CommandContext {
+ public:
+  // Loads the config, resolves the device, sets the thread counts (`blas_threads` 0: as
+  // `threads`) and seeds every generator with `seed`.
+  explicit CommandContext(const cxxopts::ParseResult& args, const std::vector<std::string>& extra = {},
+                          int64_t blas_threads = 0);
+
+  const config::Resolved& resolved() const { return resolved_; }
+  const config::Config& config() const { return resolved_.config; }
+  const c10::Device& device() const { return device_; }
+
+ private:
+  config::Resolved resolved_;
+  c10::Device device_;
+};
+
+}  // namespace ms::cli

@@ -1,0 +1,75 @@
+// Options of the causal RVQ-VAE tokenizer and its parts (paper §3.1). Each default is
+// written here once, as the field's initial value (the paper's HumanML3D configuration);
+// src/config binds each configurable field to its key. Only torch/arg.h is included, so
+// the config layer can hold these structs without pulling in LibTorch.
+#pragma once
+#include <torch/arg.h>
+
+#include <cstdint>
+#include <string>
+
+namespace ms::model {
+
+// Sizes of the convolutional encoder and decoder.
+struct MotionConvOptions {
+  TORCH_ARG(int64_t, input_dim) = 263;  // features per frame (HumanML3D)
+  TORCH_ARG(int64_t, width) = 512;      // channels inside the conv stack
+  TORCH_ARG(int64_t, code_dim) = 8;     // latent size at the quantiser
+  TORCH_ARG(int64_t, down_t) = 2;       // downsampling blocks, each by `stride`
+  TORCH_ARG(int64_t, stride) = 2;
+  TORCH_ARG(int64_t, depth) = 3;  // residual blocks per ResNet1D
+  TORCH_ARG(int64_t, dilation_growth) = 3;
+
+ public:  // TORCH_ARG leaves the struct in private access
+  // Frames per latent: stride^down_t.
+  int64_t frames_per_latent() const {
+    int64_t frames = 1;
+    for (int64_t i = 0; i < down_t_; ++i) frames *= stride_;
+    return frames;
+  }
+};
+
+enum class CodebookMode {
+  kEma,   // codebook = EMA of the vectors assigned to each code; no codebook loss
+  kLoss,  // codebook is a parameter trained by ||sg(x) - q||^2 (L_emb)
+};
+// "ema" | "loss"; anything else is a UsageError naming the value.
+CodebookMode parse_codebook_mode(const std::string& name);
+std::string to_string(CodebookMode mode);
+
+struct ResidualVQOptions {
+  ResidualVQOptions() = default;
+  ResidualVQOptions(int64_t code_dim, int64_t num_quantizers, int64_t codebook_size)
+      : code_dim_(code_dim), num_quantizers_(num_quantizers), codebook_size_(codebook_size) {}
+  // The latent size; a tokenizer sets it from its MotionConvOptions::code_dim.
+  TORCH_ARG(int64_t, code_dim) = 0;
+  TORCH_ARG(int64_t, num_quantizers) = 6;
+  TORCH_ARG(int64_t, codebook_size) = 1024;
+  TORCH_ARG(CodebookMode, codebook_mode) = CodebookMode::kEma;
+  TORCH_ARG(double, ema_decay) = 0.99;
+  // Laplace smoothing of the EMA counts, so a rarely used code never divides by ~0.
+  TORCH_ARG(double, laplace_epsilon) = 1e-5;
+  // A code whose EMA count falls below this is dead and gets reset.
+  TORCH_ARG(double, dead_code_threshold) = 1.0;
+  TORCH_ARG(double, commitment_weight) = 0.02;
+  // Per training batch: with this probability keep only the first k+1 layers, k uniform.
+  TORCH_ARG(double, quantizer_dropout_prob) = 0.2;
+  // Per training batch and layer: this fraction of positions (Bernoulli per position)
+  // gets a uniformly random code of that layer's codebook before decoding (the paper's
+  // code masking; it does not state its value, 0 = off).
+  TORCH_ARG(double, code_mask_fraction) = 0.0;
+};
+
+struct TokenizerOptions {
+  TORCH_ARG(MotionConvOptions, conv);
+  TORCH_ARG(ResidualVQOptions, quantizer);
+
+ public:  // TORCH_ARG leaves the struct in private access
+  // The quantiser's options with its code_dim taken from the conv stack.
+  ResidualVQOptions rvq_options() const { return ResidualVQOptions(quantizer_).code_dim(conv_.code_dim()); }
+  int64_t frames_per_token() const { return conv_.frames_per_latent(); }
+  // UsageError naming the first option out of range.
+  void validate() const;
+};
+
+}  // namespace ms::model

@@ -1,0 +1,22 @@
+// The compute bound of streaming: the floating-point work from an instruction to its
+// first frame, counted from the model sizes, and the matrix-product throughput it is
+// divided by (`motionstream bench stream` reports latency against it).
+#pragma once
+#include <cstdint>
+
+#include "src/config/config.h"
+#include "src/pipeline/text_to_motion.h"
+
+namespace ms::stream {
+
+// Multiply-adds of the work from an instruction to its first frame: the text encoder on
+// `text_tokens` real tokens, the mask transformer's iterations and the residual passes
+// (conditional + unconditional rows) over `memory` + `tokens` tokens, the first decoded
+// chunk of `chunk_tokens` tokens.
+double first_frame_macs(const config::Config& config, int64_t text_tokens, int64_t tokens, int64_t memory,
+                        pipeline::TextToMotion& generator, int64_t chunk_tokens);
+
+// Sustained GFLOP/s of float32 matrix products (rows × width) · (width × ffn).
+double matmul_gflops(int64_t rows, int64_t width, int64_t ffn);
+
+}  // namespace ms::stream

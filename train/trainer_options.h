@@ -1,0 +1,58 @@
+// Settings of one training run. Each default is written here once, as the field's
+// initial value; src/config binds every field but `device` and `seed` (taken from the
+// top-level keys) to `train.<stage>.*`, with help and ranges.
+#pragma once
+#include <c10/core/Device.h>
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+namespace ms::train {
+
+struct TrainerOptions {
+  int64_t steps = 100000;     // optimiser steps in the whole run (a resumed run included)
+  int64_t batch_size = 64;    // items drawn from the sampler per step (summed over all ranks)
+  double lr = 2e-4;           // peak learning rate, reached at the end of warm-up
+  int64_t warmup_steps = 2000;  // linear ramp: step s (1-based) uses lr * s / warmup_steps
+  std::vector<int64_t> lr_milestones;  // steps after milestone m use lr * gamma^(#milestones < step)
+  double lr_gamma = 0.1;
+  double weight_decay = 0.0;  // AdamW's decoupled decay, applied to every parameter
+  std::array<double, 2> betas{0.9, 0.99};
+  double grad_clip = 1.0;     // max global L2 norm of the gradients; 0 disables clipping
+  int64_t checkpoint_every = 1000;  // the last step and interruptions always checkpoint too
+  int64_t keep_checkpoints = 3;     // newest step checkpoints kept; best.pt is kept besides
+  int64_t validate_every = 5000;    // 0: never (the last step validates when > 0)
+  int64_t log_every = 50;           // metrics.jsonl line and plain progress line period
+  // Seeds the sampler's shuffles. The caller seeds LibTorch (seed_everything) before it
+  // builds the stage, so initialisation and dropout follow from the same config.
+  int64_t seed = 0;
+  c10::Device device{c10::kCPU};    // modules are moved here; stages put batches here
+
+  // UsageError naming the first field out of range (a config has been checked already;
+  // this guards options built in code).
+  void validate() const;
+};
+
+// The paper's schedule sizes per stage (paper §4.1; MoMask's for what it does not state).
+struct TokenizerTrainingOptions : TrainerOptions {
+  TokenizerTrainingOptions() { steps = 200000, batch_size = 256; }
+  int64_t window = 64;                // frames per training window
+  bool double_round = true;           // paper §3.1 double-round training
+  double position_loss_weight = 0.5;  // extra SmoothL1 weight on the root-relative positions
+};
+
+struct TransformerTrainingOptions : TrainerOptions {
+  TransformerTrainingOptions() { steps = 150000; }
+  double memory_prob = 0.5;  // share of samples trained with memory tokens in front
+};
+
+struct LengthTrainingOptions : TrainerOptions {
+  LengthTrainingOptions() { steps = 20000, lr = 1e-3; }
+};
+
+struct EvaluatorTrainingOptions : TrainerOptions {
+  EvaluatorTrainingOptions() { steps = 100000, batch_size = 32, lr = 1e-4; }
+};
+
+}  // namespace ms::train
