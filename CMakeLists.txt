@@ -109,5 +109,6 @@ if(BUILD_TESTING)
   target_precompile_headers(motionstream_smoke REUSE_FROM ms_util)
   add_dependencies(motionstream_smoke motionstream)
   add_test(NAME PipelineSmoke COMMAND motionstream_smoke)
-  set_tests_properties(PipelineSmoke PROPERTIES LABELS integration ENVIRONMENT "${MS_TEST_ENV}" TIMEOUT 1800)
+  # COST: the longest test starts first, beside the rest.
+  set_tests_properties(PipelineSmoke PROPERTIES LABELS integration ENVIRONMENT "${MS_TEST_ENV}" TIMEOUT 1800 COST 10000)
 endif()
