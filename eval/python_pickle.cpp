@@ -11,7 +11,7 @@ namespace ms::eval {
 
 const char* PyValue::type_name() const {
   static const char* const names[] = {"NoneType", "bool", "int",   "float", "str",
-                                      "bytes",    "list", "tuple", "dict"};
+                                      "bytes",    "list", "tuple", "dict",  "Tensor"};
   static_assert(std::variant_size_v<Storage> == sizeof names / sizeof names[0]);
   return names[value_.index()];
 }
@@ -94,8 +94,12 @@ bool valid_utf8(const std::string& s) {
 // itself (a list is memoized empty, then filled by APPENDS), as in Python. The nodes
 // live in an arena; the result is converted to PyValue at STOP.
 struct Node {
-  enum Kind { kScalar, kList, kTuple, kDict } kind = kScalar;
+  // kGlobal and kStorage only exist while parsing a torch.save pickle: a class or
+  // function named by GLOBAL (`text` = "module.name") and a persistent storage id.
+  enum Kind { kScalar, kList, kTuple, kDict, kGlobal, kStorage } kind = kScalar;
   PyValue scalar;
+  std::string text;  // kGlobal: module.name; kStorage: the record key
+  std::string dtype;  // kStorage
   std::vector<Node*> items;  // dict: key, value, key, value, …
   bool converting = false;   // on the current conversion path: a reference cycle
 };
@@ -109,7 +113,8 @@ int64_t value_budget(size_t bytes) { return 4 * static_cast<int64_t>(bytes) + (i
 
 class Parser {
  public:
-  Parser(const std::string& bytes, const std::string& name) : in_(bytes), name_(name) {}
+  Parser(const std::string& bytes, const std::string& name, PickleKind kind)
+      : in_(bytes), name_(name), kind_(kind) {}
 
   PyValue run() {
     while (true) {
@@ -151,8 +156,108 @@ class Parser {
   }
 
   Node* make(Node::Kind kind, PyValue scalar = PyValue()) {
-    arena_.push_back(Node{kind, std::move(scalar), {}, false});
+    arena_.push_back(Node{kind, std::move(scalar), {}, {}, {}, false});
     return &arena_.back();
+  }
+
+  // ------------------------------------------------------------- torch.save pickles
+  // The dtype of a storage class torch.save names ("torch.FloatStorage" -> float32).
+  static const char* storage_dtype(const std::string& global) {
+    static const std::pair<const char*, const char*> types[] = {
+        {"torch.FloatStorage", "float32"}, {"torch.DoubleStorage", "float64"}, {"torch.HalfStorage", "float16"},
+        {"torch.BFloat16Storage", "bfloat16"}, {"torch.LongStorage", "int64"}, {"torch.IntStorage", "int32"},
+        {"torch.ShortStorage", "int16"}, {"torch.CharStorage", "int8"}, {"torch.ByteStorage", "uint8"},
+        {"torch.BoolStorage", "bool"}};
+    for (const auto& [name, dtype] : types)
+      if (global == name) return dtype;
+    return nullptr;
+  }
+  void require_torch() {
+    if (kind_ != PickleKind::kTorchSave)
+      fail("not supported: only None, bool, int, float, str, bytes, list, tuple and dict can be read");
+  }
+  void push_global(const std::string& module, const std::string& name) {
+    require_torch();
+    const std::string global = module + "." + name;
+    if (global != "collections.OrderedDict" && global != "torch._utils._rebuild_tensor_v2" &&
+        global != "torch._utils._rebuild_parameter" && global != "torch.jit._pickle.restore_type_tag" &&
+        !storage_dtype(global))
+      fail("'" + global + "' is not a state-dict value (only OrderedDict, tensors and their storages are read)");
+    Node* n = make(Node::kGlobal);
+    n->text = global;
+    push(n);
+  }
+  std::string take_line() {
+    const size_t end = in_.find('\n', pos_);
+    if (end == std::string::npos) fail("truncated: a GLOBAL line has no end");
+    std::string line = in_.substr(pos_, end - pos_);
+    pos_ = end + 1;
+    return line;
+  }
+  const std::string& text_of(const Node* n, const char* what) {
+    if (n->kind != Node::kScalar || !n->scalar.is<std::string>()) fail(std::string(what) + " is not a str");
+    return *n->scalar.get_if<std::string>();
+  }
+  int64_t int_of(const Node* n, const char* what) {
+    if (n->kind != Node::kScalar || !n->scalar.is<int64_t>()) fail(std::string(what) + " is not an int");
+    return *n->scalar.get_if<int64_t>();
+  }
+  std::vector<int64_t> ints_of(const Node* n, const char* what) {
+    if (n->kind != Node::kTuple) fail(std::string(what) + " is not a tuple");
+    std::vector<int64_t> out;
+    for (const Node* item : n->items) out.push_back(int_of(item, what));
+    return out;
+  }
+  // BINPERSID: ('storage', storage class, key, location, numel) -> a storage node.
+  void persistent_id() {
+    require_torch();
+    const Node* pid = pop();
+    if (pid->kind != Node::kTuple || pid->items.size() < 5 || text_of(pid->items[0], "the persistent id's tag") != "storage")
+      fail("a persistent id that is not ('storage', type, key, location, size)");
+    const Node* type = pid->items[1];
+    const char* dtype = type->kind == Node::kGlobal ? storage_dtype(type->text) : nullptr;
+    if (!dtype) fail("a persistent id without a storage type");
+    Node* storage = make(Node::kStorage);
+    storage->text = text_of(pid->items[2], "the storage key");
+    storage->dtype = dtype;
+    push(storage);
+  }
+  void reduce() {
+    require_torch();
+    const Node* args = pop();
+    const Node* callable = pop();
+    if (callable->kind != Node::kGlobal || args->kind != Node::kTuple) fail("REDUCE of something that is not a global");
+    const std::vector<Node*>& a = args->items;
+    if (callable->text == "collections.OrderedDict") {
+      if (!a.empty()) fail("OrderedDict with arguments");
+      push(make(Node::kDict));
+    } else if (callable->text == "torch._utils._rebuild_tensor_v2") {
+      if (a.size() < 4 || a[0]->kind != Node::kStorage) fail("a tensor without (storage, offset, size, stride)");
+      PyValue::TensorRef t;
+      t.dtype = a[0]->dtype;
+      t.storage_key = a[0]->text;
+      t.storage_offset = int_of(a[1], "the storage offset");
+      t.sizes = ints_of(a[2], "the size");
+      t.strides = ints_of(a[3], "the stride");
+      if (t.sizes.size() != t.strides.size()) fail("size and stride of different lengths");
+      push_scalar(PyValue(std::move(t)));
+    } else if (callable->text == "torch.jit._pickle.restore_type_tag") {  // LibTorch's writer: (value, type)
+      if (a.size() != 2) fail("restore_type_tag without (value, type)");
+      push(a[0]);
+    } else if (callable->text == "torch._utils._rebuild_parameter") {
+      if (a.empty() || a[0]->kind != Node::kScalar || !a[0]->scalar.is<PyValue::TensorRef>())
+        fail("a parameter without its tensor");
+      push(a[0]);
+    } else {
+      fail("'" + callable->text + "' cannot be called");
+    }
+  }
+  // BUILD sets an object's state: for an OrderedDict that is the state dict's
+  // `_metadata` (module versions), which loading by name does not need.
+  void build() {
+    require_torch();
+    pop();
+    if (top()->kind != Node::kDict) fail("BUILD of something that is not an OrderedDict");
   }
   void push(Node* n) { stack_.push_back(n); }
   void push_scalar(PyValue v) { push(make(Node::kScalar, std::move(v))); }
@@ -283,6 +388,22 @@ class Parser {
       case 0x94: memo_put(memo_.size()); return;  // MEMOIZE: the next free index
       case 'h': memo_get(take_le(1)); return;
       case 'j': memo_get(take_le(4)); return;
+      case 'c': {  // GLOBAL "module\nname\n"
+        require_torch();
+        std::string module = take_line();
+        push_global(module, take_line());
+        return;
+      }
+      case 0x93: {  // STACK_GLOBAL
+        require_torch();
+        const Node* name = pop();
+        const Node* module = pop();
+        push_global(text_of(module, "the module name"), text_of(name, "the global's name"));
+        return;
+      }
+      case 'Q': persistent_id(); return;
+      case 'R': reduce(); return;
+      case 'b': build(); return;
       default:
         fail("not supported: only None, bool, int, float, str, bytes, list, tuple and dict can be read");
     }
@@ -293,6 +414,9 @@ class Parser {
       fail_at(op_pos_, "pickle expands to more than " + std::to_string(value_budget(in_.size())) +
                            " values through shared references");
     if (n->kind == Node::kScalar) return n->scalar;
+    if (n->kind == Node::kGlobal || n->kind == Node::kStorage)
+      fail_at(op_pos_, "a " + std::string(n->kind == Node::kGlobal ? "global" : "storage") +
+                           " outside a tensor is not a state-dict value");
     if (depth >= kMaxDepth) fail_at(op_pos_, "containers nested deeper than " + std::to_string(kMaxDepth));
     if (n->converting) fail_at(op_pos_, "a container contains itself (reference cycle)");
     n->converting = true;
@@ -310,6 +434,7 @@ class Parser {
 
   const std::string& in_;
   const std::string& name_;
+  PickleKind kind_;
   size_t pos_ = 0, op_pos_ = 0;
   unsigned char op_ = 0;
   std::deque<Node> arena_;  // stable addresses
@@ -320,7 +445,9 @@ class Parser {
 
 }  // namespace
 
-PyValue parse_pickle(const std::string& bytes, const std::string& name) { return Parser(bytes, name).run(); }
+PyValue parse_pickle(const std::string& bytes, const std::string& name, PickleKind kind) {
+  return Parser(bytes, name, kind).run();
+}
 
 PyValue read_pickle(const std::filesystem::path& path) { return parse_pickle(read_file(path), path.string()); }
 

@@ -5,6 +5,13 @@
 // marks. Anything that would run code or build an object (GLOBAL, REDUCE, BUILD,
 // numpy arrays, …) is a DataError naming the file, the opcode and its byte offset:
 // the reader never constructs anything but the values below.
+//
+// PickleKind::kTorchSave also reads the `data.pkl` of a torch.save archive (what every
+// checkpoint of the field is): `collections.OrderedDict` (state dicts; their `_metadata`
+// BUILD is dropped), tensors rebuilt by `torch._utils._rebuild_tensor_v2` (or
+// `_rebuild_parameter`) from persistent storage ids, as TensorRef values that name the
+// archive record holding the data, and the type tags LibTorch's own writer adds
+// (`torch.jit._pickle.restore_type_tag`, kept as the value). No other global is accepted.
 #pragma once
 #include <cstdint>
 #include <filesystem>
@@ -33,11 +40,23 @@ class PyValue {
     std::vector<PyValue> items;
     bool operator==(const Tuple& o) const { return items == o.items; }
   };
+  // A tensor of a torch.save archive: `storage_key` names the record `data/<key>` that
+  // holds its storage; the tensor is as_strided(sizes, strides, storage_offset) of it.
+  struct TensorRef {
+    std::string dtype;  // float32, float64, float16, bfloat16, int64, int32, int16, int8, uint8, bool
+    std::string storage_key;
+    int64_t storage_offset = 0;
+    std::vector<int64_t> sizes, strides;
+    bool operator==(const TensorRef& o) const {
+      return dtype == o.dtype && storage_key == o.storage_key && storage_offset == o.storage_offset &&
+             sizes == o.sizes && strides == o.strides;
+    }
+  };
   // Entries in insertion order, as a Python 3.7+ dict iterates. A key the pickle sets
   // twice (Python's pickler never writes one) appears twice; Python would keep the last.
   using Dict = std::vector<std::pair<PyValue, PyValue>>;
   // str is UTF-8 (validated).
-  using Storage = std::variant<None, bool, int64_t, double, std::string, Bytes, List, Tuple, Dict>;
+  using Storage = std::variant<None, bool, int64_t, double, std::string, Bytes, List, Tuple, Dict, TensorRef>;
 
   PyValue() = default;
   // Any alternative of Storage; pass the exact type (int64_t, not int).
@@ -52,7 +71,7 @@ class PyValue {
   const Storage& storage() const { return value_; }
 
   // Python's name for the type: "NoneType", "bool", "int", "float", "str", "bytes",
-  // "list", "tuple", "dict" (for error messages).
+  // "list", "tuple", "dict", "Tensor" (for error messages).
   const char* type_name() const;
 
   bool operator==(const PyValue& o) const { return value_ == o.value_; }
@@ -62,9 +81,11 @@ class PyValue {
   Storage value_;
 };
 
+enum class PickleKind { kPlainData, kTorchSave };
+
 // Parses one pickle from `bytes`; `name` (usually the file) starts every error message.
 // Bytes after STOP are ignored, as pickle.loads does.
-PyValue parse_pickle(const std::string& bytes, const std::string& name);
+PyValue parse_pickle(const std::string& bytes, const std::string& name, PickleKind kind = PickleKind::kPlainData);
 
 // parse_pickle of a whole file; DataError naming it when it cannot be read.
 PyValue read_pickle(const std::filesystem::path& path);

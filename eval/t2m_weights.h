@@ -1,8 +1,10 @@
-// Import of the official T2M evaluator weights: `text_mot_match/model/finest.tar` is a
-// torch.save dict with the state dicts `text_encoder`, `motion_encoder` and
-// `movement_encoder` (plus optimiser state, ignored). LibTorch reads it natively
-// (torch::pickle_load understands torch.save's zip format); the tensors are copied by
-// name into an Evaluator, whose children carry the official names.
+// Import of the official T2M evaluator weights: `text_mot_match/model/finest.tar` is what
+// T2M's TextMotionMatchTrainer.save writes — torch.save of a dict holding the state dicts
+// `text_encoder`, `motion_encoder` and `movement_encoder` (collections.OrderedDict with
+// `_metadata`), the optimisers' state dicts, `epoch` and `iter`. The archive is read with
+// LibTorch's zip reader and its pickle with eval/python_pickle.h (LibTorch's own
+// unpickler turns every OrderedDict into None); the optimiser entries are ignored and the
+// tensors copied by name into an Evaluator, whose children carry the official names.
 #pragma once
 #include <filesystem>
 

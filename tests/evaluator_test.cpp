@@ -2,11 +2,14 @@
 // GRUs, and the contrastive loss.
 #include "eval/evaluator_model.h"
 
+#include "eval/python_pickle.h"
 #include "eval/t2m_weights.h"
+#include "src/util/files.h"
 #include "src/util/error.h"
 #include "tests/test_support.h"
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 #include <torch/torch.h>
 
 #include <cmath>
@@ -118,7 +121,54 @@ TEST(T2mWeights, ImportsTheThreeStateDictsByName) {
   Evaluator wider(small().embedding_dim(7));
   EXPECT_THROW(load_t2m_weights(dir / "finest.tar", wider), DataError);
   std::ofstream(dir / "junk.tar") << "junk";
-  EXPECT_THROW(load_t2m_weights(dir / "junk.tar", target), DataError);
+  try {
+    load_t2m_weights(dir / "junk.tar", target);
+    FAIL() << "junk accepted";
+  } catch (const DataError& e) {
+    EXPECT_NE(std::string(e.what()).find("junk.tar: not a torch.save file"), std::string::npos) << e.what();
+  }
+}
+
+// The layout the official trainer writes (state dicts as OrderedDicts with _metadata, the
+// optimisers' state dicts, epoch, iter), made by Python's own torch.save
+// (scripts/make_t2m_fixture.py); every tensor arrives with the value Python saved.
+TEST(T2mWeights, LoadsTheOfficialTrainerLayoutWrittenByTorchSave) {
+  const std::filesystem::path fixtures = test::source_dir() / "tests" / "fixtures";
+  Evaluator model(small());
+  load_t2m_weights(fixtures / "t2m_finest_small.tar", model);
+  std::ifstream file(fixtures / "t2m_finest_small.json");
+  const nlohmann::json expected = nlohmann::json::parse(file);
+  size_t checked = 0;
+  for (const auto& p : model->named_parameters()) {
+    if (p.key().rfind("word_embedding", 0) == 0) continue;  // not part of finest.tar: GloVe rows
+    ASSERT_TRUE(expected.contains(p.key())) << p.key();
+    const auto& e = expected[p.key()];
+    EXPECT_EQ(p.value().sizes().vec(), e["shape"].get<std::vector<int64_t>>()) << p.key();
+    EXPECT_NEAR(p.value().to(torch::kFloat64).sum().item<double>(), e["sum"].get<double>(), 1e-5) << p.key();
+    EXPECT_EQ(p.value().flatten()[0].item<float>(), static_cast<float>(e["first"].get<double>())) << p.key();
+    ++checked;
+  }
+  EXPECT_EQ(checked, expected.size());
+}
+
+// What the torch.save reader refuses: a pickle that would run code, and a truncated one.
+TEST(T2mWeights, ForeignOrDamagedArchivesAreDataErrors) {
+  const std::string foreign = std::string("\x80\x02") + "cos\nsystem\n" + "X\x02\x00\x00\x00ls" + "\x85R.";
+  try {
+    parse_pickle(foreign, "evil.pkl", PickleKind::kTorchSave);
+    FAIL() << "os.system accepted";
+  } catch (const DataError& e) {
+    EXPECT_NE(std::string(e.what()).find("'os.system' is not a state-dict value"), std::string::npos) << e.what();
+  }
+  // The plain-data reader (GloVe pickles) still refuses every global.
+  EXPECT_THROW(parse_pickle("\x80\x02" "ccollections\nOrderedDict\n)R.", "plain.pkl"), DataError);
+  EXPECT_TRUE(parse_pickle("\x80\x02" "ccollections\nOrderedDict\n)R.", "od.pkl", PickleKind::kTorchSave)
+                  .is<PyValue::Dict>());
+  test::ScratchDir dir("finest_damaged");
+  const std::string bytes = ms::read_file(test::source_dir() / "tests" / "fixtures" / "t2m_finest_small.tar");
+  std::ofstream(dir / "cut.tar", std::ios::binary) << bytes.substr(0, bytes.size() / 2);
+  Evaluator model(small());
+  EXPECT_THROW(load_t2m_weights(dir / "cut.tar", model), DataError);
 }
 
 }  // namespace

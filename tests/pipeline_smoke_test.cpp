@@ -183,6 +183,30 @@ TEST_F(PipelineSmoke, Evaluator) {
   const auto evaluator_val = read_lines(run() + "/evaluator/metrics.jsonl", "val");
   EXPECT_GT(evaluator_val.back()["r_precision_top1"].get<double>(),
             evaluator_val.front()["r_precision_top1"].get<double>() + 0.1);
+  // Its co-embeddings from the command line: texts as word/POS tokens, motions as raw
+  // feature files; a motion embeds the same alone or beside others.
+  {
+    std::ofstream texts(dir() / "tokens.txt");
+    texts << "a/DET person/NOUN walk/VERB forward/ADV\na/DET person/NOUN jump/VERB\n";
+    std::ofstream one(dir() / "one.txt");
+    one << (dir() / "walk.npy").string() << "\n";
+    std::ofstream two(dir() / "two.txt");
+    two << (dir() / "estimated.npy").string() << "\n" << (dir() / "walk.npy").string() << "\n";
+  }
+  const std::string embed = "evaluator embed --evaluator " + run() + "/evaluator --out ";
+  auto text_embeddings = test::run_cli(embed + (dir() / "texts.npy").string() + " --texts " + (dir() / "tokens.txt").string());
+  ASSERT_EQ(text_embeddings.exit_code, 0) << text_embeddings.output;
+  EXPECT_EQ(read_npy<float>((dir() / "texts.npy").string()).shape, (std::vector<int64_t>{2, 128}));
+  auto alone = test::run_cli(embed + (dir() / "one.npy").string() + " --motions " + (dir() / "one.txt").string());
+  auto pair = test::run_cli(embed + (dir() / "two.npy").string() + " --motions " + (dir() / "two.txt").string());
+  ASSERT_EQ(alone.exit_code, 0) << alone.output;
+  ASSERT_EQ(pair.exit_code, 0) << pair.output;
+  const auto one_row = read_npy<float>((dir() / "one.npy").string()), two_rows = read_npy<float>((dir() / "two.npy").string());
+  ASSERT_EQ(two_rows.shape, (std::vector<int64_t>{2, 128}));
+  for (size_t k = 0; k < 128; ++k) EXPECT_NEAR(two_rows.data[128 + k], one_row.data[k], 1e-5) << k;
+  auto both = test::run_cli(embed + (dir() / "x.npy").string() + " --texts a --motions b");
+  EXPECT_EQ(both.exit_code, 2) << both.output;
+
   // With an evaluator, the tokenizer round trip also gets its FID.
   auto reconstruction = test::run_cli("eval reconstruction --run-dir " + run() + " --set data.root=" + packed());
   ASSERT_EQ(reconstruction.exit_code, 0) << reconstruction.output;
@@ -218,6 +242,29 @@ TEST_F(PipelineSmoke, Protocols) {
 }
 
 TEST_F(PipelineSmoke, Stream) {
+  // The run's text encoder from the command line (here the small one trained with the
+  // mask stage): the same caption gives the same features, another caption others.
+  {
+    std::ofstream captions(dir() / "captions.txt");
+    captions << "a person walks forward\na person jumps\na person walks forward\n";
+  }
+  auto encoded = test::run_cli("text encode " + stages() + " --file " + (dir() / "captions.txt").string() + " --out " +
+                               (dir() / "text.npy").string() + " --tokens-out " + (dir() / "text_tokens.npy").string());
+  ASSERT_EQ(encoded.exit_code, 0) << encoded.output;
+  const auto pooled = read_npy<float>((dir() / "text.npy").string());
+  ASSERT_EQ(pooled.shape, (std::vector<int64_t>{3, 128}));
+  const auto states = read_npy<float>((dir() / "text_tokens.npy").string());
+  ASSERT_EQ(states.shape.size(), 3u);
+  EXPECT_EQ(states.shape[0], 3);
+  EXPECT_EQ(states.shape[2], 128);
+  const auto row_distance = [&](int a, int b) {
+    double largest = 0;
+    for (int k = 0; k < 128; ++k) largest = std::max<double>(largest, std::abs(pooled.data[a * 128 + k] - pooled.data[b * 128 + k]));
+    return largest;
+  };
+  EXPECT_LT(row_distance(0, 2), 1e-5);  // the same caption, batch rows apart
+  EXPECT_GT(row_distance(0, 1), 1e-2);
+
   // Streaming: three instructions -> one continuous motion and its exports.
   {
     std::ofstream prompts(dir() / "prompts.txt");

@@ -4,6 +4,7 @@
 #include "src/text/text_encoder.h"
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 #include <torch/script.h>
 #include <torch/torch.h>
 
@@ -170,6 +171,38 @@ TEST(ClipWeights, LoadsTheTextTowerByNameFromATorchScriptArchive) {
   torch::NoGradGuard no_grad;
   const torch::Tensor ids = torch::randint(1, 300, {2, 8}, torch::kInt64), ends = torch::tensor({7, 4}, torch::kInt64);
   EXPECT_EQ(max_abs_diff(loaded(ids, ends).pooled, reference(ids, ends).pooled), 0.0);
+}
+
+// An archive written by Python's torch.jit.trace of CLIP's own model code, in float16
+// (scripts/make_clip_fixture.py): the loader finds the text tower by CLIP's names, and the
+// C++ tower gives the pooled features CLIP's encode_text computed for the same ids.
+TEST(ClipWeights, MatchesClipsOwnEncodeTextOnAnArchiveWrittenByPython) {
+  const fs::path fixtures = ms::test::source_dir() / "tests" / "fixtures";
+  TextTransformer tower = load_clip_text_transformer(fixtures / "clip_text_small.pt");
+  EXPECT_EQ(tower->options.vocab_size(), 320);
+  EXPECT_EQ(tower->options.context_length(), 16);
+  EXPECT_EQ(tower->options.width(), 64);
+  EXPECT_EQ(tower->options.layers(), 2);
+  EXPECT_EQ(tower->options.heads(), 1);
+  EXPECT_EQ(tower->options.embed_dim(), 32);
+  std::ifstream file(fixtures / "clip_text_small.json");
+  const nlohmann::json golden = nlohmann::json::parse(file);
+  const auto rows = golden["ids"].get<std::vector<std::vector<int64_t>>>();
+  const int64_t n = static_cast<int64_t>(rows.size());
+  torch::Tensor ids = torch::zeros({n, 16}, torch::kInt64), ends = torch::zeros({n}, torch::kInt64);
+  for (size_t i = 0; i < rows.size(); ++i) {
+    for (size_t j = 0; j < rows[i].size(); ++j) ids[i][j] = rows[i][j];
+    ends[i] = static_cast<int64_t>(rows[i].size()) - 1;
+  }
+  const auto expected = golden["pooled"].get<std::vector<std::vector<float>>>();
+  torch::Tensor reference = torch::empty({n, 32});
+  for (size_t i = 0; i < expected.size(); ++i)
+    for (size_t j = 0; j < expected[i].size(); ++j) reference[i][j] = expected[i][j];
+  torch::NoGradGuard no_grad;
+  tower->eval();
+  const torch::Tensor pooled = tower(ids, ends).pooled;
+  EXPECT_LT(max_abs_diff(pooled, reference), 1e-4) << pooled << reference;
+  EXPECT_GT(reference.abs().max().item<double>(), 0.1);  // not a near-zero output
 }
 
 TEST(ClipWeights, NamesTheMissingOrMisShapedTensor) {

@@ -1,11 +1,16 @@
 // motionstream eval t2m: the text-to-motion protocol on a trained run.
 #include <iostream>
+#include <iterator>
+#include <sstream>
 
 #include "eval/composition_protocol.h"
 #include "eval/evaluator.h"
 #include "eval/t2m_protocol.h"
 #include "src/cli/command_context.h"
 #include "src/data/packed.h"
+#include "src/util/error.h"
+#include "src/util/text_lines.h"
+#include "src/util/npy.h"
 
 namespace ms::cli {
 namespace {
@@ -71,6 +76,49 @@ int run_evaluator_import(int argc, char** argv) {
   return 0;
 }
 
+int run_evaluator_embed(int argc, char** argv) {
+  cxxopts::Options options(argv[0],
+                           "The evaluator's co-embeddings (N, d): texts as HumanML3D word/POS tokens, one caption a "
+                           "line, or motions as a list of raw (un-normalised) (T, 263) feature files, one path a line, "
+                           "each embedded as T2M does (its own mean/std, cut to a multiple of 4, padded to 196).");
+  add_config_options(options);
+  options.add_options()("evaluator", "Evaluator run directory (or a checkpoint in one)", cxxopts::value<std::string>())(
+      "texts", "Token lines: 'a/DET man/NOUN walk/VERB'", cxxopts::value<std::string>())(
+      "motions", "Feature file paths, one a line", cxxopts::value<std::string>())(
+      "out", "Embeddings (.npy, float32)", cxxopts::value<std::string>());
+  auto args = parse_or_throw(options, argc, argv);
+  if (args.count("texts") == args.count("motions")) throw UsageError("give exactly one of --texts and --motions");
+  const std::string out = required(args, "out");
+  const std::string list = args.count("texts") ? args["texts"].as<std::string>() : args["motions"].as<std::string>();
+  const std::vector<std::string> lines = read_nonblank_lines(list);
+  const CommandContext context(args, {"eval.evaluator=" + required(args, "evaluator")});
+  eval::TextMotionEvaluator evaluator = eval::TextMotionEvaluator::load(context.config(), context.device());
+  Eigen::MatrixXd embeddings;
+  if (args.count("texts")) {
+    std::vector<std::vector<std::string>> tokens;
+    for (const auto& line : lines) {
+      std::istringstream words(line);
+      tokens.emplace_back(std::istream_iterator<std::string>(words), std::istream_iterator<std::string>());
+    }
+    embeddings = evaluator.embed_texts(tokens);
+  } else {
+    std::vector<motion::FeatureMatrix> motions;
+    for (const auto& path : lines) {
+      const Array<float> a = read_npy<float>(path);
+      if (a.shape.size() != 2 || a.shape[1] != motion::kFeatureDim)
+        throw DataError(path + ": expected (T, " + std::to_string(motion::kFeatureDim) + ") features");
+      motions.push_back(Eigen::Map<const motion::FeatureMatrix>(a.data.data(), a.shape[0], motion::kFeatureDim));
+    }
+    embeddings = evaluator.embed_motions(motions);
+  }
+  const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> rows = embeddings.cast<float>();
+  write_npy<float>(out, {rows.rows(), rows.cols()}, rows.data());
+  std::cout << "wrote " << out << " (" << rows.rows() << " x " << rows.cols() << ")\n";
+  return 0;
+}
+
+const CommandRegistration embed_registration("evaluator embed", "The evaluator's embeddings of texts or motions",
+                                             run_evaluator_embed);
 const CommandRegistration import_registration("evaluator import", "Evaluator run directory from the official T2M weights",
                                               run_evaluator_import);
 const CommandRegistration registration("eval t2m", "Text-to-motion protocol: FID, R-precision, MM-Dist, ... with CIs",
