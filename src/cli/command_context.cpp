@@ -20,12 +20,10 @@ config::Resolved load_config(const cxxopts::ParseResult& args, const std::vector
   return config::load(file, overrides);
 }
 
-CommandContext::CommandContext(const cxxopts::ParseResult& args, const std::vector<std::string>& extra,
-                               int64_t blas_threads)
+CommandContext::CommandContext(const cxxopts::ParseResult& args, const std::vector<std::string>& extra)
     : resolved_(load_config(args, extra)), device_(resolve_device(resolved_.config.device)) {
-  const config::Config& c = resolved_.config;
-  configure_threads(c.threads, blas_threads > 0 ? blas_threads : c.threads);
-  seed_everything(c.seed);
+  configure_threads(resolved_.config.threads);
+  seed_everything(resolved_.config.seed);
 }
 
 }  // namespace ms::cli

@@ -18,10 +18,9 @@ config::Resolved load_config(const cxxopts::ParseResult& args, const std::vector
 
 class CommandContext {
  public:
-  // Loads the config, resolves the device, sets the thread counts (`blas_threads` 0: as
-  // `threads`) and seeds every generator with `seed`.
-  explicit CommandContext(const cxxopts::ParseResult& args, const std::vector<std::string>& extra = {},
-                          int64_t blas_threads = 0);
+  // Loads the config, resolves the device, sets the thread counts (`threads`) and seeds
+  // every generator with `seed`.
+  explicit CommandContext(const cxxopts::ParseResult& args, const std::vector<std::string>& extra = {});
 
   const config::Resolved& resolved() const { return resolved_; }
   const config::Config& config() const { return resolved_.config; }
