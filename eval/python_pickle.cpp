@@ -99,7 +99,7 @@ struct Node {
   enum Kind { kScalar, kList, kTuple, kDict, kGlobal, kStorage } kind = kScalar;
   PyValue scalar;
   std::string text;  // kGlobal: module.name; kStorage: the record key
-  std::string dtype;  // kStorage
+  std::string storage_type;  // kStorage
   std::vector<Node*> items;  // dict: key, value, key, value, …
   bool converting = false;   // on the current conversion path: a reference cycle
 };
@@ -161,16 +161,14 @@ class Parser {
   }
 
   // ------------------------------------------------------------- torch.save pickles
-  // The dtype of a storage class torch.save names ("torch.FloatStorage" -> float32).
-  static const char* storage_dtype(const std::string& global) {
-    static const std::pair<const char*, const char*> types[] = {
-        {"torch.FloatStorage", "float32"}, {"torch.DoubleStorage", "float64"}, {"torch.HalfStorage", "float16"},
-        {"torch.BFloat16Storage", "bfloat16"}, {"torch.LongStorage", "int64"}, {"torch.IntStorage", "int32"},
-        {"torch.ShortStorage", "int16"}, {"torch.CharStorage", "int8"}, {"torch.ByteStorage", "uint8"},
-        {"torch.BoolStorage", "bool"}};
-    for (const auto& [name, dtype] : types)
-      if (global == name) return dtype;
-    return nullptr;
+  // "torch.FloatStorage" -> "FloatStorage"; empty for a global that is not a storage class.
+  static std::string storage_class(const std::string& global) {
+    const std::string prefix = "torch.", suffix = "Storage";
+    if (global.size() <= prefix.size() + suffix.size() || global.compare(0, prefix.size(), prefix) != 0 ||
+        global.compare(global.size() - suffix.size(), suffix.size(), suffix) != 0 ||
+        global.find('.', prefix.size()) != std::string::npos)
+      return {};
+    return global.substr(prefix.size());
   }
   void require_torch() {
     if (kind_ != PickleKind::kTorchSave)
@@ -181,7 +179,7 @@ class Parser {
     const std::string global = module + "." + name;
     if (global != "collections.OrderedDict" && global != "torch._utils._rebuild_tensor_v2" &&
         global != "torch._utils._rebuild_parameter" && global != "torch.jit._pickle.restore_type_tag" &&
-        !storage_dtype(global))
+        storage_class(global).empty())
       fail("'" + global + "' is not a state-dict value (only OrderedDict, tensors and their storages are read)");
     Node* n = make(Node::kGlobal);
     n->text = global;
@@ -215,11 +213,11 @@ class Parser {
     if (pid->kind != Node::kTuple || pid->items.size() < 5 || text_of(pid->items[0], "the persistent id's tag") != "storage")
       fail("a persistent id that is not ('storage', type, key, location, size)");
     const Node* type = pid->items[1];
-    const char* dtype = type->kind == Node::kGlobal ? storage_dtype(type->text) : nullptr;
-    if (!dtype) fail("a persistent id without a storage type");
+    const std::string storage_type = type->kind == Node::kGlobal ? storage_class(type->text) : std::string();
+    if (storage_type.empty()) fail("a persistent id without a storage type");
     Node* storage = make(Node::kStorage);
     storage->text = text_of(pid->items[2], "the storage key");
-    storage->dtype = dtype;
+    storage->storage_type = storage_type;
     push(storage);
   }
   void reduce() {
@@ -234,7 +232,7 @@ class Parser {
     } else if (callable->text == "torch._utils._rebuild_tensor_v2") {
       if (a.size() < 4 || a[0]->kind != Node::kStorage) fail("a tensor without (storage, offset, size, stride)");
       PyValue::TensorRef t;
-      t.dtype = a[0]->dtype;
+      t.storage_type = a[0]->storage_type;
       t.storage_key = a[0]->text;
       t.storage_offset = int_of(a[1], "the storage offset");
       t.sizes = ints_of(a[2], "the size");

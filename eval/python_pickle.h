@@ -9,7 +9,7 @@
 // PickleKind::kTorchSave also reads the `data.pkl` of a torch.save archive (what every
 // checkpoint of the field is): `collections.OrderedDict` (state dicts; their `_metadata`
 // BUILD is dropped), tensors rebuilt by `torch._utils._rebuild_tensor_v2` (or
-// `_rebuild_parameter`) from persistent storage ids, as TensorRef values that name the
+// `_rebuild_parameter`) from persistent storage ids (any `torch.*Storage` class), as TensorRef values that name the
 // archive record holding the data, and the type tags LibTorch's own writer adds
 // (`torch.jit._pickle.restore_type_tag`, kept as the value). No other global is accepted.
 #pragma once
@@ -43,12 +43,12 @@ class PyValue {
   // A tensor of a torch.save archive: `storage_key` names the record `data/<key>` that
   // holds its storage; the tensor is as_strided(sizes, strides, storage_offset) of it.
   struct TensorRef {
-    std::string dtype;  // float32, float64, float16, bfloat16, int64, int32, int16, int8, uint8, bool
+    std::string storage_type;  // the storage class torch.save names: "FloatStorage", "LongStorage", ...
     std::string storage_key;
     int64_t storage_offset = 0;
     std::vector<int64_t> sizes, strides;
     bool operator==(const TensorRef& o) const {
-      return dtype == o.dtype && storage_key == o.storage_key && storage_offset == o.storage_offset &&
+      return storage_type == o.storage_type && storage_key == o.storage_key && storage_offset == o.storage_offset &&
              sizes == o.sizes && strides == o.strides;
     }
   };

@@ -15,14 +15,16 @@ namespace ms::eval {
 
 namespace {
 
-c10::ScalarType scalar_type(const std::string& dtype) {
+// The element type of a torch.save storage class.
+c10::ScalarType scalar_type(const std::string& storage_type, const std::string& source, const std::string& name) {
   static const std::pair<const char*, c10::ScalarType> types[] = {
-      {"float32", c10::kFloat}, {"float64", c10::kDouble}, {"float16", c10::kHalf}, {"bfloat16", c10::kBFloat16},
-      {"int64", c10::kLong},    {"int32", c10::kInt},      {"int16", c10::kShort},  {"int8", c10::kChar},
-      {"uint8", c10::kByte},    {"bool", c10::kBool}};
-  for (const auto& [name, type] : types)
-    if (dtype == name) return type;
-  throw std::logic_error("unknown dtype " + dtype);
+      {"FloatStorage", c10::kFloat}, {"DoubleStorage", c10::kDouble}, {"HalfStorage", c10::kHalf},
+      {"BFloat16Storage", c10::kBFloat16}, {"LongStorage", c10::kLong}, {"IntStorage", c10::kInt},
+      {"ShortStorage", c10::kShort}, {"CharStorage", c10::kChar}, {"ByteStorage", c10::kByte},
+      {"BoolStorage", c10::kBool}};
+  for (const auto& [type_name, type] : types)
+    if (storage_type == type_name) return type;
+  throw DataError(source + ": tensor '" + name + "' is stored as " + storage_type + ", not a real or integer type");
 }
 
 // The tensor a TensorRef names, copied out of the archive's `data/<key>` record.
@@ -31,7 +33,7 @@ torch::Tensor materialize(caffe2::serialize::PyTorchStreamReader& archive, const
   const std::string record = "data/" + ref.storage_key;
   if (!archive.hasRecord(record)) throw DataError(source + ": tensor '" + name + "' has no storage record " + record);
   auto [data, bytes] = archive.getRecord(record);
-  const c10::ScalarType type = scalar_type(ref.dtype);
+  const c10::ScalarType type = scalar_type(ref.storage_type, source, name);
   const int64_t elements = static_cast<int64_t>(bytes / c10::elementSize(type));
   int64_t last = ref.storage_offset;  // the furthest element the view reaches
   for (size_t d = 0; d < ref.sizes.size(); ++d) {

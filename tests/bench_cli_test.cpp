@@ -1,17 +1,13 @@
 // The benchmark commands leave a user's run directory as it was: they work in a scratch
 // directory of their own and remove it.
 #include <fstream>
-#include <iterator>
+
+#include "src/util/files.h"
 
 #include "tests/test_support.h"
 
 namespace ms {
 namespace {
-
-std::string read_all(const std::filesystem::path& path) {
-  std::ifstream in(path);
-  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
-}
 
 TEST(BenchCli, StreamNeverTouchesTheRunDirectory) {
   test::ScratchDir dir("bench_stream");
@@ -22,12 +18,12 @@ TEST(BenchCli, StreamNeverTouchesTheRunDirectory) {
                              " --run-dir " + run.string() + " --instructions 2 --seconds 1 --json " +
                              (dir / "bench.json").string());
   ASSERT_EQ(bench.exit_code, 0) << bench.output;
-  EXPECT_EQ(read_all(run / "text" / "vocabulary.json"), "[\"kept\"]\n");
+  EXPECT_EQ(read_file(run / "text" / "vocabulary.json"), "[\"kept\"]\n");
   size_t entries = 0;
   for (auto it = std::filesystem::recursive_directory_iterator(run); it != std::filesystem::recursive_directory_iterator(); ++it)
     ++entries;
   EXPECT_EQ(entries, 2u) << "only text/ and its vocabulary.json";
-  EXPECT_NE(read_all(dir / "bench.json").find("latency_p50_s"), std::string::npos);
+  EXPECT_NE(read_file(dir / "bench.json").find("latency_p50_s"), std::string::npos);
 }
 
 }  // namespace

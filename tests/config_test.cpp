@@ -148,6 +148,14 @@ TEST(Config, DefaultsAreTheOptionsStructsOwn) {
             std::string::npos);
 }
 
+TEST(Config, EnumKeysReadAndWriteTheirNames) {
+  EXPECT_EQ(load("", {"tokenizer.codebook_mode=ema"}).config.tokenizer.quantizer().codebook_mode(), model::CodebookMode::kEma);
+  const Resolved loss = load("", {"tokenizer.codebook_mode=loss"});
+  EXPECT_EQ(loss.config.tokenizer.quantizer().codebook_mode(), model::CodebookMode::kLoss);
+  EXPECT_NE(loss.yaml.find("codebook_mode: loss\n"), std::string::npos);
+  EXPECT_NE(error_of("", {"tokenizer.codebook_mode=EMA"}).find("must be one of ema | loss, got 'EMA'"), std::string::npos);
+}
+
 TEST(Config, KeysAreListedAsTheyWouldBeWritten) {
   const std::string keys = describe_keys();
   EXPECT_NE(keys.find("tokenizer.ema_decay  (a number, default 0.99)"), std::string::npos) << keys;

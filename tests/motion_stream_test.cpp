@@ -21,10 +21,8 @@ namespace {
 const std::vector<std::string> kCaptions = {"a person walks forward", "a person waves", "jumps up", "sits down"};
 
 struct Pipeline {
-  explicit Pipeline(const std::string& name, std::vector<std::string> overrides = {}) : dir(name) {
-    overrides.push_back("run_dir=" + dir.path().string());
-    overrides.push_back("device=cpu");
-    config = config::load("", overrides).config;
+  explicit Pipeline(const std::string& name) : dir(name) {
+    config = test::tiny_config(dir.path());
     generator = pipeline::TextToMotion::untrained(config, c10::Device(c10::kCPU), kCaptions);
   }
   test::ScratchDir dir;

@@ -46,6 +46,9 @@ class PipelineSmoke : public ::testing::Test {
  protected:
   static void SetUpTestSuite() { dir_ = std::make_unique<test::ScratchDir>("smoke"); }
   static void TearDownTestSuite() { dir_.reset(); }
+  // Each stage runs on what the earlier ones wrote: after a failure the later stages
+  // would only fail again for the same reason, so they are skipped (and reported as
+  // skipped); when every stage passes, none is.
   void SetUp() override {
     if (broken_) GTEST_SKIP() << "an earlier stage failed";
   }

@@ -6,7 +6,9 @@
 #include <cstdlib>
 #include <filesystem>
 #include <string>
+#include <vector>
 
+#include "src/config/config.h"
 #include "src/util/files.h"
 
 namespace ms::test {
@@ -46,6 +48,12 @@ class ScratchDir : public ScratchDirectory {
   explicit ScratchDir(const std::string& name) : ScratchDirectory("ms_test_" + name) {}
   std::filesystem::path operator/(const std::string& s) const { return path() / s; }
 };
+
+// The embedded tiny config on the CPU with its run directory at `run_dir`, `overrides` last.
+inline config::Config tiny_config(const std::filesystem::path& run_dir, std::vector<std::string> overrides = {}) {
+  overrides.insert(overrides.begin(), {"run_dir=" + run_dir.string(), "device=cpu"});
+  return config::load("", overrides).config;
+}
 
 struct CommandResult {
   int exit_code;

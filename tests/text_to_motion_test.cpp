@@ -16,15 +16,9 @@ namespace {
 
 const std::vector<std::string> kCaptions = {"a person walks forward", "a person waves", "jumps up"};
 
-config::Config tiny(const test::ScratchDir& dir, std::vector<std::string> overrides = {}) {
-  overrides.push_back("run_dir=" + dir.path().string());
-  overrides.push_back("device=cpu");
-  return config::load("", overrides).config;
-}
-
 TEST(TextToMotion, GeneratesOneMotionPerCaptionOfTheAskedTokens) {
   test::ScratchDir dir("t2m_lengths");
-  auto g = TextToMotion::untrained(tiny(dir), c10::Device(c10::kCPU), kCaptions);
+  auto g = TextToMotion::untrained(test::tiny_config(dir.path()), c10::Device(c10::kCPU), kCaptions);
   const std::vector<motion::FeatureMatrix> motions = g->generate(kCaptions, torch::tensor({2, 7, 12}, torch::kInt64));
   ASSERT_EQ(motions.size(), 3u);
   EXPECT_EQ(motions[0].rows(), 2 * g->frames_per_token());
@@ -39,7 +33,7 @@ TEST(TextToMotion, GeneratesOneMotionPerCaptionOfTheAskedTokens) {
 
 TEST(TextToMotion, KeepsTheMemoryCodesAndPadsBeyondEachLength) {
   test::ScratchDir dir("t2m_memory");
-  auto g = TextToMotion::untrained(tiny(dir), c10::Device(c10::kCPU), kCaptions);
+  auto g = TextToMotion::untrained(test::tiny_config(dir.path()), c10::Device(c10::kCPU), kCaptions);
   const int64_t q = g->tokenizer()->options.quantizer().num_quantizers();
   const torch::Tensor memory = torch::randint(200, {2, q, 4}, torch::kInt64);
   const torch::Tensor codes = g->generate_codes({kCaptions[0], kCaptions[1]}, torch::tensor({3, 6}, torch::kInt64), memory);
@@ -52,7 +46,7 @@ TEST(TextToMotion, KeepsTheMemoryCodesAndPadsBeyondEachLength) {
 
 TEST(TextToMotion, SameSeedSameMotion) {
   test::ScratchDir dir("t2m_seed");
-  auto g = TextToMotion::untrained(tiny(dir), c10::Device(c10::kCPU), kCaptions);
+  auto g = TextToMotion::untrained(test::tiny_config(dir.path()), c10::Device(c10::kCPU), kCaptions);
   const auto draw = [&](int64_t seed) {
     torch::manual_seed(static_cast<uint64_t>(seed));
     return g->generate({kCaptions[2]}, torch::tensor({8}, torch::kInt64)).front();
@@ -64,7 +58,7 @@ TEST(TextToMotion, SameSeedSameMotion) {
 
 TEST(TextToMotion, FramesPerTokenFollowTheTokenizer) {
   test::ScratchDir dir("t2m_stride");
-  auto g = TextToMotion::untrained(tiny(dir, {"tokenizer.down_t=1", "train.tokenizer.window=64"}),
+  auto g = TextToMotion::untrained(test::tiny_config(dir.path(), {"tokenizer.down_t=1", "train.tokenizer.window=64"}),
                                    c10::Device(c10::kCPU), kCaptions);
   EXPECT_EQ(g->frames_per_token(), 2);
   EXPECT_EQ(g->tokens_for(1.0), 10);
@@ -75,7 +69,7 @@ TEST(TextToMotion, FramesPerTokenFollowTheTokenizer) {
 TEST(TextToMotion, AnUntrainedRunDirectoryNamesTheCommandThatTrainsIt) {
   test::ScratchDir dir("t2m_missing");
   try {
-    TextToMotion g(tiny(dir), c10::Device(c10::kCPU));
+    TextToMotion g(test::tiny_config(dir.path()), c10::Device(c10::kCPU));
     FAIL() << "an empty run directory must be a UsageError";
   } catch (const UsageError& e) {
     EXPECT_NE(std::string(e.what()).find("motionstream train tokenizer"), std::string::npos) << e.what();

@@ -232,13 +232,6 @@ ResidualVQ tiny_rvq(int64_t dim, int64_t layers, int64_t size, double decay) {
   return ResidualVQ(ResidualVQOptions(dim, layers, size).ema_decay(decay).quantizer_dropout_prob(0.0));
 }
 
-TEST(Rvq, ParsesCodebookMode) {
-  EXPECT_EQ(parse_codebook_mode("ema"), CodebookMode::kEma);
-  EXPECT_EQ(parse_codebook_mode("loss"), CodebookMode::kLoss);
-  EXPECT_EQ(to_string(CodebookMode::kLoss), "loss");
-  EXPECT_THROW(parse_codebook_mode("EMA"), UsageError);
-}
-
 TEST(Rvq, FirstBatchInitialisesEachLayerWithItsInputVectors) {
   // Decay 1 freezes the EMA, so the codebooks stay exactly as initialised.
   ResidualVQ rvq = tiny_rvq(4, 2, 16, 1.0);

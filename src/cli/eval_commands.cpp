@@ -1,12 +1,14 @@
 // motionstream eval t2m: the text-to-motion protocol on a trained run.
 #include <iostream>
 #include <iterator>
+#include <optional>
 #include <sstream>
 
 #include "eval/composition_protocol.h"
 #include "eval/evaluator.h"
 #include "eval/t2m_protocol.h"
 #include "src/cli/command_context.h"
+#include "src/data/feature_file.h"
 #include "src/data/packed.h"
 #include "src/util/error.h"
 #include "src/util/text_lines.h"
@@ -104,10 +106,10 @@ int run_evaluator_embed(int argc, char** argv) {
   } else {
     std::vector<motion::FeatureMatrix> motions;
     for (const auto& path : lines) {
-      const Array<float> a = read_npy<float>(path);
-      if (a.shape.size() != 2 || a.shape[1] != motion::kFeatureDim)
-        throw DataError(path + ": expected (T, " + std::to_string(motion::kFeatureDim) + ") features");
-      motions.push_back(Eigen::Map<const motion::FeatureMatrix>(a.data.data(), a.shape[0], motion::kFeatureDim));
+      data::DataProblems problems;
+      std::optional<motion::FeatureMatrix> features = data::read_feature_file(path, problems);
+      if (!features) throw DataError(problems.front().to_string());
+      motions.push_back(std::move(*features));
     }
     embeddings = evaluator.embed_motions(motions);
   }

@@ -39,11 +39,8 @@ void declare_transformer(Schema& s, const std::string& name, model::TransformerO
   s.add<int64_t>(p + "heads", &t.heads(), "Attention heads (must divide the width).", {{1}, {}});
   s.add<int64_t>(p + "ffn_width", &t.ffn_width(), "Hidden width of each block's feed-forward layer.", {{1}, {}});
   s.add<double>(p + "dropout", &t.dropout(), "Dropout in attention, feed-forward and embeddings.", {{0.0}, {1.0}});
-  s.add_choice<model::ConditionMode>(p + "condition", &t.condition(),
-                                     {{"cross_attention", model::ConditionMode::kCrossAttention},
-                                      {"in_context", model::ConditionMode::kInContext},
-                                      {"adaln_zero", model::ConditionMode::kAdaLnZero}},
-                                     "Text injection: cross_attention, in_context (pooled text as a token) or adaln_zero.");
+  s.add_choice(p + "condition", &t.condition(), model::kConditionModes,
+               "Text injection: cross_attention, in_context (pooled text as a token) or adaln_zero.");
   s.add<int64_t>(p + "compression", &t.compression(),
                  "Token compression R: tokens merged per position (the paper: 1, 2 or 4).", {{1}, {8}});
   s.add<double>(p + "condition_drop", &condition_drop,
@@ -67,9 +64,8 @@ void declare(Config& c, Schema& s) {
   s.add<int>("data.min_frames", &c.data.min_frames, "Shortest motion (frames) used.", {{1}, {}});
   s.add<int>("data.max_frames", &c.data.max_frames, "Longest motion (frames) used.", {{1}, {}});
   s.add<double>("data.fps", &c.data.fps, "Frame rate of the features (HumanML3D 20, BABEL 30).", {{1.0}, {1000.0}});
-  s.add_choice<data::BadClipPolicy>("data.on_bad_clip", &c.data.on_bad_clip,
-                                    {{"fail", data::BadClipPolicy::fail}, {"skip", data::BadClipPolicy::skip}},
-                                    "A clip that cannot be read: fail (stop, naming it) or skip (count and go on).");
+  s.add_choice("data.on_bad_clip", &c.data.on_bad_clip, data::kBadClipPolicies,
+               "A clip that cannot be read: fail (stop, naming it) or skip (count and go on).");
   s.add<double>("data.feat_bias", &c.data.feat_bias,
                 "Std divisor for the root (0..3) and foot-contact dims before normalising (1 = none).",
                 {{1e-6}, {1e6}});
@@ -86,9 +82,8 @@ void declare(Config& c, Schema& s) {
   s.add<int64_t>("tokenizer.code_dim", &conv.code_dim(), "Dimension of each code (latent projected down).", {{1}, {}});
   s.add<int64_t>("tokenizer.num_quantizers", &vq.num_quantizers(), "Residual VQ layers.", {{1}, {}});
   s.add<int64_t>("tokenizer.codebook_size", &vq.codebook_size(), "Codes per layer.", {{2}, {}});
-  s.add_choice<model::CodebookMode>("tokenizer.codebook_mode", &vq.codebook_mode(),
-                                    {{"ema", model::CodebookMode::kEma}, {"loss", model::CodebookMode::kLoss}},
-                                    "Codebook update: ema (EMA + dead-code reset) or loss (the paper's L_emb term).");
+  s.add_choice("tokenizer.codebook_mode", &vq.codebook_mode(), model::kCodebookModes,
+               "Codebook update: ema (EMA + dead-code reset) or loss (the paper's L_emb term).");
   s.add<double>("tokenizer.ema_decay", &vq.ema_decay(), "EMA decay of the codebooks.", {{0.0}, {1.0}});
   s.add<double>("tokenizer.commitment_weight", &vq.commitment_weight(), "Weight of the commitment loss.", {{0.0}, {}});
   s.add<double>("tokenizer.quantizer_dropout_prob", &vq.quantizer_dropout_prob(),

@@ -167,9 +167,13 @@ size_t edit_distance(const std::string& a, const std::string& b) {
 
 void Schema::not_one_of(const std::string& key, const std::vector<std::string>& names, const std::string& value,
                         const std::string& where) {
-  std::string allowed;
-  for (const auto& name : names) allowed += (allowed.empty() ? "" : " | ") + name;
-  throw UsageError(where + ": key '" + key + "' must be one of " + allowed + ", got '" + value + "'");
+  throw UsageError(where + ": key '" + key + "' must be one of " + alternatives(names) + ", got '" + value + "'");
+}
+
+std::string Schema::alternatives(const std::vector<std::string>& names) {
+  std::string text;
+  for (const auto& name : names) text += (text.empty() ? "" : " | ") + name;
+  return text;
 }
 
 void Schema::add_option(std::unique_ptr<Option> option) {

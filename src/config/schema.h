@@ -53,6 +53,8 @@ class Schema {
   std::string describe() const;
   std::vector<std::string> keys() const;
 
+  // "a | b | c".
+  static std::string alternatives(const std::vector<std::string>& names);
   // A UsageError at `where`: `key` must be one of `names`, got `value`.
   [[noreturn]] static void not_one_of(const std::string& key, const std::vector<std::string>& names,
                                       const std::string& value, const std::string& where);
@@ -86,8 +88,7 @@ void Schema::add_choice(const std::string& key, E* field, const std::vector<std:
   option->help = help;
   std::vector<std::string> all;
   for (const auto& entry : names) all.push_back(entry.first);
-  option->type_name = "one of";
-  for (size_t i = 0; i < all.size(); ++i) option->type_name += (i ? " | " : " ") + all[i];
+  option->type_name = "one of " + alternatives(all);
   option->default_text = name_of(*field);
   option->assign = [field, names, all, key](const YAML::Node& node, const std::string& at) {
     const std::string value = node.IsScalar() ? node.Scalar() : std::string("a non-scalar value");

@@ -2,6 +2,7 @@
 // written here once (HumanML3D's official loader); src/config binds them to `data.*`.
 #pragma once
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace ms::data {
@@ -11,7 +12,10 @@ enum class BadClipPolicy {
   skip,  // bad clips are left out and listed in MotionDataset::skipped
 };
 
-// "fail" / "skip"; anything else is a UsageError naming `key`.
+// The names configs and --on-bad-clip use.
+inline const std::vector<std::pair<std::string, BadClipPolicy>> kBadClipPolicies = {{"fail", BadClipPolicy::fail},
+                                                                                  {"skip", BadClipPolicy::skip}};
+// One of kBadClipPolicies' names; anything else is a UsageError naming `key`.
 BadClipPolicy parse_bad_clip_policy(const std::string& value, const std::string& key);
 
 struct DataOptions {

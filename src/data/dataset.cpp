@@ -29,8 +29,8 @@ size_t MotionDataset::frame_count() const {
 }
 
 BadClipPolicy parse_bad_clip_policy(const std::string& value, const std::string& key) {
-  if (value == "fail") return BadClipPolicy::fail;
-  if (value == "skip") return BadClipPolicy::skip;
+  for (const auto& [name, policy] : kBadClipPolicies)
+    if (value == name) return policy;
   throw UsageError(key + ": expected 'fail' or 'skip', got '" + value + "'");
 }
 

@@ -1,18 +1,10 @@
 #include "src/model/conditioned_transformer.h"
 
 #include "src/model/text_features.h"
-#include "src/util/error.h"
 
 namespace ms::model {
 
 namespace F = torch::nn::functional;
-
-ConditionMode parse_condition_mode(const std::string& value, const std::string& key) {
-  if (value == "cross_attention") return ConditionMode::kCrossAttention;
-  if (value == "in_context") return ConditionMode::kInContext;
-  if (value == "adaln_zero") return ConditionMode::kAdaLnZero;
-  throw UsageError(key + ": '" + value + "' is not one of cross_attention, in_context, adaln_zero");
-}
 
 TransformerBlockImpl::TransformerBlockImpl(TransformerOptions options_) : options(options_) { reset(); }
 

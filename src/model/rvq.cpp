@@ -1,16 +1,7 @@
 #include "src/model/rvq.h"
 
-#include "src/util/error.h"
 
 namespace ms::model {
-
-CodebookMode parse_codebook_mode(const std::string& name) {
-  if (name == "ema") return CodebookMode::kEma;
-  if (name == "loss") return CodebookMode::kLoss;
-  throw UsageError("codebook mode '" + name + "' is neither 'ema' nor 'loss'");
-}
-
-std::string to_string(CodebookMode mode) { return mode == CodebookMode::kEma ? "ema" : "loss"; }
 
 ResidualVQImpl::ResidualVQImpl(ResidualVQOptions options_) : options(std::move(options_)) { reset(); }
 

@@ -7,6 +7,8 @@
 
 #include <cstdint>
 #include <string>
+#include <utility>
+#include <vector>
 
 namespace ms::model {
 
@@ -33,9 +35,9 @@ enum class CodebookMode {
   kEma,   // codebook = EMA of the vectors assigned to each code; no codebook loss
   kLoss,  // codebook is a parameter trained by ||sg(x) - q||^2 (L_emb)
 };
-// "ema" | "loss"; anything else is a UsageError naming the value.
-CodebookMode parse_codebook_mode(const std::string& name);
-std::string to_string(CodebookMode mode);
+// The names configs use.
+inline const std::vector<std::pair<std::string, CodebookMode>> kCodebookModes = {{"ema", CodebookMode::kEma},
+                                                                               {"loss", CodebookMode::kLoss}};
 
 struct ResidualVQOptions {
   ResidualVQOptions() = default;

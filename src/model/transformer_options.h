@@ -8,12 +8,17 @@
 
 #include <cstdint>
 #include <string>
+#include <utility>
+#include <vector>
 
 namespace ms::model {
 
 enum class ConditionMode { kCrossAttention, kInContext, kAdaLnZero };
-// "cross_attention" | "in_context" | "adaln_zero"; else a UsageError naming `key`.
-ConditionMode parse_condition_mode(const std::string& value, const std::string& key);
+// The names configs use.
+inline const std::vector<std::pair<std::string, ConditionMode>> kConditionModes = {
+    {"cross_attention", ConditionMode::kCrossAttention},
+    {"in_context", ConditionMode::kInContext},
+    {"adaln_zero", ConditionMode::kAdaLnZero}};
 
 struct TransformerOptions {
   TORCH_ARG(int64_t, width) = 384;
