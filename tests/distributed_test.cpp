@@ -1,13 +1,21 @@
 // Multi-process jobs (train/distributed.h, `motionstream launch`): where a process stands
 // from the launcher's environment, averaging over c10d's Gloo process group in real
-// processes (this test binary started again as the ranks), a dead rank, and launch.
+// processes (this test binary started again as the ranks), a dead and a hung rank,
+// launch, and data-parallel training through the CLI: 2 ranks against 1 rank
+// accumulating 2 micro-batches (tokenizer and mask transformer), a killed rank, and a
+// resume on another number of ranks.
 #include "train/distributed.h"
 
 #include <spawn.h>
 #include <sys/wait.h>
 
+#include <signal.h>
+
 #include <chrono>
+#include <cstdio>
 #include <fstream>
+#include <map>
+#include <thread>
 
 #include "src/util/error.h"
 #include "tests/expect_error.h"
@@ -156,7 +164,38 @@ TEST(Distributed, ADeadRankMakesTheOtherFailWithAClearError) {
   EXPECT_EQ(wait_exit_code(a), 0);
   EXPECT_LT(std::chrono::steady_clock::now() - start, std::chrono::seconds(60));
   const std::string out = test::read_text(dir / "out0");
-  EXPECT_NE(out.find("rank 0 of 2: all-reduce failed (a rank died or hangs)"), std::string::npos) << out;
+  EXPECT_NE(out.find("rank 0 of 2: all-reduce failed: rank 1 did not answer (it died or hangs"), std::string::npos) << out;
+}
+
+// As rank 1: joins the group, then hangs. As rank 0: its all-reduce must fail after the
+// 3 s timeout, naming rank 1 and how far each got.
+TEST(Distributed, AHungRankMakesTheOtherFailAfterTheTimeout) {
+  if (const char* rank = std::getenv("MS_TEST_RANK")) {
+    auto collective = make_collective(rendezvous_from_environment(), std::chrono::seconds(3));
+    std::vector<torch::Tensor> tensors = {torch::ones({4})};
+    collective->all_reduce_mean(tensors);  // both get this far
+    if (std::atoi(rank) == 1) std::this_thread::sleep_for(std::chrono::seconds(60));
+    try {
+      collective->all_reduce_mean(tensors);
+      std::ofstream(std::getenv("MS_TEST_OUT")) << "no error\n";
+    } catch (const DataError& e) {
+      std::ofstream(std::getenv("MS_TEST_OUT")) << e.what() << "\n";
+    }
+    return;
+  }
+  test::ScratchDir dir("distributed_hung");
+  const std::string name = "Distributed.AHungRankMakesTheOtherFailAfterTheTimeout";
+  const auto start = std::chrono::steady_clock::now();
+  const pid_t a = start_rank(name, 0, 2, dir / "store", dir / "out0");
+  const pid_t b = start_rank(name, 1, 2, dir / "store", dir / "out1");
+  EXPECT_EQ(wait_exit_code(a), 0);
+  const auto waited = std::chrono::steady_clock::now() - start;
+  ::kill(b, SIGKILL);
+  wait_exit_code(b);
+  EXPECT_LT(waited, std::chrono::seconds(30));
+  const std::string out = test::read_text(dir / "out0");
+  EXPECT_NE(out.find("rank 0 of 2: all-reduce failed: rank 1 did not answer (it died or hangs, at collective call 1; "
+                     "this rank at 2); distributed.timeout 3 s"), std::string::npos) << out;
 }
 
 TEST(Distributed, LaunchStartsTheRanksAndStopsThemWhenOneFails) {
@@ -171,10 +210,164 @@ TEST(Distributed, LaunchStartsTheRanksAndStopsThemWhenOneFails) {
       << failed.output;
   EXPECT_LT(std::chrono::steady_clock::now() - start, std::chrono::seconds(20));
   EXPECT_EQ(test::run_cli("launch --nproc 2").exit_code, 2);  // no command
-  // Training refuses to run as several processes until every stage's state agrees across ranks.
-  const auto train = test::run_cli("launch --nproc 2 -- " + test::binary_path() + " train mask");
-  EXPECT_NE(train.exit_code, 0);
-  EXPECT_NE(train.output.find("data-parallel training is not in this build"), std::string::npos) << train.output;
+}
+
+// ------------------------------------------------------------------ data-parallel training
+
+// The model tensors of a checkpoint, by name.
+std::map<std::string, torch::Tensor> checkpoint_tensors(const fs::path& path) {
+  torch::serialize::InputArchive archive;
+  archive.load_from(path.string());
+  c10::IValue model;
+  archive.read("model", model);
+  std::map<std::string, torch::Tensor> tensors;
+  for (const auto& entry : model.toGenericDict()) tensors[entry.key().toStringRef()] = entry.value().toTensor();
+  return tensors;
+}
+
+// The largest difference between two checkpoints' floating-point tensors, relative to
+// the tensor's own scale; every name must be in both.
+double largest_difference(const fs::path& a, const fs::path& b) {
+  const auto x = checkpoint_tensors(a), y = checkpoint_tensors(b);
+  EXPECT_EQ(x.size(), y.size());
+  double largest = 0;
+  for (const auto& [name, tensor] : x) {
+    if (!y.count(name)) {
+      ADD_FAILURE() << name << " is missing from " << b;
+      continue;
+    }
+    if (!tensor.is_floating_point()) {
+      EXPECT_TRUE(torch::equal(tensor, y.at(name))) << name;
+      continue;
+    }
+    const double scale = std::max(1e-3, tensor.abs().max().item<double>());
+    largest = std::max(largest, (tensor - y.at(name)).abs().max().item<double>() / scale);
+  }
+  return largest;
+}
+
+// A synthetic dataset and the options its small training runs share: dropout, quantizer
+// dropout, code masking, double rounds and dead-code resets all on (the tiny config's).
+class DataParallel : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = std::make_unique<test::ScratchDir>("data_parallel");
+    const auto synth = test::run_cli("synth --out " + data() + " --clips 40 --sequences 0 --seed 7");
+    ASSERT_EQ(synth.exit_code, 0) << synth.output;
+  }
+  static void TearDownTestSuite() { dir_.reset(); }
+  static const test::ScratchDir& dir() { return *dir_; }
+  static std::string data() { return (*dir_ / "synthetic").string(); }
+  // `train STAGE` of `steps` steps at global batch 8 in RUN.
+  static std::string train(const std::string& stage, const fs::path& run, int steps) {
+    const std::string s = " --set train." + stage + ".";
+    return "train " + stage + " --run-dir " + run.string() + " --set data.root=" + data() + s + "batch_size=8" + s +
+           "steps=" + std::to_string(steps) + s + "warmup_steps=2" + s + "validate_every=0" + s + "log_every=2" + s +
+           "checkpoint_every=5 --set distributed.timeout=20";
+  }
+  static fs::path step_checkpoint(const fs::path& run, const std::string& stage, int step) {
+    char name[32];
+    std::snprintf(name, sizeof name, "step_%08d.pt", step);
+    return run / stage / "checkpoints" / name;
+  }
+
+ private:
+  static std::unique_ptr<test::ScratchDir> dir_;
+};
+std::unique_ptr<test::ScratchDir> DataParallel::dir_;
+
+// 2 ranks of batch 4 against 1 rank accumulating 2 micro-batches of 4; against 1 rank of
+// batch 8 in one piece, which draws other random numbers and so differs.
+void expect_two_ranks_equal_accumulation(const std::string& stage, const fs::path& two, const fs::path& one,
+                                         const fs::path& whole, const std::string& command_two,
+                                         const std::string& command_one, const std::string& command_whole) {
+  const auto ranks = test::run_cli("launch --nproc 2 -- " + test::binary_path() + " " + command_two);
+  ASSERT_EQ(ranks.exit_code, 0) << ranks.output;
+  const auto accumulated = test::run_cli(command_one + " --set train." + stage + ".accumulation=2");
+  ASSERT_EQ(accumulated.exit_code, 0) << accumulated.output;
+  const auto in_one_piece = test::run_cli(command_whole);
+  ASSERT_EQ(in_one_piece.exit_code, 0) << in_one_piece.output;
+  const double same = largest_difference(two, one), other = largest_difference(two, whole);
+  std::cout << "[ " << stage << " ] 2 ranks vs 1 rank x 2 micro-batches: " << same
+            << "; vs 1 rank in one piece: " << other << "\n";
+  EXPECT_LT(same, 1e-5);
+  EXPECT_GT(other, 1e-3);
+}
+
+TEST_F(DataParallel, TokenizerOnTwoRanksEqualsOneRankAccumulatingTwoMicroBatches) {
+  const fs::path two = dir() / "tok2", one = dir() / "tok1", whole = dir() / "tok_whole";
+  expect_two_ranks_equal_accumulation("tokenizer", step_checkpoint(two, "tokenizer", 6),
+                                      step_checkpoint(one, "tokenizer", 6), step_checkpoint(whole, "tokenizer", 6),
+                                      train("tokenizer", two, 6), train("tokenizer", one, 6),
+                                      train("tokenizer", whole, 6));
+  // Only rank 0 wrote the log: one line per logged step.
+  EXPECT_EQ(test::read_text(two / "tokenizer" / "metrics.jsonl").find("\"step\":2,"),
+            test::read_text(two / "tokenizer" / "metrics.jsonl").rfind("\"step\":2,"));
+}
+
+TEST_F(DataParallel, MaskTransformerOnTwoRanksEqualsOneRankAccumulatingTwoMicroBatches) {
+  // One tokenizer for all three runs, so they train on the same tokens.
+  const fs::path tokenizer = dir() / "mask_tokenizer";
+  const auto trained = test::run_cli(train("tokenizer", tokenizer, 2));
+  ASSERT_EQ(trained.exit_code, 0) << trained.output;
+  const fs::path two = dir() / "mask2", one = dir() / "mask1", whole = dir() / "mask_whole";
+  for (const fs::path& run : {two, one, whole}) {
+    fs::create_directories(run);
+    fs::copy(tokenizer / "tokenizer", run / "tokenizer", fs::copy_options::recursive);
+  }
+  expect_two_ranks_equal_accumulation("mask", step_checkpoint(two, "mask", 4), step_checkpoint(one, "mask", 4),
+                                      step_checkpoint(whole, "mask", 4), train("mask", two, 4), train("mask", one, 4),
+                                      train("mask", whole, 4));
+}
+
+// The CLI started as rank `rank` of two, by hand (as a cluster's launcher would).
+pid_t start_cli_rank(const std::string& args, int rank, int port, const fs::path& log) {
+  const std::string command = "exec " + test::binary_path() + " " + args + " > " + log.string() + " 2>&1";
+  std::vector<std::string> env;
+  for (char** e = environ; *e; ++e) env.emplace_back(*e);
+  for (const auto& [name, value] : std::vector<std::pair<std::string, std::string>>{
+           {"RANK", std::to_string(rank)}, {"WORLD_SIZE", "2"}, {"MASTER_ADDR", "127.0.0.1"},
+           {"MASTER_PORT", std::to_string(port)}})
+    env.push_back(name + "=" + value);
+  std::vector<char*> envp;
+  for (auto& e : env) envp.push_back(e.data());
+  envp.push_back(nullptr);
+  const char* argv[] = {"/bin/sh", "-c", command.c_str(), nullptr};
+  pid_t pid = 0;
+  EXPECT_EQ(posix_spawn(&pid, "/bin/sh", nullptr, nullptr, const_cast<char**>(argv), envp.data()), 0);
+  return pid;
+}
+
+TEST_F(DataParallel, AKilledRankStopsTheOtherAndTheRunResumesOnOneRank) {
+  const fs::path run = dir() / "killed", reference = dir() / "uninterrupted";
+  const std::string command = train("tokenizer", run, 30);
+  const int port = 29000 + static_cast<int>(::getpid() % 2000);
+  const pid_t rank0 = start_cli_rank(command, 0, port, dir() / "rank0.log");
+  const pid_t rank1 = start_cli_rank(command, 1, port, dir() / "rank1.log");
+  // Once the first checkpoint exists, rank 1 is killed without warning.
+  const auto started = std::chrono::steady_clock::now();
+  while (!fs::exists(step_checkpoint(run, "tokenizer", 5)) && std::chrono::steady_clock::now() - started < std::chrono::seconds(120))
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  ASSERT_TRUE(fs::exists(step_checkpoint(run, "tokenizer", 5))) << test::read_text(dir() / "rank0.log");
+  ::kill(rank1, SIGKILL);
+  const auto killed = std::chrono::steady_clock::now();
+  EXPECT_EQ(wait_exit_code(rank1), -1);
+  const int code = wait_exit_code(rank0);
+  const auto stopped = std::chrono::steady_clock::now() - killed;
+  const std::string log = test::read_text(dir() / "rank0.log");
+  EXPECT_NE(code, 0) << log;
+  EXPECT_LT(stopped, std::chrono::seconds(20 + 10)) << "within distributed.timeout";
+  EXPECT_NE(log.find("rank 1 did not answer"), std::string::npos) << log;
+  std::cout << "[ killed rank ] rank 0 stopped " << std::chrono::duration<double>(stopped).count() << " s after the kill: "
+            << log.substr(log.find("rank 0 of 2")) << "\n";
+
+  // Resumed on one rank accumulating two micro-batches: the same run as if never stopped.
+  const auto resumed = test::run_cli(command + " --resume --set train.tokenizer.accumulation=2");
+  ASSERT_EQ(resumed.exit_code, 0) << resumed.output;
+  EXPECT_NE(resumed.output.find("finished at step 30"), std::string::npos) << resumed.output;
+  const auto straight = test::run_cli(train("tokenizer", reference, 30) + " --set train.tokenizer.accumulation=2");
+  ASSERT_EQ(straight.exit_code, 0) << straight.output;
+  EXPECT_LT(largest_difference(step_checkpoint(run, "tokenizer", 30), step_checkpoint(reference, "tokenizer", 30)), 1e-4);
 }
 
 }  // namespace

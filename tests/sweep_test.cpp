@@ -221,7 +221,9 @@ TEST(SweepSlurm, OneArrayPerKindOfJobWithDependenciesAndRequeue) {
     if (entry.path().filename().string().find("_mask.sbatch") != std::string::npos) mask_script = read_file(entry.path());
   EXPECT_NE(mask_script.find("#SBATCH --requeue"), std::string::npos);
   EXPECT_NE(mask_script.find("#SBATCH --time=01:00:00"), std::string::npos);
-  EXPECT_NE(mask_script.find("'/opt/ms/motionstream' 'train' 'mask' '--resume'"), std::string::npos) << mask_script;
+  EXPECT_NE(mask_script.find("\nsrun --kill-on-bad-exit=1 '/opt/ms/motionstream' 'train' 'mask' '--resume'"),
+            std::string::npos) << mask_script;
+  EXPECT_NE(mask_script.find("export MASTER_PORT=$((20000 + ${SLURM_JOB_ID:-0} % 20000))"), std::string::npos);
   EXPECT_NE(mask_script.find("ln -s"), std::string::npos);
   EXPECT_EQ(shell_quote("it's"), "'it'\\''s'");
 

@@ -256,9 +256,11 @@ TEST(Rvq, EmaUpdateMatchesHandComputation) {
   rvq->to(torch::kDouble);
   const auto f64 = torch::kDouble;
   rvq->forward(torch::tensor({0.0, 0.0, 10.0, 0.0}, f64).view({1, 2, 2}));  // initialises {a, b}
+  rvq->update_codebooks();
   const int64_t a = rvq->codebook(0)[0][0].item<double>() < 5.0 ? 0 : 1, b = 1 - a;
   // Second batch: two vectors nearest a=(0,0), two nearest b=(10,0).
   rvq->forward(torch::tensor({1.0, 1.0, -1.0, 1.0, 9.0, 0.0, 11.0, 2.0}, f64).view({1, 4, 2}));
+  rvq->update_codebooks();
   // By hand, decay 0.5: counts 0.5·1 + 0.5·2 = 1.5 each; sums a = 0.5·(0,0) + 0.5·(0,2) = (0,1),
   // b = 0.5·(10,0) + 0.5·(20,2) = (15,1); Laplace: n = 3, smoothed = (1.5+ε)/(n+2ε)·n = 1.5.
   const double eps = 1e-5, n = 3.0, smoothed = (1.5 + eps) / (n + 2 * eps) * n;
@@ -270,10 +272,39 @@ TEST(Rvq, EmaUpdateMatchesHandComputation) {
   EXPECT_TRUE(torch::allclose(rvq->codebook(0)[b], torch::tensor({15.0 / smoothed, 1.0 / smoothed}, f64), 0, 1e-12));
 }
 
+// A step cut into micro-batches updates the codebook once, from the statistics of all.
+TEST(Rvq, MicroBatchesUpdateTheCodebookLikeTheirWholeBatch) {
+  const auto f64 = torch::kDouble;
+  const torch::Tensor first = torch::tensor({0.0, 0.0, 10.0, 0.0}, f64).view({1, 2, 2});
+  const torch::Tensor half1 = torch::tensor({1.0, 1.0, 9.0, 0.0}, f64).view({1, 2, 2});
+  const torch::Tensor half2 = torch::tensor({-1.0, 1.0, 11.0, 2.0}, f64).view({1, 2, 2});
+  torch::manual_seed(3);
+  ResidualVQ whole = tiny_rvq(2, 1, 2, 0.5), split = tiny_rvq(2, 1, 2, 0.5);
+  for (ResidualVQ* rvq : {&whole, &split}) {
+    (*rvq)->to(f64);
+    torch::manual_seed(4);
+    (*rvq)->forward(first);
+    (*rvq)->update_codebooks();
+  }
+  whole->forward(torch::cat({half1, half2}, 1));
+  whole->update_codebooks();
+  split->forward(half1);
+  const torch::Tensor before = split->codebook(0).clone();
+  split->forward(half2);
+  EXPECT_TRUE(torch::equal(split->codebook(0), before)) << "the second micro-batch sees the step's codebook";
+  split->update_codebooks();
+  EXPECT_TRUE(torch::allclose(split->codebook(0), whole->codebook(0), 0, 1e-12));
+  EXPECT_TRUE(torch::allclose(split->ema_counts(0), whole->ema_counts(0), 0, 1e-12));
+  EXPECT_FALSE(torch::equal(split->codebook(0), before));
+  split->update_codebooks();  // nothing gathered: no change
+  EXPECT_TRUE(torch::allclose(split->codebook(0), whole->codebook(0), 0, 1e-12));
+}
+
 TEST(Rvq, DeadCodeIsResetToAVectorOfTheCurrentBatch) {
   // Decay 3/4: after the first batch each count is exactly 0.75·1 + 0.25·1 = 1 (alive).
   ResidualVQ rvq = tiny_rvq(2, 1, 4, 0.75);
   rvq->forward(torch::tensor({0.f, 0.f, 10.f, 0.f, 0.f, 10.f, 10.f, 10.f}).view({1, 4, 2}));
+  rvq->update_codebooks();
   const torch::Tensor origin = torch::zeros({1, 2});
   ASSERT_LT(distance_to_nearest(origin, rvq->codebook(0)).item<double>(), 1e-5);
   const int64_t live = torch::cdist(origin, rvq->codebook(0)).argmin().item<int64_t>();
@@ -281,6 +312,7 @@ TEST(Rvq, DeadCodeIsResetToAVectorOfTheCurrentBatch) {
   // codes' counts decay to 0.75 < 1, so they are dead and restart at this batch's vectors.
   const torch::Tensor batch = torch::tensor({0.1f, 0.f, -0.1f, 0.f, 0.f, 0.1f, 0.f, -0.1f}).view({4, 2});
   rvq->forward(batch.view({1, 4, 2}));
+  rvq->update_codebooks();
   for (int64_t code = 0; code < 4; ++code) {
     if (code == live) {
       EXPECT_NEAR(rvq->ema_counts(0)[code].item<double>(), 0.75 + 0.25 * 4, 1e-6);
@@ -295,7 +327,10 @@ TEST(Rvq, DeadCodeIsResetToAVectorOfTheCurrentBatch) {
 TEST(Rvq, ResidualShrinksLayerByLayer) {
   ResidualVQ rvq = tiny_rvq(8, 4, 32, 0.9);
   const torch::Tensor latents = smooth_sequences(4, 64, 8);
-  for (int step = 0; step < 10; ++step) rvq->forward(latents);
+  for (int step = 0; step < 10; ++step) {
+    rvq->forward(latents);
+    rvq->update_codebooks();
+  }
   rvq->eval();
   const torch::Tensor tokens = rvq->quantize(latents);
   std::vector<double> errors{latents.pow(2).mean().item<double>()};
@@ -557,6 +592,7 @@ TEST(Tokenizer, OverfitsFourSmoothSequences) {
                                out.quantization.codebook_loss;
     optimizer.zero_grad();
     loss.backward();
+    tokenizer->quantizer->update_codebooks();
     optimizer.step();
   }
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

@@ -255,25 +255,13 @@ TEST(Sampler, ResumesFromSavedState) {
   EXPECT_THROW(other_dataset.load(again), DataError);
 }
 
-TEST(Sampler, ShardsDisjointlyForWorldSizeTwo) {
-  for (int64_t epoch = 0; epoch < 4; ++epoch) {
-    EpochSampler rank0(11, 5, 0, 2), rank1(11, 5, 1, 2);
-    const auto a = rank0.shard(epoch), b = rank1.shard(epoch);
-    ASSERT_EQ(a.size(), 5u);
-    ASSERT_EQ(b.size(), 5u);
-    std::set<int64_t> together(a.begin(), a.end());
-    together.insert(b.begin(), b.end());
-    EXPECT_EQ(together.size(), 10u) << "shards overlap in epoch " << epoch;
-    const auto order = rank0.permutation(epoch);
-    EXPECT_EQ(rank1.permutation(epoch), order);
-    for (size_t i = 0; i < 5; ++i) {
-      EXPECT_EQ(a[i], order[2 * i]);
-      EXPECT_EQ(b[i], order[2 * i + 1]);
-    }
-  }
-  EpochSampler rank1(11, 5, 1, 2);
-  EXPECT_EQ(rank1.next_batch(5), rank1.shard(0));
-  EXPECT_THROW(EpochSampler(11, 5, 2, 2), UsageError);
+TEST(Sampler, MicroBatchesAreEqualContiguousSlicesOfTheGlobalBatch) {
+  const std::vector<int64_t> global = {7, 3, 9, 1, 4, 8};
+  EXPECT_EQ(micro_batch_items(global, 0, 3), (std::vector<int64_t>{7, 3}));
+  EXPECT_EQ(micro_batch_items(global, 2, 3), (std::vector<int64_t>{4, 8}));
+  EXPECT_EQ(micro_batch_items(global, 0, 1), global);
+  EXPECT_THROW(micro_batch_items(global, 0, 4), std::logic_error);
+  EXPECT_THROW(micro_batch_items(global, 3, 3), std::logic_error);
 }
 
 // ---------------------------------------------------------------- schedule
@@ -477,13 +465,21 @@ TEST_F(TrainerTest, ResumeGivesBitIdenticalParameters) {
     EXPECT_EQ(a[i]["loss"], b[i]["loss"]) << "step " << a[i]["step"];
   }
 
-  // Control: the dropout stream matters, so the equality above is not vacuous.
+  // Training's random draws follow from the options' seed alone (each micro-batch is
+  // seeded from it), not from the generator's state when training starts ...
   test::ScratchDir control("control");
   seed_everything(1);
   auto other_stream = std::make_unique<ToyStage>(ToyConfig{.validates = true});
   seed_everything(2);
   Trainer(*other_stream, options, control.path()).train();
-  EXPECT_FALSE(all_equal(other_stream->parameters(), uninterrupted->parameters()));
+  EXPECT_TRUE(all_equal(other_stream->parameters(), uninterrupted->parameters()));
+  // ... and that seed matters, so the equalities above are not vacuous.
+  test::ScratchDir other_seed("other_seed");
+  auto reseeded = make_stage({.validates = true});
+  auto reseeded_options = options;
+  reseeded_options.seed = options.seed + 1;
+  Trainer(*reseeded, reseeded_options, other_seed.path()).train();
+  EXPECT_FALSE(all_equal(reseeded->parameters(), uninterrupted->parameters()));
 }
 
 TEST_F(TrainerTest, FreshTrainRefusesARunDirectoryWithCheckpoints) {

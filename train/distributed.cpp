@@ -1,12 +1,16 @@
 #include "train/distributed.h"
 
+#include <fmt/format.h>
 #include <torch/csrc/distributed/c10d/FileStore.hpp>
+#include <torch/csrc/distributed/c10d/PrefixStore.hpp>
 #include <torch/csrc/distributed/c10d/ProcessGroupGloo.hpp>
 #include <torch/csrc/distributed/c10d/TCPStore.hpp>
 
 #include <cstdlib>
+#include <functional>
 #include <optional>
 #include <regex>
+#include <thread>
 
 #include "src/util/error.h"
 
@@ -35,36 +39,49 @@ int64_t integer_variable(const char* name, int64_t low, int64_t high) {
   return value;
 }
 
-// Gloo's all-reduce in buckets of at most this many floats: fewer, larger messages
+// Gloo's collectives in buckets of at most this many floats: fewer, larger messages
 // than one per parameter, without a copy of the whole model at once.
 constexpr int64_t kBucketElements = int64_t(1) << 22;  // 16 MiB of float32
 
 class GlooCollective final : public Collective {
  public:
   GlooCollective(const Rendezvous& where, std::chrono::milliseconds timeout)
-      : rank_(where.rank), world_size_(where.world_size) {
-    c10::intrusive_ptr<c10d::Store> store;
+      : rank_(where.rank), world_size_(where.world_size), timeout_(timeout) {
     if (!where.store_file.empty()) {
-      store = c10::make_intrusive<c10d::FileStore>(where.store_file, static_cast<int>(where.world_size));
+      store_ = c10::make_intrusive<c10d::FileStore>(where.store_file, static_cast<int>(where.world_size));
     } else {
       c10d::TCPStoreOptions options;
       options.port = static_cast<std::uint16_t>(where.port);
       options.isServer = where.rank == 0;
       options.numWorkers = static_cast<std::size_t>(where.world_size);
       options.timeout = timeout;
-      store = c10::make_intrusive<c10d::TCPStore>(where.master_addr, options);
+      store_ = c10::make_intrusive<c10d::TCPStore>(where.master_addr, options);
     }
     auto options = c10d::ProcessGroupGloo::Options::create(timeout);
     options->devices.push_back(c10d::ProcessGroupGloo::createDefaultDevice());
-    group_ = c10::make_intrusive<c10d::ProcessGroupGloo>(store, static_cast<int>(rank_),
-                                                        static_cast<int>(world_size_), options);
+    // The group gets its own view of the store: its keys never meet the call counters.
+    group_ = c10::make_intrusive<c10d::ProcessGroupGloo>(c10::make_intrusive<c10d::PrefixStore>("group", store_),
+                                                        static_cast<int>(rank_), static_cast<int>(world_size_), options);
   }
 
   int64_t rank() const override { return rank_; }
   int64_t world_size() const override { return world_size_; }
+  int64_t bytes_communicated() const override { return bytes_; }
 
-  void all_reduce_mean(std::vector<torch::Tensor>& tensors) override {
-    // Flatten into float32 CPU buckets, sum, divide, copy back.
+  void all_reduce_sum(std::vector<torch::Tensor>& tensors) override {
+    in_buckets(tensors, "all-reduce", [this](std::vector<at::Tensor>& bucket) { return group_->allreduce(bucket); });
+  }
+
+  void broadcast_from_first(std::vector<torch::Tensor>& tensors) override {
+    in_buckets(tensors, "broadcast", [this](std::vector<at::Tensor>& bucket) { return group_->broadcast(bucket); });
+  }
+
+ private:
+  using Operation = std::function<c10::intrusive_ptr<c10d::Work>(std::vector<at::Tensor>&)>;
+
+  // Flattens into float32 CPU buckets, runs the operation on each, copies back.
+  void in_buckets(std::vector<torch::Tensor>& tensors, const char* what, const Operation& operation) {
+    torch::NoGradGuard no_grad;  // parameters are written in place
     size_t first = 0;
     while (first < tensors.size()) {
       size_t last = first;
@@ -74,8 +91,8 @@ class GlooCollective final : public Collective {
       std::vector<torch::Tensor> flat;
       for (size_t i = first; i < last; ++i) flat.push_back(tensors[i].detach().to(torch::kCPU, torch::kFloat).reshape(-1));
       std::vector<at::Tensor> bucket = {torch::cat(flat)};
-      run("all-reduce", group_->allreduce(bucket));
-      bucket[0].div_(static_cast<double>(world_size_));
+      bytes_ += bucket[0].numel() * static_cast<int64_t>(sizeof(float));
+      run(what, bucket, operation);
       int64_t offset = 0;
       for (size_t i = first; i < last; ++i) {
         const int64_t n = tensors[i].numel();
@@ -86,17 +103,53 @@ class GlooCollective final : public Collective {
     }
   }
 
- private:
-  void run(const char* what, const c10::intrusive_ptr<c10d::Work>& work) {
+  // Every rank counts its collective calls in the store (its heartbeat). When a call fails,
+  // the rank says so in the store and waits a moment for the others to say the same:
+  // those that stay silent died or hang.
+  void run(const char* what, std::vector<at::Tensor>& bucket, const Operation& operation) {
     try {
-      work->wait();
+      store_->add(counter(rank_), 1);
+      ++calls_;
+      operation(bucket)->wait();
     } catch (const std::exception& e) {
+      const std::string error = e.what();
       throw DataError("rank " + std::to_string(rank_) + " of " + std::to_string(world_size_) + ": " + what +
-                      " failed (a rank died or hangs): " + e.what());
+                      " failed: " + silent_ranks() + "; distributed.timeout " + std::to_string(timeout_.count() / 1000) +
+                      " s; " + error.substr(0, error.find('\n')));
+    }
+  }
+
+  static std::string counter(int64_t rank) { return "calls/" + std::to_string(rank); }
+  static std::string failed(int64_t rank) { return "failed/" + std::to_string(rank); }
+
+  std::string silent_ranks() {
+    std::vector<int64_t> silent;
+    try {
+      store_->setTimeout(std::chrono::seconds(5));
+      store_->set(failed(rank_), std::vector<uint8_t>{1});
+      const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(3);
+      do {
+        silent.clear();
+        for (int64_t r = 0; r < world_size_; ++r)
+          if (r != rank_ && !store_->check({failed(r)})) silent.push_back(r);
+        if (silent.empty()) break;
+        std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      } while (std::chrono::steady_clock::now() < deadline);
+      std::string text;
+      for (int64_t r : silent)
+        text += (text.empty() ? "" : ", ") + fmt::format("rank {} did not answer (it died or hangs, at collective call "
+                                                         "{}; this rank at {})", r, store_->add(counter(r), 0), calls_);
+      return text.empty() ? "every rank failed in this call" : text;
+    } catch (const std::exception&) {
+      return rank_ == 0 ? "the store this rank holds failed"
+                        : "rank 0 did not answer (it died or hangs; its store at MASTER_ADDR is gone)";
     }
   }
 
   int64_t rank_, world_size_;
+  std::chrono::milliseconds timeout_;
+  int64_t calls_ = 0, bytes_ = 0;
+  c10::intrusive_ptr<c10d::Store> store_;
   c10::intrusive_ptr<c10d::ProcessGroupGloo> group_;
 };
 

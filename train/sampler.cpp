@@ -8,15 +8,14 @@
 
 namespace ms::train {
 
-namespace {
-
-// splitmix64: decorrelates the (seed, epoch) pair before it seeds the engine.
-uint64_t mix(uint64_t x) {
+uint64_t split_mix(uint64_t x) {
   x += 0x9E3779B97F4A7C15ull;
   x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
   x = (x ^ (x >> 27)) * 0x94D049BB133111EBull;
   return x ^ (x >> 31);
 }
+
+namespace {
 
 // Uniform integer in [0, bound) by rejection. std::uniform_int_distribution and
 // std::shuffle differ between standard libraries; mt19937_64's output does not, so this
@@ -36,32 +35,17 @@ int64_t read_int(torch::serialize::InputArchive& archive, const std::string& key
 
 }  // namespace
 
-EpochSampler::EpochSampler(int64_t num_items, uint64_t seed, int64_t rank, int64_t world_size)
-    : num_items_(num_items), seed_(seed), rank_(rank), world_size_(world_size) {
-  if (world_size < 1 || rank < 0 || rank >= world_size)
-    throw UsageError("sampler: rank " + std::to_string(rank) + " is outside world size " +
-                     std::to_string(world_size));
-  if (num_items < world_size)
-    throw DataError("sampler: " + std::to_string(num_items) + " training items cannot feed " +
-                    std::to_string(world_size) + " rank(s)");
-  current_shard_ = shard(0);
+EpochSampler::EpochSampler(int64_t num_items, uint64_t seed) : num_items_(num_items), seed_(seed) {
+  if (num_items < 1) throw DataError("sampler: there are no training items");
+  current_order_ = permutation(0);
 }
 
 std::vector<int64_t> EpochSampler::permutation(int64_t epoch) const {
   std::vector<int64_t> order(static_cast<size_t>(num_items_));
   for (int64_t i = 0; i < num_items_; ++i) order[static_cast<size_t>(i)] = i;
-  std::mt19937_64 engine(mix(seed_ ^ mix(static_cast<uint64_t>(epoch))));
+  std::mt19937_64 engine(split_mix(seed_ ^ split_mix(static_cast<uint64_t>(epoch))));
   for (size_t i = order.size() - 1; i > 0; --i) std::swap(order[i], order[uniform_below(engine, i + 1)]);
   return order;
-}
-
-std::vector<int64_t> EpochSampler::shard(int64_t epoch) const {
-  const std::vector<int64_t> order = permutation(epoch);
-  std::vector<int64_t> mine;
-  mine.reserve(static_cast<size_t>(items_per_epoch()));
-  for (int64_t i = 0; i < items_per_epoch(); ++i)
-    mine.push_back(order[static_cast<size_t>(i * world_size_ + rank_)]);
-  return mine;
 }
 
 std::vector<int64_t> EpochSampler::next_batch(int64_t batch_size) {
@@ -69,7 +53,7 @@ std::vector<int64_t> EpochSampler::next_batch(int64_t batch_size) {
   batch.reserve(static_cast<size_t>(batch_size));
   while (static_cast<int64_t>(batch.size()) < batch_size) {
     if (state_.position == items_per_epoch()) restore({state_.epoch + 1, 0});
-    batch.push_back(current_shard_[static_cast<size_t>(state_.position++)]);
+    batch.push_back(current_order_[static_cast<size_t>(state_.position++)]);
   }
   return batch;
 }
@@ -79,26 +63,21 @@ void EpochSampler::restore(const SamplerState& state) {
     throw DataError("sampler: state (epoch " + std::to_string(state.epoch) + ", position " +
                     std::to_string(state.position) + ") is outside an epoch of " +
                     std::to_string(items_per_epoch()) + " items");
-  if (state.epoch != state_.epoch || current_shard_.empty()) current_shard_ = shard(state.epoch);
+  if (state.epoch != state_.epoch || current_order_.empty()) current_order_ = permutation(state.epoch);
   state_ = state;
 }
 
 void EpochSampler::save(torch::serialize::OutputArchive& archive) const {
   archive.write("num_items", c10::IValue(num_items_));
-  archive.write("world_size", c10::IValue(world_size_));
   archive.write("epoch", c10::IValue(state_.epoch));
   archive.write("position", c10::IValue(state_.position));
 }
 
 void EpochSampler::load(torch::serialize::InputArchive& archive) {
   const int64_t saved_items = read_int(archive, "num_items");
-  const int64_t saved_world = read_int(archive, "world_size");
   if (saved_items != num_items_)
     throw DataError("sampler: the checkpoint shuffled " + std::to_string(saved_items) +
                     " training items, the dataset now has " + std::to_string(num_items_));
-  if (saved_world != world_size_)
-    throw DataError("sampler: the checkpoint was written with world size " + std::to_string(saved_world) +
-                    ", this run has " + std::to_string(world_size_));
   restore({read_int(archive, "epoch"), read_int(archive, "position")});
 }
 

@@ -21,12 +21,21 @@ class Collective;
 
 using runtime::NamedModules;
 
-// What the trainer hands the stage for one optimiser step.
+// What the trainer hands the stage for one micro-batch. A step's global batch is cut into
+// equal micro-batches, `accumulation` per rank, and the step minimises the mean of their
+// losses (as DistributedDataParallel does); the default generators are seeded from
+// (seed, step, micro_batch) before each, so every random draw of a micro-batch is the
+// same whichever rank computes it, and 2 ranks reach the parameters of 1 rank that
+// accumulates 2 micro-batches.
 struct Batch {
-  std::vector<int64_t> items;  // dataset indices in [0, Stage::num_train_items()), this rank's share
+  std::vector<int64_t> items;  // dataset indices in [0, Stage::num_train_items())
   int64_t step = 0;            // the step being taken, 1-based
-  int64_t epoch = 0;           // sampler epoch of the first item
-  Collective* collective = nullptr;  // for reducing batch statistics across ranks
+  int64_t epoch = 0;           // sampler epoch of the step's first item
+  int64_t micro_batch = 0;     // index in [0, micro_batches) over all ranks
+  int64_t micro_batches = 1;
+  // The same for every micro-batch of the step: for draws the whole step shares.
+  uint64_t step_seed = 0;
+  Collective* collective = nullptr;  // for agreeing with the other ranks during the forward pass
 };
 
 struct StepResult {
@@ -52,11 +61,15 @@ class Stage {
   virtual NamedModules modules() = 0;
   // Size of the training set the sampler shuffles.
   virtual int64_t num_train_items() const = 0;
-  // Forward pass and loss for one batch, with modules in train mode.
+  // Forward pass and loss for one micro-batch, with modules in train mode.
   virtual StepResult train_step(const Batch& batch) = 0;
-  // Called every TrainerOptions::validate_every steps, in eval mode under NoGradGuard; the
-  // RNG streams are restored afterwards, so validating never changes training. nullopt:
-  // the stage has no validation.
+  // After the step's micro-batches, once their gradients are summed over the ranks and
+  // before the optimiser steps: updates from batch statistics (EMA codebooks), reduced
+  // through Batch::collective so that every rank's buffers stay identical.
+  virtual void finish_step() {}
+  // Called every TrainerOptions::validate_every steps, on every rank, in eval mode under
+  // NoGradGuard; training never depends on its random draws (each micro-batch reseeds).
+  // nullopt: the stage has no validation.
   virtual std::optional<Validation> validate(int64_t /*step*/) { return std::nullopt; }
   // Stage state that is not a module tensor (e.g. a private std::mt19937).
   virtual void save_extra_state(torch::serialize::OutputArchive& /*archive*/) const {}

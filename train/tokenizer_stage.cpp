@@ -6,8 +6,24 @@
 #include "src/motion/features.h"
 #include "src/runtime/model_factory.h"
 #include "src/util/error.h"
+#include "train/collective.h"
 
 namespace ms::train {
+
+namespace {
+
+model::RankAgreement rank_agreement(Collective& collective, uint64_t step_seed) {
+  model::RankAgreement agreement;
+  agreement.first_rank = collective.is_main();
+  agreement.step_seed = step_seed;
+  if (collective.world_size() > 1) {
+    agreement.sum = [&collective](std::vector<torch::Tensor>& t) { collective.all_reduce_sum(t); };
+    agreement.from_first = [&collective](std::vector<torch::Tensor>& t) { collective.broadcast_from_first(t); };
+  }
+  return agreement;
+}
+
+}  // namespace
 
 TokenizerLoss tokenizer_loss(model::Tokenizer& tokenizer, const torch::Tensor& windows,
                              const train::TokenizerTrainingOptions& settings) {
@@ -48,6 +64,7 @@ TokenizerStage::TokenizerStage(const config::Config& config, const c10::Device& 
 
 StepResult TokenizerStage::train_step(const Batch& batch) {
   const int64_t window = settings_.window;
+  tokenizer_->quantizer->set_rank_agreement(rank_agreement(*batch.collective, batch.step_seed));
   std::vector<torch::Tensor> windows;
   for (int64_t index : batch.items) {
     const torch::Tensor& clip = train_windows_[static_cast<size_t>(index)];
@@ -66,6 +83,8 @@ StepResult TokenizerStage::train_step(const Batch& batch) {
   result.frames = x.size(0) * window;
   return result;
 }
+
+void TokenizerStage::finish_step() { tokenizer_->quantizer->update_codebooks(); }
 
 std::optional<Validation> TokenizerStage::validate(int64_t) {
   if (val_items_.empty()) return std::nullopt;

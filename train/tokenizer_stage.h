@@ -35,6 +35,8 @@ class TokenizerStage : public Stage {
   NamedModules modules() override { return {{"tokenizer", tokenizer_.ptr()}}; }
   int64_t num_train_items() const override { return static_cast<int64_t>(train_windows_.size()); }
   StepResult train_step(const Batch& batch) override;
+  // The EMA codebook update from all micro-batches of all ranks.
+  void finish_step() override;
   std::optional<Validation> validate(int64_t step) override;
 
   model::Tokenizer& tokenizer() { return tokenizer_; }

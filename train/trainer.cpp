@@ -12,7 +12,6 @@
 #include "src/util/error.h"
 #include "train/interrupt.h"
 #include "train/metrics_log.h"
-#include "train/rng_state.h"
 
 namespace ms::train {
 namespace fs = std::filesystem;
@@ -52,13 +51,18 @@ std::string last_good(const fs::path& checkpoint) {
 // Key names the trainer itself writes on every metrics line.
 const std::unordered_set<std::string>& reserved_keys() {
   static const std::unordered_set<std::string> keys{"step", "split", "epoch", "lr", "loss", "grad_norm",
-                                                    "frames_per_s", "steps_per_s", "is_best"};
+                                                    "frames_per_s", "steps_per_s", "communicated_mb_per_step", "is_best"};
   return keys;
 }
 
-TrainerOptions validated(TrainerOptions options) {
-  options.validate();
+TrainerOptions validated(TrainerOptions options, int64_t world_size) {
+  options.validate(world_size);
   return options;
+}
+
+// Seeds the default CPU and CUDA generators for one micro-batch of one step.
+void seed_micro_batch(uint64_t step_seed, int64_t micro_batch) {
+  torch::manual_seed(split_mix(step_seed ^ split_mix(static_cast<uint64_t>(micro_batch) + 1)));
 }
 
 void put(nlohmann::json& line, const std::string& key, double value) {
@@ -69,15 +73,22 @@ void put(nlohmann::json& line, const std::string& key, double value) {
 
 }  // namespace
 
+std::vector<int64_t> micro_batch_items(const std::vector<int64_t>& global, int64_t index, int64_t count) {
+  const int64_t size = static_cast<int64_t>(global.size()) / count;
+  if (size * count != static_cast<int64_t>(global.size()) || index < 0 || index >= count)
+    throw std::logic_error("micro_batch_items: " + std::to_string(global.size()) + " items do not split into " +
+                           std::to_string(count) + " micro-batches (index " + std::to_string(index) + ")");
+  return {global.begin() + index * size, global.begin() + (index + 1) * size};
+}
+
 Trainer::Trainer(Stage& stage, TrainerOptions options, fs::path run_dir, std::shared_ptr<Collective> collective)
     : stage_(stage),
-      options_(validated(std::move(options))),
-      run_dir_(std::move(run_dir)),
       collective_(std::move(collective)),
+      options_(validated(std::move(options), collective_->world_size())),
+      run_dir_(std::move(run_dir)),
       modules_(stage.modules()),
       schedule_(options_.lr, options_.warmup_steps, options_.lr_milestones, options_.lr_gamma),
-      sampler_(stage.num_train_items(), static_cast<uint64_t>(options_.seed), collective_->rank(),
-               collective_->world_size()),
+      sampler_(stage.num_train_items(), static_cast<uint64_t>(options_.seed)),
       checkpoints_(run_dir_ / "checkpoints") {
   for (auto& named : modules_) named.second->to(options_.device);
   parameters_ = trainable_parameters(modules_);
@@ -110,6 +121,12 @@ TrainResult Trainer::resume() {
 
 TrainResult Trainer::run() {
   InterruptGuard interrupt;
+  if (collective_->world_size() > 1) {
+    // Every rank starts from rank 0's parameters and buffers, whatever it initialised.
+    std::vector<torch::Tensor> tensors;
+    for (const auto& [name, tensor] : runtime::module_tensors(modules_)) tensors.push_back(tensor);
+    collective_->broadcast_from_first(tensors);
+  }
   const bool main = collective_->is_main();
   std::optional<MetricsLog> log;
   if (main) log.emplace(metrics_path(), options_.tensorboard ? run_dir_ / "tensorboard" : fs::path());
@@ -119,39 +136,51 @@ TrainResult Trainer::run() {
 
   WindowMeans window;
   double loss_sum = 0, grad_norm_sum = 0, step_seconds = 0;
-  int64_t window_steps = 0, window_frames = 0;
+  int64_t window_steps = 0, window_frames = 0, window_bytes = collective_->bytes_communicated();
+  if (main)
+    spdlog::info("{} trainable parameters{}", fmt::group_digits(parameter_count()),
+                 collective_->world_size() > 1 ? fmt::format(", data-parallel over {} ranks", collective_->world_size()) : "");
   while (step_ < options_.steps) {
     const auto started = std::chrono::steady_clock::now();
-    StepOutcome outcome = take_step();
+    const StepOutcome outcome = take_step(interrupt, window);
     step_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
     loss_sum += outcome.loss;
     grad_norm_sum += outcome.grad_norm;
-    window_frames += outcome.result.frames;
+    window_frames += outcome.frames;
     ++window_steps;
-    window.add(outcome.result.loss_terms);
-    window.add(outcome.result.metrics);
     if (main) progress.step_done(step_, outcome.loss, outcome.lr);
 
     const bool last = step_ == options_.steps;
-    if (main && (step_ % options_.log_every == 0 || last)) {
-      nlohmann::json line{{"step", step_}, {"split", "train"}, {"epoch", sampler_.state().epoch},
-                          {"lr", outcome.lr}, {"loss", loss_sum / static_cast<double>(window_steps)},
-                          {"grad_norm", grad_norm_sum / static_cast<double>(window_steps)}};
-      for (const auto& [name, mean] : window.means()) put(line, name, mean);
-      line["frames_per_s"] = step_seconds > 0 ? static_cast<double>(window_frames) / step_seconds : 0.0;
-      line["steps_per_s"] = step_seconds > 0 ? static_cast<double>(window_steps) / step_seconds : 0.0;
-      log->write(line);
+    if (step_ % options_.log_every == 0 || last) {
+      // Every rank takes part: the window's loss terms and metrics are means over ranks.
+      const std::map<std::string, double> means = mean_over_ranks(window.means());
+      if (main) {
+        nlohmann::json line{{"step", step_}, {"split", "train"}, {"epoch", sampler_.state().epoch},
+                            {"lr", outcome.lr}, {"loss", loss_sum / static_cast<double>(window_steps)},
+                            {"grad_norm", grad_norm_sum / static_cast<double>(window_steps)}};
+        for (const auto& [name, mean] : means) put(line, name, mean);
+        line["frames_per_s"] = step_seconds > 0 ? static_cast<double>(window_frames) / step_seconds : 0.0;
+        line["steps_per_s"] = step_seconds > 0 ? static_cast<double>(window_steps) / step_seconds : 0.0;
+        if (collective_->world_size() > 1)
+          line["communicated_mb_per_step"] =
+              static_cast<double>(collective_->bytes_communicated() - window_bytes) / 1e6 / static_cast<double>(window_steps);
+        log->write(line);
+      }
       window.reset();
+      window_bytes = collective_->bytes_communicated();
       loss_sum = grad_norm_sum = step_seconds = 0;
       window_steps = window_frames = 0;
     }
     // Validation before the checkpoint, so best.pt and the step file of this step agree.
     if (options_.validate_every > 0 && (step_ % options_.validate_every == 0 || last))
       validate(log ? &*log : nullptr, progress);
-    if (step_ % options_.checkpoint_every == 0 || last || interrupt.requested()) save_step_checkpoint(progress);
-    if (interrupt.requested()) {
-      if (main) progress.note(fmt::format("signal {} received: stopped after step {}, checkpoint {}",
-                                          interrupt.signal_number(), step_, last_checkpoint_.string()));
+    if (step_ % options_.checkpoint_every == 0 || last || outcome.stop) save_step_checkpoint(progress);
+    if (outcome.stop) {
+      if (main)
+        progress.note(fmt::format("{}: stopped after step {}, checkpoint {}",
+                                  interrupt.requested() ? fmt::format("signal {} received", interrupt.signal_number())
+                                                        : std::string("another rank was signalled"),
+                                  step_, last_checkpoint_.string()));
       progress.finish();
       return {TrainStatus::kInterrupted, step_, last_checkpoint_, best_score_};
     }
@@ -160,50 +189,96 @@ TrainResult Trainer::run() {
   return {TrainStatus::kCompleted, step_, last_checkpoint_, best_score_};
 }
 
-Trainer::StepOutcome Trainer::take_step() {
-  Batch batch;
-  batch.epoch = sampler_.state().epoch;
-  batch.items = sampler_.next_batch(options_.batch_size);
-  batch.step = step_ + 1;
-  batch.collective = collective_.get();
+int64_t Trainer::parameter_count() const {
+  int64_t count = 0;
+  for (const auto& p : parameters_) count += p.numel();
+  return count;
+}
+
+std::map<std::string, double> Trainer::mean_over_ranks(std::map<std::string, double> means) const {
+  if (collective_->world_size() == 1) return means;
+  // The keys follow from the step's shared draws, so they are the same on every rank.
+  std::vector<torch::Tensor> values;
+  for (const auto& [name, mean] : means) values.push_back(torch::full({1}, mean, torch::kDouble));
+  collective_->all_reduce_mean(values);
+  size_t i = 0;
+  for (auto& [name, mean] : means) mean = values[i++].item<double>();
+  return means;
+}
+
+Trainer::StepOutcome Trainer::take_step(const InterruptGuard& interrupt, WindowMeans& window) {
+  const int64_t step = step_ + 1, epoch = sampler_.state().epoch;
+  const std::vector<int64_t> global = sampler_.next_batch(options_.batch_size);
+  const int64_t micro_batches = options_.accumulation * collective_->world_size();
+  const uint64_t step_seed = split_mix(static_cast<uint64_t>(options_.seed) ^ split_mix(static_cast<uint64_t>(step)));
 
   const double lr = schedule_.advance();
   for (auto& group : optimizer_->param_groups()) static_cast<torch::optim::AdamWOptions&>(group.options()).lr(lr);
   optimizer_->zero_grad();
 
-  StepResult result = stage_.train_step(batch);
-  if (!result.loss.defined() || result.loss.numel() != 1)
-    throw std::logic_error("Stage::train_step must return a scalar loss");
-  // One device sync per step; clip_grad_norm_ needs another anyway. Checking before
-  // backward keeps the parameters (and so every later checkpoint) free of the bad step.
-  const double loss = result.loss.item<double>();
-  if (!std::isfinite(loss))
-    throw DataError(fmt::format("step {}: {}; training stopped, {}", batch.step, non_finite_culprit(result),
-                                last_good(last_checkpoint_)));
-  result.loss.backward();
-  synchronize_gradients();
+  // This rank's totals, summed over the ranks with the gradients: weight, weight·loss,
+  // frames, stop requests.
+  std::vector<double> totals = {0.0, 0.0, 0.0, 0.0};
+  for (int64_t a = 0; a < options_.accumulation; ++a) {
+    Batch batch;
+    batch.micro_batch = collective_->rank() * options_.accumulation + a;
+    batch.micro_batches = micro_batches;
+    batch.items = micro_batch_items(global, batch.micro_batch, micro_batches);
+    batch.step = step;
+    batch.epoch = epoch;
+    batch.step_seed = step_seed;
+    batch.collective = collective_.get();
+    seed_micro_batch(step_seed, batch.micro_batch);
+
+    StepResult result = stage_.train_step(batch);
+    if (!result.loss.defined() || result.loss.numel() != 1)
+      throw std::logic_error("Stage::train_step must return a scalar loss");
+    // One device sync per micro-batch; clip_grad_norm_ needs another anyway. Checking
+    // before backward keeps the parameters (and so every later checkpoint) free of the
+    // bad step.
+    const double loss = result.loss.item<double>();
+    if (!std::isfinite(loss))
+      throw DataError(fmt::format("step {}{}: {}; training stopped, {}", step,
+                                  micro_batches > 1 ? fmt::format(" micro-batch {}", batch.micro_batch) : "",
+                                  non_finite_culprit(result), last_good(last_checkpoint_)));
+    const double weight = static_cast<double>(batch.items.size());
+    (result.loss * weight).backward();
+    totals[0] += weight;
+    totals[1] += weight * loss;
+    totals[2] += static_cast<double>(result.frames);
+    window.add(result.loss_terms);
+    window.add(result.metrics);
+  }
+  totals[3] = interrupt.requested() ? 1.0 : 0.0;
+  synchronize_gradients(totals);
+  stage_.finish_step();
   const double max_norm = options_.grad_clip > 0 ? options_.grad_clip : std::numeric_limits<double>::infinity();
   const double grad_norm = torch::nn::utils::clip_grad_norm_(parameters_, max_norm);
+  const double loss = totals[1] / totals[0];
   if (!std::isfinite(grad_norm))
-    throw DataError(fmt::format("step {}: gradient norm is {} (loss {}); training stopped, {}", batch.step,
-                                grad_norm, loss, last_good(last_checkpoint_)));
+    throw DataError(fmt::format("step {}: gradient norm is {} (loss {}); training stopped, {}", step, grad_norm, loss,
+                                last_good(last_checkpoint_)));
   optimizer_->step();
-  step_ = batch.step;
-  return {loss, lr, grad_norm, std::move(result)};
+  step_ = step;
+  return {loss, lr, grad_norm, static_cast<int64_t>(totals[2]), totals[3] > 0};
 }
 
-void Trainer::synchronize_gradients() {
-  if (collective_->world_size() == 1) return;
-  std::vector<torch::Tensor> gradients;
+void Trainer::synchronize_gradients(std::vector<double>& totals) {
+  std::vector<torch::Tensor> tensors;
   for (const auto& p : parameters_)
-    if (p.grad().defined()) gradients.push_back(p.grad());
-  collective_->all_reduce_mean(gradients);
+    if (p.grad().defined()) tensors.push_back(p.grad());
+  // The totals travel in the gradients' last bucket: one collective call more at most.
+  const torch::Tensor summed = torch::tensor(totals, torch::kDouble);
+  if (collective_->world_size() > 1) {
+    tensors.push_back(summed);
+    collective_->all_reduce_sum(tensors);
+    tensors.pop_back();
+  }
+  for (size_t i = 0; i < totals.size(); ++i) totals[i] = summed[static_cast<int64_t>(i)].item<double>();
+  for (auto& gradient : tensors) gradient.div_(totals[0]);
 }
 
 void Trainer::validate(MetricsLog* log, ProgressReporter& progress) {
-  // Validation must not shift the random streams training draws from: a run's weights
-  // then do not depend on how often it validates.
-  const RngState rng = capture_rng(options_.device);
   set_train_mode(false);
   std::optional<Validation> validation;
   {
@@ -211,7 +286,6 @@ void Trainer::validate(MetricsLog* log, ProgressReporter& progress) {
     validation = stage_.validate(step_);
   }
   set_train_mode(true);
-  restore_rng(rng, options_.device);
   if (!validation) return;
 
   const auto selected = validation->metrics.find(validation->selection_metric);
@@ -256,16 +330,14 @@ void Trainer::save_checkpoint(const fs::path& path) const {
   archive.write("step", c10::IValue(step_));
   if (best_score_) archive.write("best_score", c10::IValue(*best_score_));
   runtime::write_module_tensors(archive, modules_);
-  Archive optimizer, scheduler, sampler, rng, stage;
+  Archive optimizer, scheduler, sampler, stage;
   optimizer_->save(optimizer);
   schedule_.save(scheduler);
   sampler_.save(sampler);
-  save_rng(rng, capture_rng(options_.device));
   stage_.save_extra_state(stage);
   archive.write("optimizer", optimizer);
   archive.write("scheduler", scheduler);
   archive.write("sampler", sampler);
-  archive.write("rng", rng);
   archive.write("stage", stage);
   runtime::write_archive(path, archive);
 }
@@ -284,17 +356,15 @@ void Trainer::load_checkpoint(const fs::path& path) {
     step_ = step.toInt();
     best_score_.reset();
     if (archive.try_read("best_score", best)) best_score_ = best.toDouble();
-    InArchive optimizer, scheduler, sampler, rng, stage;
+    InArchive optimizer, scheduler, sampler, stage;
     archive.read("optimizer", optimizer);
     archive.read("scheduler", scheduler);
     archive.read("sampler", sampler);
-    archive.read("rng", rng);
     archive.read("stage", stage);
     // Restores the moments and step counts only; betas and decay stay this run's options.
     optimizer_->load(optimizer);
     schedule_.load(scheduler);
     sampler_.load(sampler);
-    restore_rng(load_rng(rng), options_.device);
     stage_.load_extra_state(stage);
   } catch (const c10::Error& e) {
     const std::string what = e.what_without_backtrace();

@@ -14,14 +14,18 @@
 #include "src/runtime/checkpoint.h"
 #include "train/collective.h"
 #include "train/lr_schedule.h"
+#include "train/metrics_log.h"
 #include "train/trainer_options.h"
 #include "train/sampler.h"
 #include "train/stage.h"
 
 namespace ms::train {
 
-class MetricsLog;
-class ProgressReporter;
+class InterruptGuard;
+
+
+// Micro-batch `index` of `count` equal, contiguous slices of a step's global batch.
+std::vector<int64_t> micro_batch_items(const std::vector<int64_t>& global, int64_t index, int64_t count);
 
 enum class TrainStatus {
   kCompleted,    // reached TrainerOptions::steps
@@ -57,25 +61,32 @@ class Trainer {
 
  private:
   struct StepOutcome {
-    double loss;
+    double loss;       // weighted mean over all micro-batches of all ranks
     double lr;
     double grad_norm;
-    StepResult result;
+    int64_t frames;    // over all ranks
+    bool stop;         // some rank was asked to stop (SIGINT/SIGTERM)
   };
 
   TrainResult run();
-  StepOutcome take_step();
-  // The one place ranks agree on gradients (data parallelism); identity for one rank.
-  void synchronize_gradients();
+  // The ranks agree within the step on whether any was signalled (read after the
+  // micro-batches, so a signal stops training after the step in progress).
+  StepOutcome take_step(const InterruptGuard& interrupt, WindowMeans& window);
+  // The one place ranks agree on gradients: sums the weighted gradients and the step's
+  // totals over the ranks, then divides by the total weight.
+  void synchronize_gradients(std::vector<double>& totals);
+  int64_t parameter_count() const;  // trainable
+  // The window's means over all ranks (every rank calls it at the same steps).
+  std::map<std::string, double> mean_over_ranks(std::map<std::string, double> means) const;
   void validate(MetricsLog* log, ProgressReporter& progress);
   void save_step_checkpoint(ProgressReporter& progress);
   void set_train_mode(bool on);
   void check_finite_parameters() const;
 
   Stage& stage_;
+  std::shared_ptr<Collective> collective_;  // before options_: their check needs the world size
   TrainerOptions options_;
   std::filesystem::path run_dir_;
-  std::shared_ptr<Collective> collective_;
   NamedModules modules_;
   std::vector<torch::Tensor> parameters_;  // trainable, each once
   std::unique_ptr<torch::optim::AdamW> optimizer_;

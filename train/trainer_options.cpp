@@ -12,9 +12,13 @@ void require(bool ok, const std::string& field, const std::string& rule) {
 }
 }  // namespace
 
-void TrainerOptions::validate() const {
+void TrainerOptions::validate(int64_t world_size) const {
   require(steps >= 1, "steps", "must be >= 1");
   require(batch_size >= 1, "batch_size", "must be >= 1");
+  require(accumulation >= 1, "accumulation", "must be >= 1");
+  require(batch_size % (world_size * accumulation) == 0, "batch_size",
+          "(" + std::to_string(batch_size) + ") must be a multiple of ranks x accumulation (" +
+              std::to_string(world_size) + " x " + std::to_string(accumulation) + ")");
   require(lr > 0, "lr", "must be > 0");
   require(warmup_steps >= 0, "warmup_steps", "must be >= 0");
   for (size_t i = 0; i < lr_milestones.size(); ++i) {

@@ -13,6 +13,7 @@ namespace ms::train {
 struct TrainerOptions {
   int64_t steps = 100000;     // optimiser steps in the whole run (a resumed run included)
   int64_t batch_size = 64;    // items drawn from the sampler per step (summed over all ranks)
+  int64_t accumulation = 1;   // micro-batches per rank and step (gradient accumulation)
   double lr = 2e-4;           // peak learning rate, reached at the end of warm-up
   int64_t warmup_steps = 2000;  // linear ramp: step s (1-based) uses lr * s / warmup_steps
   std::vector<int64_t> lr_milestones;  // steps after milestone m use lr * gamma^(#milestones < step)
@@ -25,14 +26,15 @@ struct TrainerOptions {
   int64_t validate_every = 5000;    // 0: never (the last step validates when > 0)
   int64_t log_every = 50;           // metrics.jsonl line and plain progress line period
   bool tensorboard = false;         // also TensorBoard event files in RUN_DIR/tensorboard
-  // Seeds the sampler's shuffles. The caller seeds LibTorch (seed_everything) before it
-  // builds the stage, so initialisation and dropout follow from the same config.
+  // Seeds the sampler's shuffles and every micro-batch's random draws. The caller seeds
+  // LibTorch (seed_everything) before it builds the stage, so initialisation follows
+  // from the same config.
   int64_t seed = 0;
   c10::Device device{c10::kCPU};    // modules are moved here; stages put batches here
 
   // UsageError naming the first field out of range (a config has been checked already;
-  // this guards options built in code).
-  void validate() const;
+  // this guards options built in code, and the batch's split over `world_size` ranks).
+  void validate(int64_t world_size = 1) const;
 };
 
 // The paper's schedules (§4.1.3: AdamW, lr 2e-4, batch 256), its epochs expressed as steps

@@ -76,6 +76,7 @@ int run_bench_tokenizer(int argc, char** argv) {
     torch::Tensor loss = train::tokenizer_loss(tokenizer, batch, t).total;
     optimizer.zero_grad();
     loss.backward();
+    tokenizer->quantizer->update_codebooks();
     optimizer.step();
     return loss.item<double>();  // waits for the device, so the clock is honest
   };

@@ -1,5 +1,6 @@
 // motionstream train tokenizer|mask|residual|length: every stage through the same
 // trainer, run directory RUN_DIR/<stage>, resolved config written beside it.
+#include <chrono>
 #include <functional>
 #include <iostream>
 #include <memory>
@@ -24,23 +25,26 @@ int run_training(int argc, char** argv, const std::string& stage_name, const std
   add_config_options(options);
   options.add_options()("resume", "Continue from the newest checkpoint in the run directory");
   auto args = parse_or_throw(options, argc, argv);
-  // Until every stage's rank-dependent state (EMA codebooks, sampler shards, metrics)
-  // agrees across ranks, N processes would write one run directory as N separate runs.
-  if (train::rendezvous_from_environment().world_size > 1)
-    throw UsageError("train " + stage_name +
-                     ": started as one of several processes (WORLD_SIZE or SLURM_NTASKS > 1), but data-parallel "
-                     "training is not in this build; start one process");
   const CommandContext context(args);
   const config::Config& c = context.config();
+  const train::Rendezvous where = train::rendezvous_from_environment();
+  const auto collective = train::make_collective(where, std::chrono::seconds(c.distributed.timeout));
+  // Several processes on CUDA without a device index in the config: one GPU per process
+  // of a node, as torchrun and srun place them.
+  const bool one_gpu_each = where.world_size > 1 && (c.device == "auto" || c.device == "cuda");
+  const c10::Device device = one_gpu_each && context.device().is_cuda()
+                                 ? c10::Device(c10::kCUDA, static_cast<c10::DeviceIndex>(where.local_rank))
+                                 : context.device();
   const std::filesystem::path run_dir = std::filesystem::path(c.run_dir) / stage_name;
-  std::unique_ptr<train::Stage> stage = make_stage(c, context.device());
+  std::unique_ptr<train::Stage> stage = make_stage(c, device);
   train::TrainerOptions trainer_options = settings(c);
   trainer_options.seed = c.seed;
-  trainer_options.device = context.device();
+  trainer_options.device = device;
   trainer_options.tensorboard = c.log.tensorboard;
-  train::Trainer trainer(*stage, trainer_options, run_dir);
-  config::write_resolved(context.resolved(), run_dir);
+  train::Trainer trainer(*stage, trainer_options, run_dir, collective);
+  if (collective->is_main()) config::write_resolved(context.resolved(), run_dir);
   const train::TrainResult result = args.count("resume") ? trainer.resume() : trainer.train();
+  if (!collective->is_main()) return 0;
   std::cout << (result.status == train::TrainStatus::kInterrupted ? "interrupted" : "finished") << " at step "
             << result.step << "; checkpoint " << result.checkpoint.string() << "\n";
   return 0;

@@ -17,6 +17,9 @@ void declare_stage(Schema& s, const std::string& name, train::TrainerOptions& st
   const std::string p = "train." + name + ".";
   s.add<int64_t>(p + "steps", &stage.steps, "Optimisation steps of the " + name + " stage.", {{1}, {}});
   s.add<int64_t>(p + "batch_size", &stage.batch_size, "Samples per step (summed over all ranks).", {{1}, {}});
+  s.add<int64_t>(p + "accumulation", &stage.accumulation,
+                 "Micro-batches per rank and step (gradient accumulation); ranks x accumulation must divide batch_size.",
+                 {{1}, {}});
   s.add<double>(p + "lr", &stage.lr, "Peak learning rate (AdamW).", {{0.0}, {1.0}});
   s.add<int64_t>(p + "checkpoint_every", &stage.checkpoint_every, "Steps between checkpoints; the last step always saves.",
                  {{1}, {}});
@@ -196,6 +199,9 @@ void declare(Config& c, Schema& s) {
   }
   declare_stage(s, "length", c.train.length);
   declare_stage(s, "evaluator", c.train.evaluator);
+  s.add<int64_t>("distributed.timeout", &c.distributed.timeout,
+                 "Seconds a rank waits in a collective for the others (rank 0 writing a checkpoint included) "
+                 "before the run stops with an error naming the ranks behind.", {{1}, {}});
   s.add<bool>("log.tensorboard", &c.log.tensorboard,
               "Also write TensorBoard event files (RUN_DIR/<stage>/tensorboard) beside metrics.jsonl.");
 }

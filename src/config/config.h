@@ -40,6 +40,11 @@ struct Log {
   bool tensorboard = train::TrainerOptions().tensorboard;
 };
 
+// Data-parallel jobs of several processes (train/distributed.h).
+struct Distributed {
+  int64_t timeout = 600;  // seconds
+};
+
 struct Train {
   train::TokenizerTrainingOptions tokenizer;
   train::TransformerTrainingOptions mask{150}, residual{200};
@@ -62,6 +67,7 @@ struct Config {
   eval::TextMotionEvaluatorOptions evaluator;
   eval::ProtocolOptions eval;
   Train train;
+  Distributed distributed;
   Log log;
 };
 

@@ -32,6 +32,9 @@ std::string job_lines(const Job& job, const fs::path& binary) {
     s << "[ -L " << shell_quote(link.string()) << " ] || { mkdir -p " << shell_quote(link.parent_path().string())
       << " && ln -s " << shell_quote(target.string()) << " " << shell_quote(link.string()) << "; }\n";
   for (const auto& command : job.commands) {
+    // Training runs as one rank per task of the allocation (one with the default
+    // options); everything else runs once, on the batch host.
+    if (!command.empty() && command[0] == "train") s << "srun --kill-on-bad-exit=1 ";
     s << shell_quote(binary.string());
     for (const auto& word : command) s << " " << shell_quote(word);
     s << "\n";
@@ -88,7 +91,9 @@ fs::path write_slurm(const Sweep& sweep, const std::vector<Job>& jobs, const fs:
       << "\n#SBATCH --open-mode=append\n#SBATCH --requeue\n";
     if (array) s << "#SBATCH --array=0-" << tasks.size() - 1 << "\n";
     for (const auto& option : sweep.slurm_options) s << "#SBATCH " << option << "\n";
-    s << "set -euo pipefail\ncd " << shell_quote(cwd.string()) << "\nexport OMP_WAIT_POLICY=PASSIVE\n";
+    s << "set -euo pipefail\ncd " << shell_quote(cwd.string()) << "\nexport OMP_WAIT_POLICY=PASSIVE\n"
+      << "# Rank 0's store port, one per job on a shared first node.\n"
+      << "export MASTER_PORT=$((20000 + ${SLURM_JOB_ID:-0} % 20000))\n";
     if (!array) {
       s << "# " << jobs[tasks[0]].id << "\n" << job_lines(jobs[tasks[0]], binary);
     } else {

@@ -4,7 +4,9 @@
 // training stages resume from their checkpoints (the trainer checkpoints on SIGTERM);
 // and a submit script that submits them in dependency order with
 // --dependency=afterok on the arrays each waits for. Scripts run from the directory the
-// sweep was planned in.
+// sweep was planned in. Training commands run under `srun`, one rank per task, so a sweep
+// whose `slurm` options ask for several tasks (--nodes, --ntasks-per-node, --gpus-per-task)
+// trains data-parallel (scripts/train_multinode.sbatch is the same for one stage by hand).
 #pragma once
 #include <filesystem>
 #include <string>

@@ -1,5 +1,7 @@
 #include "src/model/rvq.h"
 
+#include <ATen/CPUGeneratorImpl.h>
+
 
 namespace ms::model {
 
@@ -19,6 +21,8 @@ void ResidualVQImpl::reset() {
   embed_sums_ = register_buffer("embed_sums", initial_codes.clone());
   initialised_ = register_buffer("initialised", torch::zeros({layers}, torch::kBool));
   known_initialised_.assign(static_cast<size_t>(layers), false);
+  gathered_.assign(static_cast<size_t>(layers), {});
+  replacements_.assign(static_cast<size_t>(layers), {});
 }
 
 bool ResidualVQImpl::layer_initialised(int64_t layer) const {
@@ -27,10 +31,12 @@ bool ResidualVQImpl::layer_initialised(int64_t layer) const {
 }
 
 int64_t ResidualVQImpl::sample_active_layers() const {
-  // Drawn on the CPU generator: no device synchronisation.
+  // Drawn on a CPU generator: no device synchronisation.
+  c10::optional<at::Generator> generator;
+  if (agreement_.step_seed) generator = at::detail::createCPUGenerator(*agreement_.step_seed);
   const double p = options.quantizer_dropout_prob();
-  if (p > 0.0 && torch::rand({1}).item<double>() < p)
-    return 1 + torch::randint(options.num_quantizers(), {1}).item<int64_t>();
+  if (p > 0.0 && torch::rand({1}, generator).item<double>() < p)
+    return 1 + torch::randint(options.num_quantizers(), {1}, generator).item<int64_t>();
   return options.num_quantizers();
 }
 
@@ -51,24 +57,58 @@ torch::Tensor ResidualVQImpl::sample_rows(const torch::Tensor& vectors, bool dis
 
 void ResidualVQImpl::initialise_layer(int64_t layer, const torch::Tensor& vectors) {
   torch::NoGradGuard no_grad;
-  const torch::Tensor chosen = sample_rows(vectors, /*distinct=*/true);
-  codebooks_[layer].copy_(chosen);
+  // Only the first rank draws, so every rank's random stream stays that of its micro-batch.
+  std::vector<torch::Tensor> chosen = {agreement_.first_rank ? sample_rows(vectors, /*distinct=*/true)
+                                                             : torch::zeros_like(codebooks_[layer])};
+  if (agreement_.from_first) agreement_.from_first(chosen);
+  codebooks_[layer].copy_(chosen[0]);
   // As if each code had been assigned its own vector once: count 1, sum = the vector.
   cluster_sizes_[layer].fill_(1.0);
-  embed_sums_[layer].copy_(chosen);
+  embed_sums_[layer].copy_(chosen[0]);
   initialised_[layer].fill_(true);
   known_initialised_[layer] = true;
 }
 
-CodeStatistics ResidualVQImpl::accumulate_statistics(const torch::Tensor& codes, const torch::Tensor& vectors) const {
+CodeStatistics ResidualVQImpl::code_statistics(const torch::Tensor& codes, const torch::Tensor& vectors) const {
   // One-hot products rather than index_add_: deterministic on CUDA as well.
   const torch::Tensor assignment = torch::one_hot(codes, options.codebook_size()).to(vectors.scalar_type());
-  CodeStatistics statistics{assignment.sum(0), torch::matmul(assignment.t(), vectors)};
-  if (is_training() && statistics_reducer_) statistics_reducer_(statistics);
-  return statistics;
+  return {assignment.sum(0), torch::matmul(assignment.t(), vectors)};
 }
 
-void ResidualVQImpl::update_codebook(int64_t layer, const CodeStatistics& statistics, const torch::Tensor& vectors) {
+void ResidualVQImpl::gather(int64_t layer, const CodeStatistics& statistics, const torch::Tensor& vectors) {
+  CodeStatistics& total = gathered_[static_cast<size_t>(layer)];
+  if (!total.counts.defined()) {
+    total = {statistics.counts.clone(), statistics.sums.clone()};
+    replacements_[static_cast<size_t>(layer)] =
+        agreement_.first_rank ? sample_rows(vectors, /*distinct=*/false) : torch::zeros_like(codebooks_[layer]);
+  } else {
+    total.counts.add_(statistics.counts);
+    total.sums.add_(statistics.sums);
+  }
+}
+
+void ResidualVQImpl::update_codebooks() {
+  std::vector<int64_t> layers;
+  std::vector<torch::Tensor> statistics, replacements;
+  for (int64_t layer = 0; layer < options.num_quantizers(); ++layer) {
+    const CodeStatistics& gathered = gathered_[static_cast<size_t>(layer)];
+    if (!gathered.counts.defined()) continue;
+    layers.push_back(layer);
+    statistics.push_back(gathered.counts);
+    statistics.push_back(gathered.sums);
+    replacements.push_back(replacements_[static_cast<size_t>(layer)]);
+  }
+  if (layers.empty()) return;
+  // Every rank gathered the same layers: quantizer dropout is drawn once per step.
+  if (agreement_.sum) agreement_.sum(statistics);
+  if (agreement_.from_first) agreement_.from_first(replacements);
+  for (size_t i = 0; i < layers.size(); ++i)
+    update_codebook(layers[i], {statistics[2 * i], statistics[2 * i + 1]}, replacements[i]);
+  gathered_.assign(gathered_.size(), {});
+  replacements_.assign(replacements_.size(), {});
+}
+
+void ResidualVQImpl::update_codebook(int64_t layer, const CodeStatistics& statistics, const torch::Tensor& replacements) {
   torch::NoGradGuard no_grad;
   const double decay = options.ema_decay();
   torch::Tensor counts = cluster_sizes_[layer];
@@ -83,10 +123,9 @@ void ResidualVQImpl::update_codebook(int64_t layer, const CodeStatistics& statis
     book.copy_(sums / smoothed.unsqueeze(1));
   }
   // Dead codes (in both modes: the EMA counts are kept either way) restart at a vector
-  // of this batch, with the statistics of having been assigned it once. A reset code that
-  // attracts at least one vector in the next batch then stays alive.
+  // of the step's first batch, with the statistics of having been assigned it once. A
+  // reset code that attracts at least one vector in the next step then stays alive.
   const torch::Tensor dead = counts < options.dead_code_threshold();
-  const torch::Tensor replacements = sample_rows(vectors, /*distinct=*/false);
   book.copy_(torch::where(dead.unsqueeze(1), replacements, book));
   sums.copy_(torch::where(dead.unsqueeze(1), replacements, sums));
   counts.masked_fill_(dead, 1.0);
@@ -117,11 +156,11 @@ ResidualVQOutput ResidualVQImpl::forward(const torch::Tensor& latents) {
     const torch::Tensor shown_codes = mask_fraction > 0.0 ? replace_with_random_codes(codes, mask_fraction) : codes;
     decoder_sum = decoder_sum + (mask_fraction > 0.0 ? codebooks_[layer].index_select(0, shown_codes) : code_vectors).detach();
 
-    const CodeStatistics statistics = accumulate_statistics(codes, target);
+    const CodeStatistics statistics = code_statistics(codes, target);
     const torch::Tensor probabilities = statistics.counts / statistics.counts.sum();
     perplexities.push_back(torch::exp(-(probabilities * torch::log(probabilities + 1e-10)).sum()));
     used.push_back((statistics.counts > 0).sum());
-    if (training) update_codebook(layer, statistics, target);
+    if (training) gather(layer, statistics, target);
 
     residual = residual - code_vectors.detach();
     layer_codes.push_back(codes.view({batch, frames}));

@@ -2,6 +2,9 @@
 // latent is the sum of the layers' codes. Codebooks are learned by EMA (default) or by a
 // codebook loss, initialised from the first training batch, with dead codes reset to
 // vectors of the current batch. Training extras: quantizer dropout and code masking.
+// A training forward gathers its batch's code statistics; update_codebooks() applies
+// the gathered statistics once per optimiser step, so a step cut into micro-batches (or
+// ranks) updates the codebooks exactly once, from all of them.
 //
 // Latents are time-major: (B, T, code_dim). Token indices are (B, layers, T), int64.
 #pragma once
@@ -9,6 +12,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -34,18 +38,33 @@ struct CodeStatistics {
   torch::Tensor counts;  // (K,) vectors assigned to each code
   torch::Tensor sums;    // (K, code_dim) sum of those vectors
 };
-// Called in place on every training batch's statistics before they update the EMA; a
-// data-parallel run sums them over ranks here so every rank's codebook agrees.
-using StatisticsReducer = std::function<void(CodeStatistics&)>;
+
+// How the quantiser of a data-parallel step agrees with the other ranks: statistics are
+// summed over them, and what is chosen at random from a batch (initial codes, dead-code
+// replacements) is chosen by the first rank alone, from its first micro-batch, and taken
+// by all. The default is one process.
+struct RankAgreement {
+  using Reduce = std::function<void(std::vector<torch::Tensor>&)>;
+  bool first_rank = true;
+  Reduce sum;         // in place, over the ranks; unset: one rank
+  Reduce from_first;  // in place, the first rank's tensors; unset: one rank
+  // Seeds the quantizer-dropout draw, which every micro-batch of a step shares; unset:
+  // the default generator, per forward.
+  std::optional<uint64_t> step_seed;
+};
 
 class ResidualVQImpl : public torch::nn::Cloneable<ResidualVQImpl> {
  public:
   explicit ResidualVQImpl(ResidualVQOptions options);
   void reset() override;
 
-  // Training mode: initialises untouched layers from this batch, updates the codebooks,
-  // applies quantizer dropout and code masking. Eval mode: pure nearest-code lookup.
+  // Training mode: initialises untouched layers from this batch, gathers its statistics
+  // for update_codebooks(), applies quantizer dropout and code masking. Eval mode: pure
+  // nearest-code lookup.
   ResidualVQOutput forward(const torch::Tensor& latents);
+  // The EMA update and dead-code resets from the statistics gathered since the last call
+  // (in both codebook modes: the counts decide which codes are dead). No-op without any.
+  void update_codebooks();
 
   // All layers, no statistics, no randomness, in any mode.
   torch::Tensor quantize(const torch::Tensor& latents);  // (B, T, d) -> (B, Q, T)
@@ -59,7 +78,7 @@ class ResidualVQImpl : public torch::nn::Cloneable<ResidualVQImpl> {
   torch::Tensor ema_counts(int64_t layer) const { return cluster_sizes_[layer]; }    // (K,)
   torch::Tensor ema_sums(int64_t layer) const { return embed_sums_[layer]; }         // (K, d)
   bool layer_initialised(int64_t layer) const;
-  void set_statistics_reducer(StatisticsReducer reducer) { statistics_reducer_ = std::move(reducer); }
+  void set_rank_agreement(RankAgreement agreement) { agreement_ = std::move(agreement); }
 
   ResidualVQOptions options;
 
@@ -67,9 +86,12 @@ class ResidualVQImpl : public torch::nn::Cloneable<ResidualVQImpl> {
   int64_t sample_active_layers() const;
   torch::Tensor nearest_codes(int64_t layer, const torch::Tensor& vectors) const;  // (N, d) -> (N,)
   void initialise_layer(int64_t layer, const torch::Tensor& vectors);
-  // The single place where a batch's EMA statistics are formed (and reduced across ranks).
-  CodeStatistics accumulate_statistics(const torch::Tensor& codes, const torch::Tensor& vectors) const;
-  void update_codebook(int64_t layer, const CodeStatistics& statistics, const torch::Tensor& vectors);
+  // A batch's statistics for one layer.
+  CodeStatistics code_statistics(const torch::Tensor& codes, const torch::Tensor& vectors) const;
+  // Adds them to what update_codebooks() applies; the first rank also keeps candidate
+  // replacements for dead codes from the step's first batch.
+  void gather(int64_t layer, const CodeStatistics& statistics, const torch::Tensor& vectors);
+  void update_codebook(int64_t layer, const CodeStatistics& statistics, const torch::Tensor& replacements);
   // K rows of `vectors`, distinct when there are at least K of them.
   torch::Tensor sample_rows(const torch::Tensor& vectors, bool distinct) const;
 
@@ -80,7 +102,10 @@ class ResidualVQImpl : public torch::nn::Cloneable<ResidualVQImpl> {
   // Host copy of `initialised_` once a layer is known to be initialised: the check then
   // costs no device synchronisation per batch.
   mutable std::vector<bool> known_initialised_;
-  StatisticsReducer statistics_reducer_;
+  RankAgreement agreement_;
+  // Gathered since the last update_codebooks(), per layer (undefined: none yet).
+  std::vector<CodeStatistics> gathered_;
+  std::vector<torch::Tensor> replacements_;  // (K, d) per layer
 };
 TORCH_MODULE(ResidualVQ);
 

@@ -5,7 +5,7 @@
 // Layout of a trainer checkpoint (keys of the top-level archive):
 //   format, step, [best_score]            scalars
 //   model                                 Dict "module.param" -> tensor (parameters, buffers)
-//   optimizer, scheduler, sampler, rng, stage   nested archives
+//   optimizer, scheduler, sampler, stage  nested archives
 #pragma once
 #include <torch/torch.h>
 
