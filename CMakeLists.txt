@@ -84,7 +84,9 @@ ms_layer(ms_experiment src/experiment ms_eval)
 # One binary, git-style subcommands; commands register themselves (src/cli/command.h).
 file(GLOB MS_CLI_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/cli/*.cpp)
 add_executable(motionstream ${MS_CLI_SOURCES})
-target_link_libraries(motionstream PRIVATE ms_train ms_synth ms_experiment)
+# jemalloc replaces malloc in the binary (src/cli/process_policy.cpp says why).
+find_library(MS_JEMALLOC jemalloc REQUIRED)
+target_link_libraries(motionstream PRIVATE ms_train ms_synth ms_experiment ${MS_JEMALLOC})
 target_compile_options(motionstream PRIVATE -Wall -Wextra -Wno-missing-field-initializers)
 target_precompile_headers(motionstream REUSE_FROM ms_util)
 

@@ -12,6 +12,7 @@ packages=(
   libre2-dev libutf8proc-dev                      # CLIP tokenizer: Unicode regex classes, case and NFC
   libprotobuf-dev                                 # TensorBoard event files (protobuf records)
   libzip-dev                                      # .npz archives: AMASS sequences, SMPL-H body models
+  libjemalloc-dev                                 # malloc that keeps freed pages: no page faults per step
   chromium                                        # the browser tests of the pages and figures
 )
 command -v npm > /dev/null || packages+=(nodejs npm)  # runs playwright-core, which drives chromium

@@ -9,6 +9,7 @@
 #include <iostream>
 
 #include "src/cli/command_context.h"
+#include "src/cli/process_policy.h"
 #include "src/stream/compute_bound.h"
 #include "src/stream/motion_stream.h"
 #include "src/util/error.h"
@@ -39,7 +40,7 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args)
   if (!(seconds > 0)) throw UsageError("--seconds must be positive");
   const c10::Device device = resolve_device(c.device);
   const int64_t blas_threads = args.count("blas-threads") ? args["blas-threads"].as<int64_t>() : c.threads;
-  configure_threads(c.threads, blas_threads);
+  configure_command_threads(c.threads, blas_threads);
   seed_everything(c.seed);
   auto generator = pipeline::TextToMotion::untrained(c, device, kPrompts);
   stream::MotionStream motion_stream(*generator, {2}, [](const stream::FrameChunk&) {});

@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "src/cli/command.h"
+#include "src/cli/process_policy.h"
 #include "src/util/error.h"
 
 namespace {
@@ -41,6 +42,7 @@ const ms::cli::Command* find_command(int argc, char** argv, int& words) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  ms::cli::remember_command_line(argv);
   if (argc < 2 || std::string(argv[1]) == "help" || std::string(argv[1]) == "--help" ||
       std::string(argv[1]) == "-h") {
     print_help(std::cout);
