@@ -3,7 +3,7 @@
 // label `integration`); a stage is skipped when an earlier one failed:
 //   Data           synth -> data check -> data pack
 //   Tokenizer      train tokenizer (from the packed file) -> resume
-//   Reconstruction eval reconstruction, bench tokenizer
+//   Reconstruction eval reconstruction, bench train (tokenizer)
 //   Transformers   train mask / residual / length on its tokens (composition sequences included)
 //   Generate       generate, fixed and estimated lengths
 //   Evaluator      train evaluator, reconstruction FID
@@ -113,11 +113,17 @@ TEST_F(PipelineSmoke, Reconstruction) {
   EXPECT_LT(report["root_relative_mpjpe_mm"].get<double>(), report["mpjpe_mm"].get<double>());
   EXPECT_GT(report["join_root_relative_mpjpe_mm"].get<double>(), 0.0);
 
-  auto bench = test::run_cli("bench tokenizer --steps 1 --set train.tokenizer.batch_size=2 --json " +
-                             (dir() / "bench.json").string());
+  auto bench = test::run_cli("bench train --stage tokenizer --steps 2 --warmup 1 --set data.root=" + packed() +
+                             " --set train.tokenizer.batch_size=2 --json " + (dir() / "bench.json").string());
   ASSERT_EQ(bench.exit_code, 0) << bench.output;
   std::ifstream bench_file(dir() / "bench.json");
-  EXPECT_GT(nlohmann::json::parse(bench_file)["frames_per_s"].get<double>(), 0.0);
+  const nlohmann::json timed = nlohmann::json::parse(bench_file);
+  EXPECT_EQ(timed["steps"], 2);
+  EXPECT_GT(timed["seconds_per_step"].get<double>(), 0.0);
+  EXPECT_NEAR(timed["frames_per_s"].get<double>() * timed["seconds_per_step"].get<double>(), 2 * 64, 1e-6)
+      << "2 windows of 64 frames per step";
+  EXPECT_GT(timed["peak_resident_mb"].get<double>(), 10.0);
+  EXPECT_NE(test::run_cli("bench train --stage nothing").exit_code, 0);
 
   auto missing = test::run_cli("eval reconstruction --run-dir " + (dir() / "nothing").string() + " --set data.root=" + packed());
   EXPECT_EQ(missing.exit_code, 2);

@@ -17,7 +17,7 @@
 // kernel zeroes them: 16-18 % of a tokenizer step in `perf` (clear_page_erms). The binary
 // links jemalloc instead, told here never to purge freed pages: they are reused by the
 // next step. Resident memory then stays at the run's peak instead of dropping between
-// steps. Measured with `bench tokenizer` (paper config, 1 thread): 10.6 s per step with
+// steps. Measured with the tokenizer step of the paper config, 1 thread: 10.6 s per step with
 // glibc, 7.2 s with this; jemalloc's default purging made it 34.7 s.
 extern "C" {
 // jemalloc reads this symbol at its first allocation (Debian builds it unprefixed).

@@ -1,4 +1,4 @@
-// motionstream eval reconstruction / bench tokenizer.
+// motionstream eval reconstruction.
 #include <nlohmann/json.hpp>
 
 #include <chrono>
@@ -52,52 +52,6 @@ int run_eval_reconstruction(int argc, char** argv) {
   return 0;
 }
 
-// Training throughput of the configured tokenizer on random windows (no dataset): the
-// loss of `train tokenizer` (train::tokenizer_loss, double round when configured),
-// backward and an AdamW step.
-int run_bench_tokenizer(int argc, char** argv) {
-  cxxopts::Options options(argv[0], "Tokenizer training throughput (frames/s) for a config.");
-  add_config_options(options);
-  options.add_options()("steps", "Timed steps (after one warm-up step)", cxxopts::value<int64_t>()->default_value("5"))
-      ("json", "Also write the result as JSON to this file", cxxopts::value<std::string>());
-  auto args = parse_or_throw(options, argc, argv);
-  const int64_t steps = args["steps"].as<int64_t>();
-  if (steps < 1) throw UsageError("--steps must be at least 1");
-  const CommandContext context(args);
-  const config::Config& c = context.config();
-  const c10::Device& device = context.device();
-  const train::TokenizerTrainingOptions& t = c.train.tokenizer;
-  model::Tokenizer tokenizer(runtime::tokenizer_options(c));
-  tokenizer->to(device);
-  torch::optim::AdamW optimizer(tokenizer->parameters(),
-                                torch::optim::AdamWOptions(t.lr).betas({t.betas[0], t.betas[1]}).weight_decay(t.weight_decay));
-  const torch::Tensor batch = torch::randn({t.batch_size, t.window, motion::kFeatureDim}, device);
-  const auto step = [&] {
-    torch::Tensor loss = train::tokenizer_loss(tokenizer, batch, t).total;
-    optimizer.zero_grad();
-    loss.backward();
-    tokenizer->quantizer->update_codebooks();
-    optimizer.step();
-    return loss.item<double>();  // waits for the device, so the clock is honest
-  };
-  step();
-  const auto start = std::chrono::steady_clock::now();
-  for (int64_t i = 0; i < steps; ++i) step();
-  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  const double frames_per_s = static_cast<double>(steps * t.batch_size * t.window) / seconds;
-  nlohmann::json report = {{"config", context.resolved().source},   {"device", device.str()},
-                           {"threads", c.threads},        {"batch_size", t.batch_size},
-                           {"window", t.window},          {"width", c.tokenizer.conv().width()},
-                           {"steps", steps},              {"seconds_per_step", seconds / static_cast<double>(steps)},
-                           {"frames_per_s", frames_per_s}};
-  std::cout << report.dump(2) << "\n";
-  if (args.count("json"))
-    write_file_atomic(args["json"].as<std::string>(), [&](std::ostream& s) { s << report.dump(2) << "\n"; });
-  return 0;
-}
-
-const CommandRegistration bench_registration("bench tokenizer", "Tokenizer training throughput (frames/s)",
-                                             run_bench_tokenizer);
 const CommandRegistration eval_registration("eval reconstruction", "Tokenizer round trip: MPJPE and feature error",
                                             run_eval_reconstruction);
 

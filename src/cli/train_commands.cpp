@@ -1,12 +1,20 @@
-// motionstream train tokenizer|mask|residual|length: every stage through the same
-// trainer, run directory RUN_DIR/<stage>, resolved config written beside it.
+// motionstream train tokenizer|mask|residual|length|evaluator: every stage through the
+// same trainer, run directory RUN_DIR/<stage>, resolved config written beside it; and
+// `bench train`, the same steps timed.
+#include <sys/resource.h>
+
+#include <algorithm>
 #include <chrono>
+#include <fstream>
 #include <functional>
 #include <iostream>
 #include <memory>
+#include <nlohmann/json.hpp>
+#include <numeric>
 
 #include "src/cli/command_context.h"
 #include "src/util/error.h"
+#include "src/util/files.h"
 #include "train/distributed.h"
 #include "train/evaluator_stage.h"
 #include "train/tokenizer_stage.h"
@@ -50,37 +58,116 @@ int run_training(int argc, char** argv, const std::string& stage_name, const std
   return 0;
 }
 
+// Every trainable stage: its command, its Stage and its trainer settings.
+struct StageEntry {
+  std::string name, summary, description;
+  MakeStage make;
+  StageSettings settings;
+};
+
 template <typename StageType>
-CommandRegistration training_command(const std::string& stage_name, const std::string& summary,
-                                     const std::string& description, StageSettings settings) {
-  return CommandRegistration("train " + stage_name, summary, [=](int argc, char** argv) {
-    return run_training(
-        argc, argv, stage_name, description,
-        [](const config::Config& c, const c10::Device& d) { return std::make_unique<StageType>(c, d); }, settings);
-  });
+MakeStage make() {
+  return [](const config::Config& c, const c10::Device& d) { return std::make_unique<StageType>(c, d); };
 }
 
-const CommandRegistration tokenizer = training_command<train::TokenizerStage>(
-    "tokenizer", "Train the causal RVQ-VAE tokenizer",
-    "Train the causal RVQ-VAE motion tokenizer (train.tokenizer, tokenizer.*).",
-    [](const config::Config& c) -> const train::TrainerOptions& { return c.train.tokenizer; });
-const CommandRegistration mask = training_command<train::MaskStage>(
-    "mask", "Train the mask transformer (base RVQ layer)",
-    "Train the mask transformer on the trained tokenizer's tokens (train.mask, mask.*, text.*).",
-    [](const config::Config& c) -> const train::TrainerOptions& { return c.train.mask; });
-const CommandRegistration residual = training_command<train::ResidualStage>(
-    "residual", "Train the residual transformer (RVQ layers 1..Q-1)",
-    "Train the residual transformer on the trained tokenizer's tokens (train.residual, residual.*, text.*).",
-    [](const config::Config& c) -> const train::TrainerOptions& { return c.train.residual; });
-const CommandRegistration length = training_command<train::LengthStage>(
-    "length", "Train the length estimator (text -> token count)",
-    "Train the length estimator: pooled text feature -> number of motion tokens (train.length, length.*).",
-    [](const config::Config& c) -> const train::TrainerOptions& { return c.train.length; });
+const std::vector<StageEntry>& stages() {
+  static const std::vector<StageEntry> all = {
+      {"tokenizer", "Train the causal RVQ-VAE tokenizer",
+       "Train the causal RVQ-VAE motion tokenizer (train.tokenizer, tokenizer.*).", make<train::TokenizerStage>(),
+       [](const config::Config& c) -> const train::TrainerOptions& { return c.train.tokenizer; }},
+      {"mask", "Train the mask transformer (base RVQ layer)",
+       "Train the mask transformer on the trained tokenizer's tokens (train.mask, mask.*, text.*).",
+       make<train::MaskStage>(), [](const config::Config& c) -> const train::TrainerOptions& { return c.train.mask; }},
+      {"residual", "Train the residual transformer (RVQ layers 1..Q-1)",
+       "Train the residual transformer on the trained tokenizer's tokens (train.residual, residual.*, text.*).",
+       make<train::ResidualStage>(),
+       [](const config::Config& c) -> const train::TrainerOptions& { return c.train.residual; }},
+      {"length", "Train the length estimator (text -> token count)",
+       "Train the length estimator: pooled text feature -> number of motion tokens (train.length, length.*).",
+       make<train::LengthStage>(), [](const config::Config& c) -> const train::TrainerOptions& { return c.train.length; }},
+      {"evaluator", "Train the text-motion matching evaluator",
+       "Train the T2M text-motion matching evaluator contrastively on this dataset (train.evaluator, evaluator.*).",
+       make<train::EvaluatorStage>(),
+       [](const config::Config& c) -> const train::TrainerOptions& { return c.train.evaluator; }},
+  };
+  return all;
+}
 
-const CommandRegistration evaluator = training_command<train::EvaluatorStage>(
-    "evaluator", "Train the text-motion matching evaluator",
-    "Train the T2M text-motion matching evaluator contrastively on this dataset (train.evaluator, evaluator.*).",
-    [](const config::Config& c) -> const train::TrainerOptions& { return c.train.evaluator; });
+const std::vector<CommandRegistration> training_commands = [] {
+  std::vector<CommandRegistration> registrations;
+  for (const StageEntry& e : stages())
+    registrations.emplace_back("train " + e.name, e.summary, [&e](int argc, char** argv) {
+      return run_training(argc, argv, e.name, e.description, e.make, e.settings);
+    });
+  return registrations;
+}();
+
+// `bench train --stage S`: the stage's own training steps through the trainer (its data
+// path, loss, optimiser and, for several processes, its collectives), in a scratch run
+// directory; the first --warmup steps are not timed.
+int run_bench_train(int argc, char** argv) {
+  cxxopts::Options options(argv[0], "Training step time of one stage with the config's model and data.");
+  add_config_options(options);
+  options.add_options()("stage", "tokenizer, mask, residual, length or evaluator", cxxopts::value<std::string>())(
+      "steps", "Timed steps", cxxopts::value<int64_t>()->default_value("5"))(
+      "warmup", "Steps before the timed ones", cxxopts::value<int64_t>()->default_value("2"))(
+      "json", "Also write the result as JSON to this file", cxxopts::value<std::string>());
+  auto args = parse_or_throw(options, argc, argv);
+  if (!args.count("stage")) throw UsageError("--stage is required: tokenizer, mask, residual, length or evaluator");
+  const std::string name = args["stage"].as<std::string>();
+  const auto entry = std::find_if(stages().begin(), stages().end(), [&](const StageEntry& e) { return e.name == name; });
+  if (entry == stages().end())
+    throw UsageError("--stage '" + name + "': expected tokenizer, mask, residual, length or evaluator");
+  const int64_t steps = args["steps"].as<int64_t>(), warmup = args["warmup"].as<int64_t>();
+  if (steps < 1 || warmup < 0) throw UsageError("--steps must be at least 1 and --warmup at least 0");
+  const CommandContext context(args);
+  const config::Config& c = context.config();
+  std::unique_ptr<train::Stage> stage = entry->make(c, context.device());
+  train::TrainerOptions o = entry->settings(c);
+  o.seed = c.seed;
+  o.device = context.device();
+  o.steps = warmup + steps;
+  o.log_every = 1;
+  o.validate_every = 0;
+  o.checkpoint_every = o.steps;
+  o.keep_checkpoints = 1;
+  o.tensorboard = false;
+  const ScratchDirectory scratch("ms_bench_train_" + name);
+  train::Trainer trainer(*stage, o, scratch.path());
+  trainer.train();
+
+  // Per-step lines of the timed steps: seconds = 1 / steps_per_s, frames = frames_per_s · seconds.
+  std::vector<double> seconds;
+  double frames = 0;
+  std::ifstream log(trainer.metrics_path());
+  for (std::string text; std::getline(log, text);) {
+    const auto line = nlohmann::json::parse(text);
+    if (line["split"] != "train" || line["step"].get<int64_t>() <= warmup) continue;
+    seconds.push_back(1.0 / line["steps_per_s"].get<double>());
+    frames += line["frames_per_s"].get<double>() * seconds.back();
+  }
+  const double total = std::accumulate(seconds.begin(), seconds.end(), 0.0);
+  std::sort(seconds.begin(), seconds.end());
+  rusage usage{};
+  ::getrusage(RUSAGE_SELF, &usage);
+  nlohmann::json report = {{"stage", name},
+                           {"config", context.resolved().source},
+                           {"device", context.device().str()},
+                           {"threads", c.threads},
+                           {"batch_size", o.batch_size},
+                           {"steps", steps},
+                           {"seconds_per_step", total / static_cast<double>(seconds.size())},
+                           {"seconds_per_step_p50", seconds[seconds.size() / 2]},
+                           {"frames_per_s", frames / total},
+                           {"peak_resident_mb", static_cast<double>(usage.ru_maxrss) / 1024.0}};
+  std::cout << report.dump(2) << "\n";
+  if (args.count("json"))
+    write_file_atomic(args["json"].as<std::string>(), [&](std::ostream& out) { out << report.dump(2) << "\n"; });
+  return 0;
+}
+
+const CommandRegistration bench_train("bench train", "Training step time of one stage (s/step, frames/s, memory)",
+                                      run_bench_train);
 
 }  // namespace
 }  // namespace ms::cli
