@@ -140,30 +140,42 @@ TEST(Distributed, TwoProcessesAverageTensorsThroughGloo) {
   EXPECT_EQ(test::read_text(dir / "out1"), "1 2 1.5 7.5e+06 5\n");
 }
 
-// As rank 1: joins the group, then dies. As rank 0: its all-reduce must fail, naming
-// itself, well within the timeout. As the test: runs both.
+// As a rank: one all-reduce, whose error (or "no error") goes to MS_TEST_OUT.
+void write_all_reduce_outcome(Collective& collective) {
+  std::vector<torch::Tensor> tensors = {torch::ones({4})};
+  try {
+    collective.all_reduce_mean(tensors);
+    std::ofstream(std::getenv("MS_TEST_OUT")) << "no error\n";
+  } catch (const DataError& e) {
+    std::ofstream(std::getenv("MS_TEST_OUT")) << e.what() << "\n";
+  }
+}
+
+// As the test: runs `test` as ranks 0 and 1 in `dir`; returns rank 0's outcome once it
+// has exited (0) and the seconds that took, then stops rank 1.
+std::pair<std::string, double> rank0_outcome(const std::string& test, const fs::path& dir, int rank1_exit) {
+  const auto start = std::chrono::steady_clock::now();
+  const pid_t a = start_rank(test, 0, 2, dir / "store", dir / "out0");
+  const pid_t b = start_rank(test, 1, 2, dir / "store", dir / "out1");
+  EXPECT_EQ(wait_exit_code(a), 0);
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  ::kill(b, SIGKILL);
+  EXPECT_EQ(wait_exit_code(b), rank1_exit);
+  return {test::read_text(dir / "out0"), seconds};
+}
+
+// As rank 1: joins the group, then dies. As rank 0: its all-reduce must fail at once,
+// naming rank 1.
 TEST(Distributed, ADeadRankMakesTheOtherFailWithAClearError) {
   if (const char* rank = std::getenv("MS_TEST_RANK")) {
     auto collective = make_collective(rendezvous_from_environment(), std::chrono::seconds(5));
     if (std::atoi(rank) == 1) std::_Exit(9);
-    std::vector<torch::Tensor> tensors = {torch::ones({4})};
-    try {
-      collective->all_reduce_mean(tensors);
-      std::ofstream(std::getenv("MS_TEST_OUT")) << "no error\n";
-    } catch (const DataError& e) {
-      std::ofstream(std::getenv("MS_TEST_OUT")) << e.what() << "\n";
-    }
+    write_all_reduce_outcome(*collective);
     return;
   }
   test::ScratchDir dir("distributed_dead");
-  const std::string name = "Distributed.ADeadRankMakesTheOtherFailWithAClearError";
-  const auto start = std::chrono::steady_clock::now();
-  const pid_t a = start_rank(name, 0, 2, dir / "store", dir / "out0");
-  const pid_t b = start_rank(name, 1, 2, dir / "store", dir / "out1");
-  EXPECT_EQ(wait_exit_code(b), 9);
-  EXPECT_EQ(wait_exit_code(a), 0);
-  EXPECT_LT(std::chrono::steady_clock::now() - start, std::chrono::seconds(60));
-  const std::string out = test::read_text(dir / "out0");
+  const auto [out, seconds] = rank0_outcome("Distributed.ADeadRankMakesTheOtherFailWithAClearError", dir.path(), 9);
+  EXPECT_LT(seconds, 60);
   EXPECT_NE(out.find("rank 0 of 2: all-reduce failed: rank 1 did not answer (it died or hangs"), std::string::npos) << out;
 }
 
@@ -175,25 +187,12 @@ TEST(Distributed, AHungRankMakesTheOtherFailAfterTheTimeout) {
     std::vector<torch::Tensor> tensors = {torch::ones({4})};
     collective->all_reduce_mean(tensors);  // both get this far
     if (std::atoi(rank) == 1) std::this_thread::sleep_for(std::chrono::seconds(60));
-    try {
-      collective->all_reduce_mean(tensors);
-      std::ofstream(std::getenv("MS_TEST_OUT")) << "no error\n";
-    } catch (const DataError& e) {
-      std::ofstream(std::getenv("MS_TEST_OUT")) << e.what() << "\n";
-    }
+    write_all_reduce_outcome(*collective);
     return;
   }
   test::ScratchDir dir("distributed_hung");
-  const std::string name = "Distributed.AHungRankMakesTheOtherFailAfterTheTimeout";
-  const auto start = std::chrono::steady_clock::now();
-  const pid_t a = start_rank(name, 0, 2, dir / "store", dir / "out0");
-  const pid_t b = start_rank(name, 1, 2, dir / "store", dir / "out1");
-  EXPECT_EQ(wait_exit_code(a), 0);
-  const auto waited = std::chrono::steady_clock::now() - start;
-  ::kill(b, SIGKILL);
-  wait_exit_code(b);
-  EXPECT_LT(waited, std::chrono::seconds(30));
-  const std::string out = test::read_text(dir / "out0");
+  const auto [out, seconds] = rank0_outcome("Distributed.AHungRankMakesTheOtherFailAfterTheTimeout", dir.path(), -1);
+  EXPECT_LT(seconds, 30);
   EXPECT_NE(out.find("rank 0 of 2: all-reduce failed: rank 1 did not answer (it died or hangs, at collective call 1; "
                      "this rank at 2); distributed.timeout 3 s"), std::string::npos) << out;
 }

@@ -29,7 +29,8 @@ std::string first_slurm_host(const std::string& nodelist);
 
 // The job's Collective: the single process for a world of one, else c10d's Gloo process
 // group (tensors on another device travel through the CPU), whose operations fail with
-// an error after `timeout` when a rank has died or hangs.
+// an error after `timeout` when a rank has died or hangs (at once when its connection
+// closes), naming the ranks that did not answer.
 std::shared_ptr<Collective> make_collective(const Rendezvous& where, std::chrono::milliseconds timeout);
 
 }  // namespace ms::train

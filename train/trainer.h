@@ -23,7 +23,6 @@ namespace ms::train {
 
 class InterruptGuard;
 
-
 // Micro-batch `index` of `count` equal, contiguous slices of a step's global batch.
 std::vector<int64_t> micro_batch_items(const std::vector<int64_t>& global, int64_t index, int64_t count);
 

@@ -1,0 +1,83 @@
+#!/usr/bin/env bash
+# Runs the benchmark suite on this machine and writes one Markdown report:
+#   scripts/bench_report.sh [OUT.md] [THREADS]      (default bench_report.md, 2 threads)
+# Training steps of every stage (`bench train`) for the tiny and the paper configs on a
+# synthetic dataset, streaming latency (`bench stream`) and data loading (`bench data`).
+# The paper-size transformers use a frozen text encoder of CLIP's widths in place of CLIP
+# when models/clip holds no weights. Needs a built binary (scripts/setup.sh).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ms=${MOTIONSTREAM:-build/motionstream}
+out=${1:-bench_report.md}
+threads=${2:-2}
+export OMP_WAIT_POLICY=PASSIVE   # libgomp reads it at load time (README "Threads")
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+
+# A number of the binary's pretty-printed JSON (one "key": value per line): whole from
+# 100 up, else 3 significant digits; "-" for 0 (a stage that counts no frames).
+field() {
+  local value
+  value=$(sed -n "s/^  \"$2\": \([^,]*\),\{0,1\}$/\1/p" "$1")
+  if [ "$value" = 0.0 ] || [ "$value" = 0 ]; then echo "-"
+  elif awk "BEGIN { exit !($value >= 100) }"; then printf "%.0f" "$value"
+  else printf "%.3g" "$value"; fi
+}
+
+echo "bench_report: synthetic data in $work" >&2
+"$ms" synth --out "$work/synthetic" --clips 200 --sequences 0 --seed 3 > /dev/null
+paper="--config configs/humanml3d/paper.yaml"
+[ -f models/clip/ViT-B-32.pt ] || paper="$paper --set text.encoder=small --set text.merges= --set text.clip_weights=
+  --set text.trainable=false --set text.width=512 --set text.embed_dim=512"
+
+{
+  echo "# motionstream benchmarks"
+  echo
+  echo "$(date -u +%Y-%m-%d), commit $(git rev-parse --short HEAD 2>/dev/null || echo unknown), $(nproc) cores,"
+  echo "$(sed -n 's/^model name\s*: //p' /proc/cpuinfo | head -1), $threads threads."
+  echo
+  echo "## Training steps (\`bench train\`)"
+  echo
+  echo "| config | stage | batch | s/step (mean) | s/step (p50) | frames/s | peak memory (MB) |"
+  echo "|---|---|---|---|---|---|---|"
+} > "$out"
+
+for size in tiny paper; do
+  config=""
+  steps=5
+  if [ $size = paper ]; then config=$paper; steps=3; fi
+  run="$work/run_$size"
+  # The transformer stages read a trained tokenizer from the run directory: one step is enough.
+  "$ms" train tokenizer $config --run-dir "$run" --set data.root="$work/synthetic" --set threads="$threads" \
+    --set train.tokenizer.steps=1 --set train.tokenizer.validate_every=0 > /dev/null 2>&1
+  for stage in tokenizer mask residual length evaluator; do
+    batch=()
+    [ $size = paper ] && [ $stage != tokenizer ] && batch=(--set "train.$stage.batch_size=64")
+    echo "bench_report: $size $stage" >&2
+    "$ms" bench train --stage $stage $config --run-dir "$run" --set data.root="$work/synthetic" \
+      --set threads="$threads" "${batch[@]}" --steps $steps --warmup 1 --json "$work/$size-$stage.json" > /dev/null 2>&1
+    j="$work/$size-$stage.json"
+    echo "| $size | $stage | $(field "$j" batch_size) | $(field "$j" seconds_per_step) | $(field "$j" seconds_per_step_p50) | $(field "$j" frames_per_s) | $(field "$j" peak_resident_mb) |" >> "$out"
+  done
+done
+
+echo "bench_report: stream" >&2
+"$ms" bench stream --instructions 20 --set threads=1 --blas-threads "$threads" --json "$work/stream.json" > /dev/null 2>&1
+echo "bench_report: data" >&2
+"$ms" bench data --clips 2000 --json "$work/data.json" > /dev/null 2>&1
+j="$work/stream.json"
+{
+  echo
+  echo "## Streaming (\`bench stream\`, paper-size models, random weights, 20 instructions of 3 s)"
+  echo
+  echo "| latency p50 | p95 | compute bound | p50 / bound | real-time factor | matmul GFLOP/s |"
+  echo "|---|---|---|---|---|---|"
+  echo "| $(field "$j" latency_p50_s) s | $(field "$j" latency_p95_s) s | $(field "$j" compute_bound_s) s | $(field "$j" p50_over_bound) | $(field "$j" realtime_factor) | $(field "$j" matmul_gflops_per_s) |"
+  echo
+  echo "## Data loading (\`bench data --clips 2000\`)"
+  echo
+  echo '```json'
+  cat "$work/data.json"
+  echo '```'
+} >> "$out"
+echo "bench_report: wrote $out" >&2
