@@ -66,7 +66,7 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args)
   const double bound = 2.0 * macs / (gflops * 1e9);
 
   nlohmann::json by_instruction;
-  for (int64_t k : {int64_t{1}, int64_t{10}, int64_t{50}})
+  for (int64_t k : {int64_t{1}, int64_t{10}, int64_t{50}, int64_t{100}})
     if (k <= count) by_instruction[std::to_string(k)] = first[static_cast<size_t>(k - 1)];
   const double p50 = percentile(first, 0.5);
   const nlohmann::json report = {{"config", resolved.source},
