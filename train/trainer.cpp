@@ -216,9 +216,9 @@ Trainer::StepOutcome Trainer::take_step(const InterruptGuard& interrupt, WindowM
   for (auto& group : optimizer_->param_groups()) static_cast<torch::optim::AdamWOptions&>(group.options()).lr(lr);
   optimizer_->zero_grad();
 
-  // This rank's totals, summed over the ranks with the gradients: weight, weight·loss,
-  // frames, stop requests.
-  std::vector<double> totals = {0.0, 0.0, 0.0, 0.0};
+  // This rank's totals, summed over the ranks with the gradients: its share of the
+  // step's loss, frames, stop requests.
+  std::vector<double> totals = {0.0, 0.0, 0.0};
   for (int64_t a = 0; a < options_.accumulation; ++a) {
     Batch batch;
     batch.micro_batch = collective_->rank() * options_.accumulation + a;
@@ -241,41 +241,39 @@ Trainer::StepOutcome Trainer::take_step(const InterruptGuard& interrupt, WindowM
       throw DataError(fmt::format("step {}{}: {}; training stopped, {}", step,
                                   micro_batches > 1 ? fmt::format(" micro-batch {}", batch.micro_batch) : "",
                                   non_finite_culprit(result), last_good(last_checkpoint_)));
-    const double weight = static_cast<double>(batch.items.size());
-    (result.loss * weight).backward();
-    totals[0] += weight;
-    totals[1] += weight * loss;
-    totals[2] += static_cast<double>(result.frames);
+    // The micro-batch's share of the step's mean (exactly 1 for one micro-batch in one
+    // process): the gradients then only need summing over the ranks.
+    const double share = static_cast<double>(batch.items.size()) / static_cast<double>(global.size());
+    (result.loss * share).backward();
+    totals[0] += share * loss;
+    totals[1] += static_cast<double>(result.frames);
     window.add(result.loss_terms);
     window.add(result.metrics);
   }
-  totals[3] = interrupt.requested() ? 1.0 : 0.0;
+  totals[2] = interrupt.requested() ? 1.0 : 0.0;
   synchronize_gradients(totals);
   stage_.finish_step();
   const double max_norm = options_.grad_clip > 0 ? options_.grad_clip : std::numeric_limits<double>::infinity();
   const double grad_norm = torch::nn::utils::clip_grad_norm_(parameters_, max_norm);
-  const double loss = totals[1] / totals[0];
+  const double loss = totals[0];
   if (!std::isfinite(grad_norm))
     throw DataError(fmt::format("step {}: gradient norm is {} (loss {}); training stopped, {}", step, grad_norm, loss,
                                 last_good(last_checkpoint_)));
   optimizer_->step();
   step_ = step;
-  return {loss, lr, grad_norm, static_cast<int64_t>(totals[2]), totals[3] > 0};
+  return {loss, lr, grad_norm, static_cast<int64_t>(totals[1]), totals[2] > 0};
 }
 
 void Trainer::synchronize_gradients(std::vector<double>& totals) {
+  if (collective_->world_size() == 1) return;
   std::vector<torch::Tensor> tensors;
   for (const auto& p : parameters_)
     if (p.grad().defined()) tensors.push_back(p.grad());
   // The totals travel in the gradients' last bucket: one collective call more at most.
   const torch::Tensor summed = torch::tensor(totals, torch::kDouble);
-  if (collective_->world_size() > 1) {
-    tensors.push_back(summed);
-    collective_->all_reduce_sum(tensors);
-    tensors.pop_back();
-  }
+  tensors.push_back(summed);
+  collective_->all_reduce_sum(tensors);
   for (size_t i = 0; i < totals.size(); ++i) totals[i] = summed[static_cast<int64_t>(i)].item<double>();
-  for (auto& gradient : tensors) gradient.div_(totals[0]);
 }
 
 void Trainer::validate(MetricsLog* log, ProgressReporter& progress) {

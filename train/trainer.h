@@ -60,7 +60,7 @@ class Trainer {
 
  private:
   struct StepOutcome {
-    double loss;       // weighted mean over all micro-batches of all ranks
+    double loss;       // mean over all micro-batches of all ranks
     double lr;
     double grad_norm;
     int64_t frames;    // over all ranks
@@ -71,8 +71,8 @@ class Trainer {
   // The ranks agree within the step on whether any was signalled (read after the
   // micro-batches, so a signal stops training after the step in progress).
   StepOutcome take_step(const InterruptGuard& interrupt, WindowMeans& window);
-  // The one place ranks agree on gradients: sums the weighted gradients and the step's
-  // totals over the ranks, then divides by the total weight.
+  // The one place ranks agree on gradients: sums the gradients of the micro-batches'
+  // shares of the step's loss, and the step's totals, over the ranks.
   void synchronize_gradients(std::vector<double>& totals);
   int64_t parameter_count() const;  // trainable
   // The window's means over all ranks (every rank calls it at the same steps).
