@@ -1,8 +1,8 @@
 # The layers of motionstream and what each may include (DAG, lowest first). Run at
 # configure time: a backward include fails the build before anything compiles.
 #   folder : the folders its files may include (besides itself)
-# Options headers (*_options.h) are leaves: they include no project header, so the
-# config layer can gather every layer's options without depending on those layers.
+# Options headers (*_options.h) include no project header but other options headers, so
+# the config layer can gather every layer's options without depending on those layers.
 set(MS_LAYERS
   "src/util:"
   "src/motion:src/util"
@@ -18,6 +18,7 @@ set(MS_LAYERS
   "eval:src/util,src/motion,src/data,src/model,src/text,src/config,src/runtime,src/pipeline,src/stream,src/export"
   "train:src/util,src/motion,src/data,src/model,src/text,src/config,src/runtime,src/pipeline,src/stream,src/export,eval"
   "src/experiment:src/util,src/config,eval"
+  "src/serve:src/util,src/motion,src/data,src/model,src/text,src/config,src/runtime,src/pipeline,src/stream,src/export"
 )
 
 function(ms_check_layers root)
@@ -40,8 +41,8 @@ function(ms_check_layers root)
       foreach(line ${includes})
         string(REGEX REPLACE "^#include \"([^\"]+)\".*" "\\1" header "${line}")
         get_filename_component(header_dir "${header}" DIRECTORY)
-        if(name MATCHES "_options\\.h$")
-          list(APPEND problems "${folder}/${name} includes ${header}: an options header includes no project header")
+        if(name MATCHES "_options\\.h$" AND NOT header MATCHES "_options\\.h$")
+          list(APPEND problems "${folder}/${name} includes ${header}: an options header includes only options headers")
         elseif(folder STREQUAL "src/config" AND header MATCHES "_options\\.h$")
           # the config layer gathers every layer's options
         elseif(NOT header_dir IN_LIST allowed)

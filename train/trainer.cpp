@@ -9,6 +9,7 @@
 #include <stdexcept>
 #include <unordered_set>
 
+#include "src/model/precision.h"
 #include "src/util/error.h"
 #include "train/interrupt.h"
 #include "train/metrics_log.h"
@@ -230,7 +231,10 @@ Trainer::StepOutcome Trainer::take_step(const InterruptGuard& interrupt, WindowM
     batch.collective = collective_.get();
     seed_micro_batch(step_seed, batch.micro_batch);
 
-    StepResult result = stage_.train_step(batch);
+    StepResult result = [&] {
+      const model::PrecisionScope precision(options_.precision, options_.device);
+      return stage_.train_step(batch);
+    }();
     if (!result.loss.defined() || result.loss.numel() != 1)
       throw std::logic_error("Stage::train_step must return a scalar loss");
     // One device sync per micro-batch; clip_grad_norm_ needs another anyway. Checking
@@ -281,6 +285,7 @@ void Trainer::validate(MetricsLog* log, ProgressReporter& progress) {
   std::optional<Validation> validation;
   {
     torch::NoGradGuard no_grad;
+    const model::PrecisionScope precision(options_.precision, options_.device);
     validation = stage_.validate(step_);
   }
   set_train_mode(true);

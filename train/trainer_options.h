@@ -1,12 +1,15 @@
 // Settings of one training run. Each default is written here once, as the field's
-// initial value; src/config binds every field but `device`, `seed` and `tensorboard`
-// (taken from the keys device, seed and log.tensorboard) to `train.<stage>.*`.
+// initial value; src/config binds every field but `device`, `precision`, `seed` and
+// `tensorboard` (taken from the keys device, precision, seed and log.tensorboard) to
+// `train.<stage>.*`.
 #pragma once
 #include <c10/core/Device.h>
 
 #include <array>
 #include <cstdint>
 #include <vector>
+
+#include "src/model/precision_options.h"
 
 namespace ms::train {
 
@@ -31,6 +34,7 @@ struct TrainerOptions {
   // from the same config.
   int64_t seed = 0;
   c10::Device device{c10::kCPU};    // modules are moved here; stages put batches here
+  model::Precision precision = model::Precision::kFloat32;  // of the forward passes (model/precision.h)
 
   // UsageError naming the first field out of range (a config has been checked already;
   // this guards options built in code, and the batch's split over `world_size` ranks).

@@ -33,12 +33,13 @@ double percentile(std::vector<double> v, double q) {
 }
 
 int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args) {
-  const config::Config& c = resolved.config;
+  config::Config c = resolved.config;
   const int64_t count = args["instructions"].as<int64_t>();
   const double seconds = args["seconds"].as<double>();
   if (count < 1) throw UsageError("--instructions must be at least 1");
   if (!(seconds > 0)) throw UsageError("--seconds must be positive");
   const c10::Device device = resolve_device(c.device);
+  c.precision = model::usable_precision(c.precision, device);
   const int64_t blas_threads = args.count("blas-threads") ? args["blas-threads"].as<int64_t>() : c.threads;
   configure_command_threads(c.threads, blas_threads);
   seed_everything(c.seed);
@@ -62,7 +63,7 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args)
       stream::first_frame_macs(c, std::llround(text_tokens), tokens, c.generate.memory_tokens, *generator, 2);
   const model::TransformerOptions& mask = c.mask.backbone();
   const int64_t rows = 2 * (c.generate.memory_tokens + tokens) / mask.compression();
-  const double gflops = stream::matmul_gflops(rows, mask.width(), mask.ffn_width());
+  const double gflops = stream::matmul_gflops(rows, mask.width(), mask.ffn_width(), c.precision);
   const double bound = 2.0 * macs / (gflops * 1e9);
 
   nlohmann::json by_instruction;
@@ -70,6 +71,7 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args)
     if (k <= count) by_instruction[std::to_string(k)] = first[static_cast<size_t>(k - 1)];
   const double p50 = percentile(first, 0.5);
   const nlohmann::json report = {{"config", resolved.source},
+                                 {"precision", model::precision_name(c.precision)},
                                  {"threads", c.threads},
                                  {"blas_threads", blas_threads},
                                  {"instructions", count},

@@ -1,6 +1,7 @@
 #include "src/cli/command_context.h"
 
 #include "src/cli/process_policy.h"
+#include "src/model/precision.h"
 #include "src/util/runtime.h"
 
 namespace ms::cli {
@@ -23,6 +24,7 @@ config::Resolved load_config(const cxxopts::ParseResult& args, const std::vector
 
 CommandContext::CommandContext(const cxxopts::ParseResult& args, const std::vector<std::string>& extra)
     : resolved_(load_config(args, extra)), device_(resolve_device(resolved_.config.device)) {
+  resolved_.config.precision = model::usable_precision(resolved_.config.precision, device_);
   configure_command_threads(resolved_.config.threads, resolved_.config.threads);
   seed_everything(resolved_.config.seed);
 }

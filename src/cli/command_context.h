@@ -18,8 +18,9 @@ config::Resolved load_config(const cxxopts::ParseResult& args, const std::vector
 
 class CommandContext {
  public:
-  // Loads the config, resolves the device, sets the thread counts (`threads`) and seeds
-  // every generator with `seed`.
+  // Loads the config, resolves the device and the precision it can run (config() holds
+  // the usable one), sets the thread counts (`threads`) and seeds every generator with
+  // `seed`.
   explicit CommandContext(const cxxopts::ParseResult& args, const std::vector<std::string>& extra = {});
 
   const config::Resolved& resolved() const { return resolved_; }

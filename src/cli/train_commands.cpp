@@ -13,6 +13,7 @@
 #include <numeric>
 
 #include "src/cli/command_context.h"
+#include "src/model/precision.h"
 #include "src/util/error.h"
 #include "src/util/files.h"
 #include "train/distributed.h"
@@ -48,6 +49,7 @@ int run_training(int argc, char** argv, const std::string& stage_name, const std
   train::TrainerOptions trainer_options = settings(c);
   trainer_options.seed = c.seed;
   trainer_options.device = device;
+  trainer_options.precision = c.precision;
   trainer_options.tensorboard = c.log.tensorboard;
   train::Trainer trainer(*stage, trainer_options, run_dir, collective);
   if (collective->is_main()) config::write_resolved(context.resolved(), run_dir);
@@ -126,6 +128,7 @@ int run_bench_train(int argc, char** argv) {
   train::TrainerOptions o = entry->settings(c);
   o.seed = c.seed;
   o.device = context.device();
+  o.precision = c.precision;
   o.steps = warmup + steps;
   o.log_every = 1;
   o.validate_every = 0;
@@ -153,6 +156,7 @@ int run_bench_train(int argc, char** argv) {
   nlohmann::json report = {{"stage", name},
                            {"config", context.resolved().source},
                            {"device", context.device().str()},
+                           {"precision", model::precision_name(c.precision)},
                            {"threads", c.threads},
                            {"batch_size", o.batch_size},
                            {"steps", steps},

@@ -54,6 +54,10 @@ void declare(Config& c, Schema& s) {
   s.add<std::string>("run_dir", &c.run_dir, "Directory of this run: resolved config, logs, checkpoints, evaluations.");
   s.add<std::string>("device", &c.device, "Compute device: auto (CUDA when available), cpu, cuda or cuda:N.",
                      {{}, {}, {}, "auto|cpu|cuda(:[0-9]+)?", "auto, cpu, cuda or cuda:N"});
+  s.add_choice("precision", &c.precision, model::kPrecisions,
+               "Forward passes of training and inference: float32, or bfloat16 autocast (float32 weights, optimiser "
+               "state, losses, softmax, layer norms and codebook distances); float32 where the device has no fast "
+               "bfloat16.");
   s.add<int64_t>("threads", &c.threads,
                  "Intra-op CPU threads. 1 is fastest on 2 cores (more oversubscribe with OpenBLAS's own).",
                  {{1}, {1024}});

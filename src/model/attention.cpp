@@ -40,7 +40,8 @@ torch::Tensor MultiheadAttentionImpl::attend(const torch::Tensor& x, const KeyVa
   torch::Tensor q = split_heads(F::linear(x, in_proj_weight.narrow(0, 0, w), in_proj_bias.narrow(0, 0, w)));
   torch::Tensor scores = torch::matmul(q, kv.keys.transpose(-2, -1)) / std::sqrt(static_cast<double>(head_dim));
   if (bias.defined()) scores = scores + bias;
-  torch::Tensor weights = torch::softmax(scores, -1);
+  // Softmax statistics in float32 under bfloat16 autocast (model/precision.h).
+  torch::Tensor weights = torch::softmax(scores, -1, torch::kFloat);
   if (options.dropout() > 0) weights = F::dropout(weights, F::DropoutFuncOptions().p(options.dropout()).training(is_training()));
   torch::Tensor out = torch::matmul(weights, kv.values).transpose(1, 2).reshape({x.size(0), x.size(1), w});
   return out_proj(out);

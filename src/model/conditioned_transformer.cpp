@@ -12,7 +12,7 @@ void TransformerBlockImpl::reset() {
   const int64_t w = options.width();
   const bool adaln = options.condition() == ConditionMode::kAdaLnZero;
   // adaLN-Zero replaces the norms' affine parameters by the text-dependent shift/scale.
-  const auto norm = [&] { return torch::nn::LayerNorm(torch::nn::LayerNormOptions({w}).elementwise_affine(!adaln)); };
+  const auto norm = [&] { return LayerNorm(torch::nn::LayerNormOptions({w}).elementwise_affine(!adaln)); };
   const AttentionOptions attention = AttentionOptions(w, options.heads()).dropout(options.dropout());
   norm_self = register_module("norm_self", norm());
   self_attention = register_module("self_attention", MultiheadAttention(attention));
@@ -77,7 +77,7 @@ void ConditionedTransformerImpl::reset() {
   }
   blocks = register_module("blocks", torch::nn::ModuleList());
   for (int64_t i = 0; i < options.layers(); ++i) blocks->push_back(TransformerBlock(options));
-  final_norm = register_module("final_norm", torch::nn::LayerNorm(torch::nn::LayerNormOptions({w})));
+  final_norm = register_module("final_norm", LayerNorm(torch::nn::LayerNormOptions({w})));
 }
 
 TextContext ConditionedTransformerImpl::encode_text(const TextFeatures& text, const torch::Tensor& drop) {

@@ -23,6 +23,7 @@
 #include <vector>
 
 #include "src/model/attention.h"
+#include "src/model/layer_norm.h"
 #include "src/model/text_features.h"
 #include "src/model/transformer_options.h"
 
@@ -45,7 +46,7 @@ class TransformerBlockImpl : public torch::nn::Cloneable<TransformerBlockImpl> {
                         const torch::Tensor& cross_bias, const torch::Tensor& condition);
 
   TransformerOptions options;
-  torch::nn::LayerNorm norm_self{nullptr}, norm_cross{nullptr}, norm_ffn{nullptr};
+  LayerNorm norm_self{nullptr}, norm_cross{nullptr}, norm_ffn{nullptr};
   MultiheadAttention self_attention{nullptr}, cross_attention{nullptr};
   torch::nn::Sequential ffn{nullptr};
   torch::nn::Linear modulation{nullptr};  // adaln_zero: pooled -> 6 x width
@@ -73,7 +74,7 @@ class ConditionedTransformerImpl : public torch::nn::Cloneable<ConditionedTransf
   torch::nn::Linear compress{nullptr}, expand{nullptr};  // R > 1 only
   torch::nn::Embedding position_embedding{nullptr}, segment_embedding{nullptr};
   torch::nn::ModuleList blocks{nullptr};
-  torch::nn::LayerNorm final_norm{nullptr};
+  LayerNorm final_norm{nullptr};
 };
 TORCH_MODULE(ConditionedTransformer);
 

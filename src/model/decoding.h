@@ -22,7 +22,7 @@ struct MaskedTokens {
 MaskedTokens corrupt_for_training(const torch::Tensor& ids, const torch::Tensor& target_mask, int64_t codebook_size,
                                   int64_t mask_id);
 
-// uncond + scale · (cond − uncond); scale 1 gives the conditional logits exactly.
+// uncond + scale · (cond − uncond) in float32; scale 1 gives the conditional logits exactly.
 torch::Tensor guided(const torch::Tensor& conditional, const torch::Tensor& unconditional, double scale);
 // Codes drawn from (B, L, K) logits.
 torch::Tensor sample_codes(const torch::Tensor& logits, const SamplingOptions& options);

@@ -1,5 +1,7 @@
 #include "src/model/length_estimator.h"
 
+#include "src/model/layer_norm.h"
+
 namespace ms::model {
 
 LengthEstimatorImpl::LengthEstimatorImpl(LengthEstimatorOptions options_) : options(options_) { reset(); }
@@ -8,11 +10,11 @@ void LengthEstimatorImpl::reset() {
   const int64_t h = options.hidden();
   const auto act = [] { return torch::nn::LeakyReLU(torch::nn::LeakyReLUOptions().negative_slope(0.2)); };
   layers = register_module(
-      "layers", torch::nn::Sequential(torch::nn::Linear(options.text_dim(), h), torch::nn::LayerNorm(torch::nn::LayerNormOptions({h})),
+      "layers", torch::nn::Sequential(torch::nn::Linear(options.text_dim(), h), LayerNorm(torch::nn::LayerNormOptions({h})),
                                       act(), torch::nn::Dropout(options.dropout()), torch::nn::Linear(h, h / 2),
-                                      torch::nn::LayerNorm(torch::nn::LayerNormOptions({h / 2})), act(),
+                                      LayerNorm(torch::nn::LayerNormOptions({h / 2})), act(),
                                       torch::nn::Dropout(options.dropout()), torch::nn::Linear(h / 2, h / 4),
-                                      torch::nn::LayerNorm(torch::nn::LayerNormOptions({h / 4})), act(),
+                                      LayerNorm(torch::nn::LayerNormOptions({h / 4})), act(),
                                       torch::nn::Linear(h / 4, options.max_tokens() + 1)));
 }
 

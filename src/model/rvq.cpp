@@ -2,6 +2,7 @@
 
 #include <ATen/CPUGeneratorImpl.h>
 
+#include "src/model/precision.h"
 
 namespace ms::model {
 
@@ -131,7 +132,10 @@ void ResidualVQImpl::update_codebook(int64_t layer, const CodeStatistics& statis
   counts.masked_fill_(dead, 1.0);
 }
 
-ResidualVQOutput ResidualVQImpl::forward(const torch::Tensor& latents) {
+ResidualVQOutput ResidualVQImpl::forward(const torch::Tensor& encoded) {
+  // Distances, code statistics and losses in float32 under any autocast.
+  const Float32Scope float32;
+  const torch::Tensor latents = encoded.to(torch::kFloat);
   const int64_t dim = options.code_dim();
   TORCH_CHECK(latents.dim() == 3 && latents.size(2) == dim, "ResidualVQ: expected (B, T, ", dim, "), got ",
               latents.sizes());
@@ -180,7 +184,9 @@ ResidualVQOutput ResidualVQImpl::forward(const torch::Tensor& latents) {
   return out;
 }
 
-torch::Tensor ResidualVQImpl::quantize(const torch::Tensor& latents) {
+torch::Tensor ResidualVQImpl::quantize(const torch::Tensor& encoded) {
+  const Float32Scope float32;
+  const torch::Tensor latents = encoded.to(torch::kFloat);
   const int64_t dim = options.code_dim();
   TORCH_CHECK(latents.dim() == 3 && latents.size(2) == dim, "ResidualVQ::quantize: expected (B, T, ", dim, "), got ",
               latents.sizes());

@@ -62,6 +62,7 @@ int64_t TextToMotion::tokens_for(double seconds) const {
 
 torch::Tensor TextToMotion::estimate_tokens(const std::vector<std::string>& captions) {
   torch::InferenceMode inference;
+  const model::PrecisionScope precision = precision_scope();
   if (!length_) {
     std::shared_ptr<text::TextEncoder> frozen = config_.text.trainable ? nullptr : mask_text_;
     // Kept only once loaded: a run without a length estimator stays without one.
@@ -71,13 +72,14 @@ torch::Tensor TextToMotion::estimate_tokens(const std::vector<std::string>& capt
     length_text_ = std::move(text);
     length_ = std::move(length);
   }
-  const torch::Tensor probs = torch::softmax(length_(length_text_->encode(captions).pooled), -1);
+  const torch::Tensor probs = torch::softmax(length_(length_text_->encode(captions).pooled), -1, torch::kFloat);
   return torch::multinomial(probs, 1).squeeze(1).clamp_min(2);
 }
 
 torch::Tensor TextToMotion::generate_codes(const std::vector<std::string>& captions, const torch::Tensor& target_tokens,
                                            const torch::Tensor& memory) {
   torch::InferenceMode inference;
+  const model::PrecisionScope precision = precision_scope();
   const int64_t b = static_cast<int64_t>(captions.size()), q = tokenizer_->options.quantizer().num_quantizers();
   const torch::Tensor lengths = target_tokens.to(device_, torch::kInt64);
   const torch::Tensor memory_codes =
@@ -119,6 +121,7 @@ std::vector<motion::FeatureMatrix> TextToMotion::generate(const std::vector<std:
 
 motion::FeatureMatrix TextToMotion::decode(const torch::Tensor& codes) {
   torch::InferenceMode inference;
+  const model::PrecisionScope precision = precision_scope();
   const torch::Tensor features = tokenizer_->detokenize(codes.unsqueeze(0).to(device_))[0];
   return normalizer_->denormalize(to_feature_matrix(features));
 }

@@ -15,6 +15,7 @@
 #include "src/model/decoding.h"
 #include "src/model/length_estimator.h"
 #include "src/model/mask_transformer.h"
+#include "src/model/precision.h"
 #include "src/model/residual_transformer.h"
 #include "src/model/tokenizer.h"
 #include "src/text/text_encoder.h"
@@ -48,6 +49,10 @@ class TextToMotion {
 
   // (Q, L) codes -> de-normalised features (frames_per_token()·L, 263), whole sequence.
   motion::FeatureMatrix decode(const torch::Tensor& codes);
+
+  // Autocast to the config's precision on this pipeline's device while it lives; every
+  // method above opens one, a caller may hold one around several calls.
+  model::PrecisionScope precision_scope() const { return {config_.precision, device_}; }
 
   int64_t frames_per_token() const { return tokenizer_->options.frames_per_token(); }
   double fps() const { return config_.data.fps; }

@@ -31,9 +31,10 @@ double first_frame_macs(const config::Config& c, int64_t text_tokens, int64_t to
   return text + mask + residual + decoder;
 }
 
-double matmul_gflops(int64_t rows, int64_t width, int64_t ffn) {
+double matmul_gflops(int64_t rows, int64_t width, int64_t ffn, model::Precision precision) {
   torch::InferenceMode inference;
-  const torch::Tensor a = torch::randn({rows, width}), b = torch::randn({width, ffn});
+  const auto type = precision == model::Precision::kBFloat16 ? torch::kBFloat16 : torch::kFloat32;
+  const torch::Tensor a = torch::randn({rows, width}).to(type), b = torch::randn({width, ffn}).to(type);
   torch::Tensor c = torch::matmul(a, b);
   int64_t n = 0;
   const auto start = std::chrono::steady_clock::now();

@@ -16,7 +16,8 @@ namespace ms::stream {
 double first_frame_macs(const config::Config& config, int64_t text_tokens, int64_t tokens, int64_t memory,
                         pipeline::TextToMotion& generator, int64_t chunk_tokens);
 
-// Sustained GFLOP/s of float32 matrix products (rows × width) · (width × ffn).
-double matmul_gflops(int64_t rows, int64_t width, int64_t ffn);
+// Sustained GFLOP/s of matrix products (rows × width) · (width × ffn) on the CPU, in
+// `precision`'s type (bfloat16 products for bfloat16 autocast).
+double matmul_gflops(int64_t rows, int64_t width, int64_t ffn, model::Precision precision);
 
 }  // namespace ms::stream

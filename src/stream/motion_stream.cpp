@@ -85,6 +85,7 @@ void MotionStream::run() {
 SegmentTiming MotionStream::generate(const Instruction& instruction) {
   const auto start = std::chrono::steady_clock::now();
   torch::InferenceMode inference;
+  const model::PrecisionScope precision = generator_.precision_scope();
   const int64_t tokens =
       instruction.seconds > 0 ? generator_.tokens_for(instruction.seconds) : generator_.estimate_tokens({instruction.text})[0].item<int64_t>();
   const torch::Tensor codes = generator_.generate_codes({instruction.text}, torch::full({1}, tokens, torch::kInt64),

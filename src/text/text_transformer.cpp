@@ -22,9 +22,9 @@ ResidualAttentionBlockImpl::ResidualAttentionBlockImpl(int64_t width_, int64_t h
 }
 
 void ResidualAttentionBlockImpl::reset() {
-  ln_1 = register_module("ln_1", torch::nn::LayerNorm(torch::nn::LayerNormOptions({width})));
+  ln_1 = register_module("ln_1", model::LayerNorm(torch::nn::LayerNormOptions({width})));
   attn = register_module("attn", model::MultiheadAttention(model::AttentionOptions(width, heads)));
-  ln_2 = register_module("ln_2", torch::nn::LayerNorm(torch::nn::LayerNormOptions({width})));
+  ln_2 = register_module("ln_2", model::LayerNorm(torch::nn::LayerNormOptions({width})));
   mlp = register_module("mlp", ClipMlp(width));
 }
 
@@ -51,7 +51,7 @@ void TextTransformerImpl::reset() {
   token_embedding = register_module("token_embedding", torch::nn::Embedding(options.vocab_size(), w));
   positional_embedding = register_parameter("positional_embedding", torch::empty({options.context_length(), w}));
   transformer = register_module("transformer", ClipBlocks(w, options.layers(), options.heads()));
-  ln_final = register_module("ln_final", torch::nn::LayerNorm(torch::nn::LayerNormOptions({w})));
+  ln_final = register_module("ln_final", model::LayerNorm(torch::nn::LayerNormOptions({w})));
   text_projection = register_parameter("text_projection", torch::empty({w, options.embed_dim()}));
 
   // CLIP's initialize_parameters(), so a small encoder trained from scratch starts as CLIP did.

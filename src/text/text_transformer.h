@@ -12,6 +12,7 @@
 #include <cstdint>
 
 #include "src/model/attention.h"
+#include "src/model/layer_norm.h"
 #include "src/model/text_features.h"
 
 namespace ms::text {
@@ -46,7 +47,7 @@ class ResidualAttentionBlockImpl : public torch::nn::Cloneable<ResidualAttention
   torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& attention_bias);
 
   int64_t width, heads;
-  torch::nn::LayerNorm ln_1{nullptr}, ln_2{nullptr};
+  model::LayerNorm ln_1{nullptr}, ln_2{nullptr};
   model::MultiheadAttention attn{nullptr};
   ClipMlp mlp{nullptr};
 };
@@ -78,7 +79,7 @@ class TextTransformerImpl : public torch::nn::Cloneable<TextTransformerImpl> {
   torch::nn::Embedding token_embedding{nullptr};
   torch::Tensor positional_embedding;  // (context_length, width)
   ClipBlocks transformer{nullptr};
-  torch::nn::LayerNorm ln_final{nullptr};
+  model::LayerNorm ln_final{nullptr};
   torch::Tensor text_projection;  // (width, embed_dim)
 };
 TORCH_MODULE(TextTransformer);

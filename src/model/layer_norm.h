@@ -1,0 +1,17 @@
+// torch::nn::LayerNorm computed in float32 whatever its input's type: under bfloat16
+// autocast (model/precision.h) a layer norm is a float32 island, as CUDA autocast makes it
+// and as LibTorch 1.13's CPU kernel needs (it rejects bfloat16 inputs with float32
+// weights). The same parameters and names, so checkpoints and CLIP weights load unchanged.
+#pragma once
+#include <torch/torch.h>
+
+namespace ms::model {
+
+class LayerNormImpl : public torch::nn::LayerNormImpl {
+ public:
+  using torch::nn::LayerNormImpl::LayerNormImpl;
+  torch::Tensor forward(const torch::Tensor& input) { return torch::nn::LayerNormImpl::forward(input.to(torch::kFloat)); }
+};
+TORCH_MODULE(LayerNorm);
+
+}  // namespace ms::model

@@ -1,0 +1,85 @@
+#include "src/model/precision.h"
+
+#include <ATen/autocast_mode.h>
+#include <ATen/detail/CUDAHooksInterface.h>
+#include <spdlog/spdlog.h>
+
+#include <fstream>
+#include <regex>
+#include <sstream>
+
+namespace ms::model {
+
+std::string precision_name(Precision precision) {
+  for (const auto& [name, value] : kPrecisions)
+    if (value == precision) return name;
+  return "unknown";
+}
+
+bool cpuinfo_has_fast_bfloat16(const std::string& cpuinfo) {
+  static const std::regex flag(R"((^|\s)(avx512_bf16|amx_bf16)(\s|$))");
+  std::istringstream lines(cpuinfo);
+  for (std::string line; std::getline(lines, line);)
+    if (line.rfind("flags", 0) == 0 && std::regex_search(line, flag)) return true;
+  return false;
+}
+
+bool has_fast_bfloat16(const c10::Device& device) {
+  if (device.is_cuda()) return at::detail::getCUDAHooks().supportsBFloat16ConvolutionWithCuDNNv8();
+  if (!device.is_cpu()) return false;
+  std::ifstream in("/proc/cpuinfo");
+  std::stringstream text;
+  text << in.rdbuf();
+  return cpuinfo_has_fast_bfloat16(text.str());
+}
+
+Precision usable_precision(Precision requested, const c10::Device& device) {
+  if (requested == Precision::kFloat32 || has_fast_bfloat16(device)) return requested;
+  spdlog::warn("precision: bfloat16 asked for, but {} has no fast bfloat16 matrix products ({}); using float32",
+               device.str(),
+               device.is_cuda() ? "compute capability below 8.0" : "no avx512_bf16 or amx_bf16 in /proc/cpuinfo");
+  return Precision::kFloat32;
+}
+
+PrecisionScope::PrecisionScope(Precision precision, const c10::Device& device)
+    : active_(precision == Precision::kBFloat16), cuda_(device.is_cuda()) {
+  if (!active_) return;
+  if (cuda_) {
+    was_enabled_ = at::autocast::is_enabled();
+    was_dtype_ = static_cast<int8_t>(at::autocast::get_autocast_gpu_dtype());
+    at::autocast::set_autocast_gpu_dtype(at::kBFloat16);
+    at::autocast::set_enabled(true);
+  } else {
+    was_enabled_ = at::autocast::is_cpu_enabled();
+    was_dtype_ = static_cast<int8_t>(at::autocast::get_autocast_cpu_dtype());
+    at::autocast::set_autocast_cpu_dtype(at::kBFloat16);
+    at::autocast::set_cpu_enabled(true);
+  }
+  at::autocast::increment_nesting();
+}
+
+PrecisionScope::~PrecisionScope() {
+  if (!active_) return;
+  if (at::autocast::decrement_nesting() == 0) at::autocast::clear_cache();
+  const auto dtype = static_cast<at::ScalarType>(was_dtype_);
+  if (cuda_) {
+    at::autocast::set_enabled(was_enabled_);
+    at::autocast::set_autocast_gpu_dtype(dtype);
+  } else {
+    at::autocast::set_cpu_enabled(was_enabled_);
+    at::autocast::set_autocast_cpu_dtype(dtype);
+  }
+}
+
+Float32Scope::Float32Scope()
+    : cpu_was_enabled_(at::autocast::is_cpu_enabled()), cuda_was_enabled_(at::autocast::is_enabled()) {
+  at::autocast::set_cpu_enabled(false);
+  at::autocast::set_enabled(false);
+}
+
+Float32Scope::~Float32Scope() {
+  at::autocast::set_cpu_enabled(cpu_was_enabled_);
+  at::autocast::set_enabled(cuda_was_enabled_);
+}
+
+}  // namespace ms::model
