@@ -33,6 +33,7 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(RE2 REQUIRED IMPORTED_TARGET re2)
 pkg_check_modules(UTF8PROC REQUIRED IMPORTED_TARGET libutf8proc)
 pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 
 # One static library per layer, each linking only the layers below it (the picture is in
 # the README's "Architecture"); cmake/check_layers.cmake rejects a backward #include at
@@ -80,13 +81,15 @@ ms_layer(ms_eval eval ms_stream)
 ms_layer(ms_train train ms_eval)
 target_link_libraries(ms_train PUBLIC protobuf::libprotobuf)
 ms_layer(ms_experiment src/experiment ms_eval)
+ms_layer(ms_serve src/serve ms_stream)
+target_link_libraries(ms_serve PUBLIC PkgConfig::HTTPLIB)
 
 # One binary, git-style subcommands; commands register themselves (src/cli/command.h).
 file(GLOB MS_CLI_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/cli/*.cpp)
 add_executable(motionstream ${MS_CLI_SOURCES})
 # jemalloc replaces malloc in the binary (src/cli/process_policy.cpp says why).
 find_library(MS_JEMALLOC jemalloc REQUIRED)
-target_link_libraries(motionstream PRIVATE ms_train ms_synth ms_experiment ${MS_JEMALLOC})
+target_link_libraries(motionstream PRIVATE ms_train ms_synth ms_experiment ms_serve ${MS_JEMALLOC})
 target_compile_options(motionstream PRIVATE -Wall -Wextra -Wno-missing-field-initializers)
 target_precompile_headers(motionstream REUSE_FROM ms_util)
 
@@ -98,7 +101,7 @@ if(BUILD_TESTING)
   file(GLOB MS_TEST_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tests/*_test.cpp)
   list(REMOVE_ITEM MS_TEST_SOURCES ${PROJECT_SOURCE_DIR}/tests/pipeline_smoke_test.cpp)
   add_executable(motionstream_tests ${MS_TEST_SOURCES})
-  target_link_libraries(motionstream_tests PRIVATE ms_train ms_synth ms_experiment GTest::gtest_main)
+  target_link_libraries(motionstream_tests PRIVATE ms_train ms_synth ms_experiment ms_serve GTest::gtest_main)
   target_precompile_headers(motionstream_tests REUSE_FROM ms_util)
   add_dependencies(motionstream_tests motionstream)
   # Labels (ctest -L unit | -L integration): `integration` runs the motionstream binary
@@ -111,7 +114,7 @@ if(BUILD_TESTING)
   # The smoke run of the whole pipeline: its stages share one run directory and run in
   # order in one process, so it is one ctest test.
   add_executable(motionstream_smoke ${PROJECT_SOURCE_DIR}/tests/pipeline_smoke_test.cpp)
-  target_link_libraries(motionstream_smoke PRIVATE ms_util GTest::gtest_main)
+  target_link_libraries(motionstream_smoke PRIVATE ms_util PkgConfig::HTTPLIB GTest::gtest_main)
   target_precompile_headers(motionstream_smoke REUSE_FROM ms_util)
   add_dependencies(motionstream_smoke motionstream)
   add_test(NAME PipelineSmoke COMMAND motionstream_smoke)

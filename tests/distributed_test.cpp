@@ -6,7 +6,6 @@
 // resume on another number of ranks.
 #include "train/distributed.h"
 
-#include <spawn.h>
 #include <sys/wait.h>
 
 #include <signal.h>
@@ -20,8 +19,6 @@
 #include "src/util/error.h"
 #include "tests/expect_error.h"
 #include "tests/humanml3d_fixture.h"
-
-extern char** environ;
 
 namespace ms::train {
 namespace {
@@ -90,25 +87,8 @@ TEST(Distributed, RendezvousFromTorchrunOrSlurmVariables) {
 
 // This test binary started again as one rank of `world`, running only the test named
 // `test` with MS_TEST_RANK set; returns its pid.
-using Variables = std::vector<std::pair<std::string, std::string>>;
-
-// Starts `args` with this environment plus `variables`; returns its pid.
-pid_t spawn(std::vector<std::string> args, const Variables& variables) {
-  std::vector<std::string> env;
-  for (char** e = environ; *e; ++e) env.emplace_back(*e);
-  for (const auto& [name, value] : variables) env.push_back(name + "=" + value);
-  std::vector<char*> argv, envp;
-  for (auto& a : args) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  for (auto& e : env) envp.push_back(e.data());
-  envp.push_back(nullptr);
-  pid_t pid = 0;
-  EXPECT_EQ(posix_spawn(&pid, argv[0], nullptr, nullptr, argv.data(), envp.data()), 0);
-  return pid;
-}
-
 pid_t start_rank(const std::string& test, int rank, int world, const fs::path& store, const fs::path& out) {
-  return spawn({fs::read_symlink("/proc/self/exe").string(), "--gtest_filter=" + test},
+  return test::spawn({fs::read_symlink("/proc/self/exe").string(), "--gtest_filter=" + test},
                {{"RANK", std::to_string(rank)}, {"WORLD_SIZE", std::to_string(world)}, {"MS_STORE_FILE", store.string()},
                 {"MS_TEST_RANK", std::to_string(rank)}, {"MS_TEST_OUT", out.string()}});
 }
@@ -326,9 +306,8 @@ TEST_F(DataParallel, MaskTransformerOnTwoRanksEqualsOneRankAccumulatingTwoMicroB
 
 // The CLI started as rank `rank` of two, by hand (as a cluster's launcher would).
 pid_t start_cli_rank(const std::string& args, int rank, int port, const fs::path& log) {
-  return spawn({"/bin/sh", "-c", "exec " + test::binary_path() + " " + args + " > " + log.string() + " 2>&1"},
-               {{"RANK", std::to_string(rank)}, {"WORLD_SIZE", "2"}, {"MASTER_ADDR", "127.0.0.1"},
-                {"MASTER_PORT", std::to_string(port)}});
+  return test::start_cli(args, log, {{"RANK", std::to_string(rank)}, {"WORLD_SIZE", "2"}, {"MASTER_ADDR", "127.0.0.1"},
+                                     {"MASTER_PORT", std::to_string(port)}});
 }
 
 TEST_F(DataParallel, AKilledRankStopsTheOtherAndTheRunResumesOnOneRank) {

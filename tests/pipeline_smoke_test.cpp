@@ -9,19 +9,27 @@
 //   Evaluator      train evaluator, reconstruction FID
 //   Protocols      eval t2m, eval composition
 //   Stream         stream (and its errors)
+//   Serve          serve: an instruction over HTTP, its motion downloaded, SIGTERM
 //   Downsampling   the same path with 2 frames per token instead of 4
 // Users rely on it as the CPU smoke training of the framework.
 #include <nlohmann/json.hpp>
+#include <signal.h>
 
 #include <cmath>
 #include <fstream>
 #include <iterator>
 #include <memory>
+#include <thread>
 #include <tuple>
 
 #include "src/util/npy.h"
 
+#include "tests/browser_check.h"
 #include "tests/test_support.h"
+
+// After Eigen: <resolv.h>, which httplib includes, defines a macro `_res` that Eigen's
+// headers use as a parameter name.
+#include <httplib.h>
 
 namespace ms {
 namespace {
@@ -321,6 +329,13 @@ TEST_F(PipelineSmoke, Stream) {
   std::ifstream html(dir() / "stream/motion.html");
   const std::string page((std::istreambuf_iterator<char>(html)), std::istreambuf_iterator<char>());
   EXPECT_NE(page.find("someone waves the right hand"), std::string::npos);
+  // The stream's viewer plays in a real browser (skipped only where none can be installed).
+  if (test::browser_missing().empty()) {
+    const auto report = test::check_page((dir() / "stream/motion.html").string(), {"--interval-ms", "400"});
+    EXPECT_TRUE(report["console_errors"].empty() && report["page_errors"].empty()) << report;
+    EXPECT_GT(report["drawn_fraction"].get<double>(), 0.02) << report;
+    EXPECT_GT(report["changed_fraction"].get<double>(), 0.0) << report;
+  }
   {
     std::ofstream bad(dir() / "bad_prompts.txt");
     bad << "walk | 2\njump | soon\n";
@@ -351,6 +366,44 @@ TEST_F(PipelineSmoke, Stream) {
                                (dir() / "unsized").string());
   EXPECT_EQ(unsized.exit_code, 2) << unsized.output;
   EXPECT_NE(unsized.output.find("motionstream train length"), std::string::npos) << unsized.output;
+}
+
+// The studio on the trained run, as a person would start it: one instruction over HTTP,
+// its frames in the state and the downloads, and SIGTERM stopping it with exit code 0.
+TEST_F(PipelineSmoke, Serve) {
+  const std::filesystem::path log = dir() / "serve.log";
+  const pid_t server = test::start_cli("serve " + stages() + " --port 0 --lead 0", log);
+  const std::string banner = "serving the studio at http://127.0.0.1:";
+  int port = 0;
+  for (int i = 0; i < 600 && port == 0; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    const std::string text = read_file(log);
+    if (const size_t at = text.find(banner); at != std::string::npos) port = std::stoi(text.substr(at + banner.size()));
+  }
+  ASSERT_GT(port, 0) << read_file(log);
+  httplib::Client client("127.0.0.1", port);
+  const auto page = client.Get("/");
+  ASSERT_TRUE(page);
+  EXPECT_NE(page->body.find("SkeletonView"), std::string::npos);
+  const auto sent = client.Post("/api/instructions", R"({"text": "a person walks forward", "seconds": 2})", "application/json");
+  ASSERT_TRUE(sent);
+  EXPECT_EQ(sent->status, 202) << sent->body;
+  nlohmann::json state;
+  for (int i = 0; i < 600; ++i) {
+    state = nlohmann::json::parse(client.Get("/api/state")->body);
+    if (state["finished"] == 1) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  EXPECT_EQ(state["finished"], 1) << state;
+  EXPECT_EQ(state["frames"], 40);
+  const auto joints = client.Get("/api/joints.npy");
+  ASSERT_TRUE(joints);
+  EXPECT_EQ(parse_npy<float>(joints->body, "joints.npy").shape, (std::vector<int64_t>{40, 22, 3}));
+  ::kill(server, SIGTERM);
+  int status = 0;
+  ASSERT_EQ(::waitpid(server, &status, 0), server);
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << read_file(log);
+  EXPECT_NE(read_file(log).find("stopped: 1 instructions streamed, 40 frames"), std::string::npos) << read_file(log);
 }
 
 // 2 frames per token (tokenizer.down_t = 1) instead of the paper's 4: the tokenizer, the

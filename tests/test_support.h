@@ -2,10 +2,14 @@
 // running the CLI binary.
 #pragma once
 #include <gtest/gtest.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <cstdlib>
 #include <filesystem>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "src/config/config.h"
@@ -71,6 +75,29 @@ inline CommandResult run_cli(const std::string& args) {
   int status = pclose(pipe);
   r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   return r;
+}
+
+using Variables = std::vector<std::pair<std::string, std::string>>;
+
+// Starts `args` with this environment plus `variables`; returns its pid.
+inline pid_t spawn(std::vector<std::string> args, const Variables& variables = {}) {
+  std::vector<std::string> env;
+  for (char** e = environ; *e; ++e) env.emplace_back(*e);
+  for (const auto& [name, value] : variables) env.push_back(name + "=" + value);
+  std::vector<char*> argv, envp;
+  for (auto& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  for (auto& e : env) envp.push_back(e.data());
+  envp.push_back(nullptr);
+  pid_t pid = 0;
+  EXPECT_EQ(posix_spawn(&pid, argv[0], nullptr, nullptr, argv.data(), envp.data()), 0);
+  return pid;
+}
+
+// The motionstream binary started in the background with `args` (shell-quoted), its
+// output going to `log`; returns its pid (waitpid gives its exit status).
+inline pid_t start_cli(const std::string& args, const std::filesystem::path& log, const Variables& variables = {}) {
+  return spawn({"/bin/sh", "-c", "exec " + binary_path() + " " + args + " > '" + log.string() + "' 2>&1"}, variables);
 }
 
 }  // namespace ms::test

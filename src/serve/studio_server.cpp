@@ -1,0 +1,194 @@
+#include "src/serve/studio_server.h"
+
+#include <fmt/format.h>
+
+#include <atomic>
+#include <filesystem>
+
+#include "src/export/bvh.h"
+#include "src/export/html_viewer.h"
+#include "src/serve/studio_page.h"
+#include "src/util/error.h"
+#include "src/util/files.h"
+#include "src/util/npy.h"
+
+// After Eigen: <resolv.h>, which httplib includes, defines a macro `_res` that Eigen's
+// headers use as a parameter name.
+#include <httplib.h>
+
+namespace ms::serve {
+namespace {
+
+void answer_error(httplib::Response& res, int status, const std::string& message) {
+  res.status = status;
+  res.set_content(nlohmann::json{{"error", message}}.dump(), "application/json");
+}
+
+std::string format_event(const Event& e) {
+  return (e.id > 0 ? fmt::format("id: {}\n", e.id) : std::string()) + "event: " + e.type + "\ndata: " + e.data + "\n\n";
+}
+
+}  // namespace
+
+struct StudioServer::Impl {
+  StudioSession& session;
+  ServerOptions options;
+  httplib::Server server;
+  int port = 0;
+  std::atomic<int64_t> watchers{0};
+  std::atomic<int64_t> downloads{0};
+  ScratchDirectory scratch{"motionstream_serve"};
+
+  Impl(StudioSession& s, ServerOptions o) : session(s), options(std::move(o)) {}
+
+  void routes();
+  void instructions(const httplib::Request& req, httplib::Response& res);
+  void events(const httplib::Request& req, httplib::Response& res);
+  void download(const std::string& name, httplib::Response& res);
+};
+
+void StudioServer::Impl::instructions(const httplib::Request& req, httplib::Response& res) {
+  const auto body = nlohmann::json::parse(req.body, nullptr, /*allow_exceptions=*/false);
+  if (body.is_discarded() || !body.is_object())
+    return answer_error(res, 400, "the body must be a JSON object such as {\"text\": \"a person walks\", \"seconds\": 3}");
+  if (!body.contains("text") || !body["text"].is_string()) return answer_error(res, 400, "\"text\" must be a string");
+  std::optional<double> seconds;
+  if (body.contains("seconds") && !body["seconds"].is_null()) {
+    if (!body["seconds"].is_number()) return answer_error(res, 400, "\"seconds\" must be a number or null");
+    seconds = body["seconds"].get<double>();
+  }
+  const auto outcome = session.submit(body["text"].get<std::string>(), seconds);
+  if (const Refusal* refusal = std::get_if<Refusal>(&outcome)) return answer_error(res, refusal->status, refusal->message);
+  res.status = 202;
+  res.set_content(nlohmann::json{{"id", std::get<int64_t>(outcome)}}.dump(), "application/json");
+}
+
+void StudioServer::Impl::events(const httplib::Request& req, httplib::Response& res) {
+  if (++watchers > options.max_watchers) {
+    --watchers;
+    return answer_error(res, 503, fmt::format("{} pages are watching already, the most this server allows", options.max_watchers));
+  }
+  int64_t cursor = 0;
+  if (req.has_header("Last-Event-ID")) {
+    try {
+      cursor = std::max<int64_t>(0, std::stoll(req.get_header_value("Last-Event-ID")));
+    } catch (const std::exception&) {
+      cursor = 0;
+    }
+  }
+  res.set_header("Cache-Control", "no-cache");
+  auto position = std::make_shared<int64_t>(cursor);
+  auto greeted = std::make_shared<bool>(false);
+  res.set_chunked_content_provider(
+      "text/event-stream",
+      [this, position, greeted](size_t, httplib::DataSink& sink) {
+        std::string out;
+        if (!*greeted) {
+          out = format_event(session.hello());
+          *greeted = true;
+        }
+        for (const Event& e : session.events_after(*position, std::chrono::seconds(10))) {
+          out += format_event(e);
+          *position = e.id;
+        }
+        if (session.stopping()) {
+          sink.done();
+          return true;
+        }
+        if (out.empty()) out = ": still here\n\n";  // a comment: keeps proxies and dead-peer detection honest
+        return sink.write(out.data(), out.size());  // false: the page went away; the connection closes
+      },
+      [this](bool) { --watchers; });
+}
+
+void StudioServer::Impl::download(const std::string& name, httplib::Response& res) {
+  const stream::Recording r = session.recording();
+  if (r.joints.rows() == 0) return answer_error(res, 404, "no motion yet: send an instruction first");
+  const std::filesystem::path file = scratch.path() / fmt::format("{}-{}", ++downloads, name);
+  std::string type = "application/octet-stream";
+  if (name == "motion.npy") {
+    write_npy<float>(file, {r.features.rows(), motion::kFeatureDim}, r.features.data());
+  } else if (name == "joints.npy") {
+    write_npy<float>(file, {r.joints.rows(), motion::kJoints, 3}, r.joints.data());
+  } else if (name == "motion.bvh") {
+    exporter::write_bvh(file, r.joints, session.fps());
+    type = "text/plain";
+  } else {
+    exporter::write_html_viewer(file, r.joints, session.fps(), r.segments, "motionstream studio");
+    type = "text/html";
+  }
+  res.set_content(read_file(file), type);
+  res.set_header("Content-Disposition", "attachment; filename=\"" + name + "\"");
+  std::filesystem::remove(file);
+}
+
+void StudioServer::Impl::routes() {
+  server.set_payload_max_length(static_cast<size_t>(options.max_body_bytes));
+  // SO_REUSEADDR only: httplib's default also sets SO_REUSEPORT, with which a second
+  // server on the same port starts silently and the kernel splits the pages between them.
+  server.set_socket_options([](socket_t sock) {
+    const int yes = 1;
+    ::setsockopt(sock, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof yes);
+  });
+  // Each open event stream holds a worker thread; the pool leaves room for the rest.
+  const size_t workers = static_cast<size_t>(options.max_watchers) + 8;
+  server.new_task_queue = [workers] { return new httplib::ThreadPool(workers); };
+  server.set_keep_alive_max_count(100);
+  server.set_read_timeout(10, 0);
+  server.set_write_timeout(10, 0);  // a page that stops reading is dropped, not waited for
+
+  server.Get("/", [](const httplib::Request&, httplib::Response& res) { res.set_content(studio_page(), "text/html"); });
+  server.Post("/api/instructions",
+              [this](const httplib::Request& req, httplib::Response& res) { instructions(req, res); });
+  server.Get("/api/events", [this](const httplib::Request& req, httplib::Response& res) { events(req, res); });
+  server.Get("/api/state", [this](const httplib::Request&, httplib::Response& res) {
+    nlohmann::json state = session.state();
+    state["watchers"] = watchers.load();
+    res.set_content(state.dump(), "application/json");
+  });
+  for (const std::string name : {"motion.npy", "joints.npy", "motion.bvh", "motion.html"})
+    server.Get("/api/" + name, [this, name](const httplib::Request&, httplib::Response& res) { download(name, res); });
+  server.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
+    if (!res.body.empty()) return;  // a handler's own message
+    if (res.status == 404) answer_error(res, 404, "no such path: " + req.method + " " + req.path);
+    else if (res.status == 413) answer_error(res, 413, "the request body is too large");
+    else answer_error(res, res.status, fmt::format("request refused (HTTP {})", res.status));
+  });
+  server.set_exception_handler([](const httplib::Request&, httplib::Response& res, std::exception_ptr error) {
+    std::string message = "internal error";
+    try {
+      std::rethrow_exception(error);
+    } catch (const std::exception& e) {
+      message = e.what();
+    } catch (...) {
+    }
+    answer_error(res, 500, message);
+  });
+}
+
+StudioServer::StudioServer(StudioSession& session, ServerOptions options)
+    : impl_(std::make_unique<Impl>(session, std::move(options))) {
+  impl_->routes();
+  const ServerOptions& o = impl_->options;
+  impl_->port = o.port == 0 ? impl_->server.bind_to_any_port(o.host) : (impl_->server.bind_to_port(o.host, o.port) ? o.port : -1);
+  if (impl_->port <= 0)
+    throw UsageError(fmt::format("cannot listen on {}:{} (in use, or not an address of this host)", o.host, o.port));
+}
+
+StudioServer::~StudioServer() { stop(); }
+
+int StudioServer::port() const { return impl_->port; }
+
+std::string StudioServer::url() const {
+  const std::string& host = impl_->options.host;
+  return fmt::format("http://{}:{}/", host.find(':') != std::string::npos ? "[" + host + "]" : host, impl_->port);
+}
+
+void StudioServer::run() { impl_->server.listen_after_bind(); }
+
+void StudioServer::stop() {
+  impl_->session.stop();  // wakes the event streams, which then end
+  impl_->server.stop();
+}
+
+}  // namespace ms::serve
