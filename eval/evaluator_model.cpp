@@ -1,11 +1,13 @@
 #include "eval/evaluator_model.h"
 
+#include "src/model/layer_norm.h"
+
 namespace ms::eval {
 
 namespace nn = torch::nn;
 
 nn::Sequential output_net(int64_t in, int64_t hidden, int64_t out) {
-  return nn::Sequential(nn::Linear(in, hidden), nn::LayerNorm(nn::LayerNormOptions({hidden})),
+  return nn::Sequential(nn::Linear(in, hidden), model::LayerNorm(nn::LayerNormOptions({hidden})),
                         nn::LeakyReLU(nn::LeakyReLUOptions().negative_slope(0.2)), nn::Linear(hidden, out));
 }
 
@@ -39,7 +41,9 @@ void BiGruEncoderImpl::reset() {
 }
 
 torch::Tensor BiGruEncoderImpl::forward(const torch::Tensor& inputs, const torch::Tensor& lengths) {
-  const torch::Tensor embedded = input_emb(inputs);
+  // The recurrence reads float32 under bfloat16 autocast too: LibTorch's CPU GRU takes no
+  // bfloat16 input beside float32 weights.
+  const torch::Tensor embedded = input_emb(inputs).to(torch::kFloat);
   const auto packed = nn::utils::rnn::pack_padded_sequence(embedded, lengths.to(torch::kCPU, torch::kInt64),
                                                            /*batch_first=*/true, /*enforce_sorted=*/false);
   const torch::Tensor h0 = hidden.repeat({1, inputs.size(0), 1}).contiguous();

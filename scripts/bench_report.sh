@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Runs the benchmark suite on this machine and writes one Markdown report:
-#   scripts/bench_report.sh [OUT.md] [THREADS]      (default bench_report.md, 2 threads)
+#   scripts/bench_report.sh [OUT.md] [THREADS] [PRECISION]
+#                               (default bench_report.md, 2 threads, float32; or bfloat16)
 # Training steps of every stage (`bench train`) for the tiny and the paper configs on a
 # synthetic dataset, streaming latency (`bench stream`) and data loading (`bench data`).
 # The paper-size transformers use a frozen text encoder of CLIP's widths in place of CLIP
@@ -10,6 +11,7 @@ cd "$(dirname "$0")/.."
 ms=${MOTIONSTREAM:-build/motionstream}
 out=${1:-bench_report.md}
 threads=${2:-2}
+precision=${3:-float32}
 export OMP_WAIT_POLICY=PASSIVE   # libgomp reads it at load time (README "Threads")
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
@@ -34,7 +36,7 @@ paper="--config configs/humanml3d/paper.yaml"
   echo "# motionstream benchmarks"
   echo
   echo "$(date -u +%Y-%m-%d), commit $(git rev-parse --short HEAD 2>/dev/null || echo unknown), $(nproc) cores,"
-  echo "$(sed -n 's/^model name\s*: //p' /proc/cpuinfo | head -1), $threads threads."
+  echo "$(sed -n 's/^model name\s*: //p' /proc/cpuinfo | head -1), $threads threads, precision $precision."
   echo
   echo "## Training steps (\`bench train\`)"
   echo
@@ -55,14 +57,14 @@ for size in tiny paper; do
     [ $size = paper ] && [ $stage != tokenizer ] && batch=(--set "train.$stage.batch_size=64")
     echo "bench_report: $size $stage" >&2
     "$ms" bench train --stage $stage $config --run-dir "$run" --set data.root="$work/synthetic" \
-      --set threads="$threads" "${batch[@]}" --steps $steps --warmup 1 --json "$work/$size-$stage.json" > /dev/null 2>&1
+      --set threads="$threads" --set precision="$precision" "${batch[@]}" --steps $steps --warmup 1 --json "$work/$size-$stage.json" > /dev/null 2>&1
     j="$work/$size-$stage.json"
     echo "| $size | $stage | $(field "$j" batch_size) | $(field "$j" seconds_per_step) | $(field "$j" seconds_per_step_p50) | $(field "$j" frames_per_s) | $(field "$j" peak_resident_mb) |" >> "$out"
   done
 done
 
 echo "bench_report: stream" >&2
-"$ms" bench stream --instructions 20 --set threads=1 --blas-threads "$threads" --json "$work/stream.json" > /dev/null 2>&1
+"$ms" bench stream --instructions 20 --set threads=1 --set precision="$precision" --blas-threads "$threads" --json "$work/stream.json" > /dev/null 2>&1
 echo "bench_report: data" >&2
 "$ms" bench data --clips 2000 --json "$work/data.json" > /dev/null 2>&1
 j="$work/stream.json"

@@ -13,6 +13,7 @@ packages=(
   libprotobuf-dev                                 # TensorBoard event files (protobuf records)
   libzip-dev                                      # .npz archives: AMASS sequences, SMPL-H body models
   libjemalloc-dev                                 # malloc that keeps freed pages: no page faults per step
+  libcpp-httplib-dev                              # the studio's HTTP server (serve)
   chromium                                        # the browser tests of the pages and figures
 )
 command -v npm > /dev/null || packages+=(nodejs npm)  # runs playwright-core, which drives chromium

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
+#include "eval/evaluator_model.h"
 #include "src/model/decoding.h"
 #include "src/model/mask_transformer.h"
 #include "src/model/precision.h"
@@ -112,6 +113,27 @@ TEST(Precision, TokenizerTrainsWithFloat32MasterWeightsAndDecodesCloseToFloat32)
   for (const auto& [bfloat16_result, float32_result] :
        {std::pair{bfloat16_motion, float32_motion}, std::pair{bfloat16_stream, float32_stream}}) {
     const double error = relative_error(bfloat16_result, float32_result);
+    EXPECT_LT(error, 0.03);
+    EXPECT_GT(error, 1e-5);
+  }
+}
+
+TEST(Precision, EvaluatorEmbeddingsInBfloat16StayCloseToFloat32) {
+  eval::Evaluator evaluator(eval::EvaluatorOptions().vocabulary(20).word_dim(32).movement_width(64).text_hidden(32)
+                                .motion_hidden(48).embedding_dim(16));
+  evaluator->eval();
+  torch::NoGradGuard no_grad;
+  const torch::Tensor words = torch::randint(20, {3, 7}), pos = torch::randint(15, {3, 7});
+  const torch::Tensor word_lengths = torch::tensor({int64_t{7}, int64_t{5}, int64_t{3}});
+  const torch::Tensor motion = torch::randn({3, 40, 263}), frames = torch::tensor({int64_t{40}, int64_t{32}, int64_t{24}});
+  const auto embed = [&] {
+    return std::pair{evaluator->text_embedding(words, pos, word_lengths), evaluator->motion_embedding(motion, frames)};
+  };
+  const auto [text_float32, motion_float32] = embed();
+  const PrecisionScope bfloat16(Precision::kBFloat16, kCpu);
+  const auto [text_bfloat16, motion_bfloat16] = embed();
+  for (const auto& [b, f] : {std::pair{text_bfloat16, text_float32}, std::pair{motion_bfloat16, motion_float32}}) {
+    const double error = relative_error(b, f);
     EXPECT_LT(error, 0.03);
     EXPECT_GT(error, 1e-5);
   }
