@@ -1,6 +1,7 @@
 #include "eval/evaluator_model.h"
 
 #include "src/model/layer_norm.h"
+#include "src/model/precision.h"
 
 namespace ms::eval {
 
@@ -43,7 +44,7 @@ void BiGruEncoderImpl::reset() {
 torch::Tensor BiGruEncoderImpl::forward(const torch::Tensor& inputs, const torch::Tensor& lengths) {
   // The recurrence reads float32 under bfloat16 autocast too: LibTorch's CPU GRU takes no
   // bfloat16 input beside float32 weights.
-  const torch::Tensor embedded = input_emb(inputs).to(torch::kFloat);
+  const torch::Tensor embedded = model::at_least_float32(input_emb(inputs));
   const auto packed = nn::utils::rnn::pack_padded_sequence(embedded, lengths.to(torch::kCPU, torch::kInt64),
                                                            /*batch_first=*/true, /*enforce_sorted=*/false);
   const torch::Tensor h0 = hidden.repeat({1, inputs.size(0), 1}).contiguous();
@@ -74,7 +75,10 @@ torch::Tensor EvaluatorImpl::motion_embedding(const torch::Tensor& features, con
   return motion_encoder(movements, torch::div(lengths, 4, "floor").clamp_min(1));
 }
 
-torch::Tensor matching_loss(const torch::Tensor& text, const torch::Tensor& motion, int64_t shift, double margin) {
+torch::Tensor matching_loss(const torch::Tensor& text_embedding, const torch::Tensor& motion_embedding, int64_t shift,
+                            double margin) {
+  // A loss is float32 whatever precision the embeddings were computed in.
+  const torch::Tensor text = model::at_least_float32(text_embedding), motion = model::at_least_float32(motion_embedding);
   const torch::Tensor positive = (text - motion).pow(2).sum(1);
   const torch::Tensor negative_distance = (text - motion.roll(-shift, 0)).pow(2).sum(1).add(1e-12).sqrt();
   return positive.mean() + (margin - negative_distance).clamp_min(0).pow(2).mean();

@@ -610,6 +610,58 @@ TEST_F(CheckpointTest, TruncatedOrCorruptFileIsADataErrorNamingIt) {
   EXPECT_NE(message.find(file.string()), std::string::npos) << message;
 }
 
+// One byte flipped inside a tensor: LibTorch's reader would load it silently; the
+// checksum trailer makes it a DataError naming the file, and --resume --fallback sets
+// the file aside and resumes from the checkpoint before it.
+TEST_F(CheckpointTest, ADamagedCheckpointIsCaughtByItsChecksumAndFallsBackWhenAsked) {
+  test::ScratchDir run("damaged");
+  auto options = toy_options(12);
+  options.checkpoint_every = 4;
+  auto stage = make_stage();
+  Trainer(*stage, options, run.path()).train();
+  const fs::path newest = run / "checkpoints" / "step_00000012.pt";
+  std::string bytes = read_file(newest);
+  bytes[bytes.size() / 2] = static_cast<char>(bytes[bytes.size() / 2] ^ 0x5a);
+  write_file_atomic(newest, [&](std::ostream& out) { out << bytes; });
+
+  auto reader = make_stage();
+  std::string message = data_error_of([&] { runtime::load_module_weights(newest, reader->modules(), c10::Device(c10::kCPU)); });
+  EXPECT_NE(message.find(newest.string() + ": checksum mismatch, the file is damaged"), std::string::npos) << message;
+
+  auto resumed = make_stage();
+  options.steps = 16;
+  message = data_error_of([&] { Trainer(*resumed, options, run.path()).resume(); });
+  EXPECT_NE(message.find("checksum mismatch"), std::string::npos) << message;
+  EXPECT_NE(message.find("--resume --fallback"), std::string::npos) << message;
+  EXPECT_TRUE(fs::exists(newest));  // nothing is moved unless asked
+
+  const auto result = Trainer(*resumed, options, run.path()).resume(/*fall_back=*/true);
+  EXPECT_EQ(result.status, TrainStatus::kCompleted);
+  EXPECT_EQ(result.step, 16);
+  EXPECT_TRUE(fs::exists(run / "checkpoints" / "step_00000012.pt.damaged"));
+  // Resumed from step 8: the same parameters as a run that was never damaged.
+  test::ScratchDir straight("damaged_straight");
+  auto uninterrupted = make_stage();
+  Trainer(*uninterrupted, options, straight.path()).train();
+  EXPECT_TRUE(all_equal(resumed->parameters(), uninterrupted->parameters()));
+}
+
+// Checkpoints written before the checksum trailer existed still load.
+TEST_F(CheckpointTest, CheckpointsWithoutAChecksumTrailerStillLoad) {
+  test::ScratchDir run("legacy");
+  auto stage = make_stage();
+  Trainer(*stage, toy_options(2), run.path()).train();
+  const fs::path file = run / "checkpoints" / "step_00000002.pt";
+  const std::string bytes = read_file(file);
+  const size_t trailer = bytes.rfind("\nmotionstream-crc32 ");
+  ASSERT_NE(trailer, std::string::npos);
+  EXPECT_EQ(bytes.size() - trailer, 51u);
+  write_file_atomic(file, [&](std::ostream& out) { out << bytes.substr(0, trailer); });
+  auto reader = make_stage({}, /*torch_seed=*/7);
+  runtime::load_module_weights(file, reader->modules(), c10::Device(c10::kCPU));
+  EXPECT_TRUE(all_equal(reader->parameters(), stage->parameters()));
+}
+
 TEST_F(CheckpointTest, AtomicWritesLeaveNoTemporaryFiles) {
   test::ScratchDir run("atomic");
   auto stage = make_stage();

@@ -105,19 +105,36 @@ TrainResult Trainer::train() {
   return run();
 }
 
-TrainResult Trainer::resume() {
-  const auto latest = checkpoints_.latest();
-  if (!latest) {
+TrainResult Trainer::resume(bool fall_back) {
+  const auto candidates = checkpoints_.step_checkpoints();  // oldest first
+  if (candidates.empty()) {
     if (collective_->is_main()) spdlog::info("{}: no checkpoint to resume, starting fresh", run_dir_.string());
     return train();
   }
-  load_checkpoint(*latest);
-  if (collective_->is_main()) {
-    checkpoints_.remove_stale_temporaries();
-    MetricsLog::truncate_after(metrics_path(), step_);
-    spdlog::info("resumed {} at step {}", latest->string(), step_);
+  for (auto it = candidates.rbegin();; ++it) {
+    const fs::path& path = it->second;
+    try {
+      load_checkpoint(path);  // a damaged file fails on reading, before anything is restored
+    } catch (const DataError& e) {
+      const bool older = std::next(it) != candidates.rend();
+      if (!fall_back)
+        throw DataError(std::string(e.what()) +
+                        (older ? "; --resume --fallback sets it aside and resumes from the checkpoint before it" : ""));
+      if (!older) throw DataError(std::string(e.what()) + "; no older checkpoint to fall back to");
+      if (collective_->is_main()) {
+        fs::rename(path, fs::path(path.string() + ".damaged"));
+        spdlog::warn("{}; set aside as {}.damaged, trying {}", e.what(), path.filename().string(),
+                     std::next(it)->second.filename().string());
+      }
+      continue;
+    }
+    if (collective_->is_main()) {
+      checkpoints_.remove_stale_temporaries();
+      MetricsLog::truncate_after(metrics_path(), step_);
+      spdlog::info("resumed {} at step {}", path.string(), step_);
+    }
+    return run();
   }
-  return run();
 }
 
 TrainResult Trainer::run() {

@@ -48,8 +48,10 @@ class Trainer {
   // Fresh run. UsageError when the run directory already holds step checkpoints.
   TrainResult train();
   // Continues from the newest step checkpoint; with none, starts fresh (so a requeued
-  // job can always pass --resume). DataError for an unreadable or foreign checkpoint.
-  TrainResult resume();
+  // job can always pass --resume). DataError for an unreadable, damaged (checksum) or
+  // foreign checkpoint; with `fall_back` such a checkpoint is renamed *.pt.damaged and
+  // the one before it is tried.
+  TrainResult resume(bool fall_back = false);
 
   std::filesystem::path metrics_path() const { return run_dir_ / "metrics.jsonl"; }
   const runtime::CheckpointDirectory& checkpoints() const { return checkpoints_; }

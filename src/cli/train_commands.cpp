@@ -32,7 +32,8 @@ int run_training(int argc, char** argv, const std::string& stage_name, const std
                  const MakeStage& make_stage, const StageSettings& settings) {
   cxxopts::Options options(argv[0], description);
   add_config_options(options);
-  options.add_options()("resume", "Continue from the newest checkpoint in the run directory");
+  options.add_options()("resume", "Continue from the newest checkpoint in the run directory")(
+      "fallback", "With --resume: a damaged newest checkpoint is renamed *.damaged and the one before it used");
   auto args = parse_or_throw(options, argc, argv);
   const CommandContext context(args);
   const config::Config& c = context.config();
@@ -53,7 +54,8 @@ int run_training(int argc, char** argv, const std::string& stage_name, const std
   trainer_options.tensorboard = c.log.tensorboard;
   train::Trainer trainer(*stage, trainer_options, run_dir, collective);
   if (collective->is_main()) config::write_resolved(context.resolved(), run_dir);
-  const train::TrainResult result = args.count("resume") ? trainer.resume() : trainer.train();
+  if (args.count("fallback") && !args.count("resume")) throw UsageError("--fallback goes with --resume");
+  const train::TrainResult result = args.count("resume") ? trainer.resume(args.count("fallback") > 0) : trainer.train();
   if (!collective->is_main()) return 0;
   std::cout << (result.status == train::TrainStatus::kInterrupted ? "interrupted" : "finished") << " at step "
             << result.step << "; checkpoint " << result.checkpoint.string() << "\n";

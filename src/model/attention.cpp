@@ -3,6 +3,8 @@
 #include <cmath>
 #include <limits>
 
+#include "src/model/precision.h"
+
 namespace ms::model {
 
 namespace F = torch::nn::functional;
@@ -41,7 +43,7 @@ torch::Tensor MultiheadAttentionImpl::attend(const torch::Tensor& x, const KeyVa
   torch::Tensor scores = torch::matmul(q, kv.keys.transpose(-2, -1)) / std::sqrt(static_cast<double>(head_dim));
   if (bias.defined()) scores = scores + bias;
   // Softmax statistics in float32 under bfloat16 autocast (model/precision.h).
-  torch::Tensor weights = torch::softmax(scores, -1, torch::kFloat);
+  torch::Tensor weights = torch::softmax(at_least_float32(scores), -1);
   if (options.dropout() > 0) weights = F::dropout(weights, F::DropoutFuncOptions().p(options.dropout()).training(is_training()));
   torch::Tensor out = torch::matmul(weights, kv.values).transpose(1, 2).reshape({x.size(0), x.size(1), w});
   return out_proj(out);

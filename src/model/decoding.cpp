@@ -3,6 +3,7 @@
 #include <cmath>
 #include <limits>
 
+#include "src/model/precision.h"
 #include "src/model/text_features.h"
 
 namespace ms::model {
@@ -38,14 +39,14 @@ MaskedTokens corrupt_for_training(const torch::Tensor& ids, const torch::Tensor&
 
 torch::Tensor guided(const torch::Tensor& conditional_logits, const torch::Tensor& unconditional_logits, double scale) {
   // Sampling works in float32 whatever precision the transformer ran in.
-  const torch::Tensor conditional = conditional_logits.to(torch::kFloat);
+  const torch::Tensor conditional = at_least_float32(conditional_logits);
   if (scale == 1.0) return conditional;
-  const torch::Tensor unconditional = unconditional_logits.to(torch::kFloat);
+  const torch::Tensor unconditional = at_least_float32(unconditional_logits);
   return unconditional + scale * (conditional - unconditional);
 }
 
 torch::Tensor sample_codes(const torch::Tensor& logits_in, const SamplingOptions& options) {
-  torch::Tensor logits = logits_in.to(torch::kFloat);
+  torch::Tensor logits = at_least_float32(logits_in);
   if (options.top_k_fraction > 0) {
     const int64_t k = std::max<int64_t>(1, static_cast<int64_t>(std::ceil(options.top_k_fraction * logits.size(-1))));
     const torch::Tensor threshold = std::get<0>(logits.topk(k, -1)).narrow(-1, k - 1, 1);

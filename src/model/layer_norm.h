@@ -5,12 +5,14 @@
 #pragma once
 #include <torch/torch.h>
 
+#include "src/model/precision.h"
+
 namespace ms::model {
 
 class LayerNormImpl : public torch::nn::LayerNormImpl {
  public:
   using torch::nn::LayerNormImpl::LayerNormImpl;
-  torch::Tensor forward(const torch::Tensor& input) { return torch::nn::LayerNormImpl::forward(input.to(torch::kFloat)); }
+  torch::Tensor forward(const torch::Tensor& input) { return torch::nn::LayerNormImpl::forward(at_least_float32(input)); }
 };
 TORCH_MODULE(LayerNorm);
 

@@ -1,5 +1,6 @@
 #include "src/model/precision.h"
 
+#include <ATen/ATen.h>
 #include <ATen/autocast_mode.h>
 #include <ATen/detail/CUDAHooksInterface.h>
 #include <spdlog/spdlog.h>
@@ -9,6 +10,11 @@
 #include <sstream>
 
 namespace ms::model {
+
+at::Tensor at_least_float32(const at::Tensor& x) {
+  const bool reduced = x.scalar_type() == at::kBFloat16 || x.scalar_type() == at::kHalf;
+  return reduced ? x.to(at::kFloat) : x;
+}
 
 std::string precision_name(Precision precision) {
   for (const auto& [name, value] : kPrecisions)

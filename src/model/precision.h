@@ -13,7 +13,15 @@
 
 #include "src/model/precision_options.h"
 
+namespace at {
+class Tensor;
+}
+
 namespace ms::model {
+
+// `x` in float32 when it is bfloat16 or float16 (what autocast produced), else as it is:
+// the entry of a float32 island that also keeps a float64 model float64.
+at::Tensor at_least_float32(const at::Tensor& x);
 
 std::string precision_name(Precision precision);
 

@@ -135,7 +135,7 @@ void ResidualVQImpl::update_codebook(int64_t layer, const CodeStatistics& statis
 ResidualVQOutput ResidualVQImpl::forward(const torch::Tensor& encoded) {
   // Distances, code statistics and losses in float32 under any autocast.
   const Float32Scope float32;
-  const torch::Tensor latents = encoded.to(torch::kFloat);
+  const torch::Tensor latents = at_least_float32(encoded);
   const int64_t dim = options.code_dim();
   TORCH_CHECK(latents.dim() == 3 && latents.size(2) == dim, "ResidualVQ: expected (B, T, ", dim, "), got ",
               latents.sizes());
@@ -186,7 +186,7 @@ ResidualVQOutput ResidualVQImpl::forward(const torch::Tensor& encoded) {
 
 torch::Tensor ResidualVQImpl::quantize(const torch::Tensor& encoded) {
   const Float32Scope float32;
-  const torch::Tensor latents = encoded.to(torch::kFloat);
+  const torch::Tensor latents = at_least_float32(encoded);
   const int64_t dim = options.code_dim();
   TORCH_CHECK(latents.dim() == 3 && latents.size(2) == dim, "ResidualVQ::quantize: expected (B, T, ", dim, "), got ",
               latents.sizes());

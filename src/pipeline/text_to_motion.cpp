@@ -72,7 +72,7 @@ torch::Tensor TextToMotion::estimate_tokens(const std::vector<std::string>& capt
     length_text_ = std::move(text);
     length_ = std::move(length);
   }
-  const torch::Tensor probs = torch::softmax(length_(length_text_->encode(captions).pooled), -1, torch::kFloat);
+  const torch::Tensor probs = torch::softmax(model::at_least_float32(length_(length_text_->encode(captions).pooled)), -1);
   return torch::multinomial(probs, 1).squeeze(1).clamp_min(2);
 }
 

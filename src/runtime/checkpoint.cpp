@@ -3,7 +3,10 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
+#include <zlib.h>
+
 #include <algorithm>
+#include <optional>
 #include <regex>
 #include <unordered_map>
 
@@ -21,6 +24,43 @@ std::string describe(const torch::Tensor& t) {
 
 // First line of a LibTorch error: the rest is a C++ backtrace.
 std::string first_line(const std::string& text) { return text.substr(0, text.find('\n')); }
+
+// Every checkpoint ends in a fixed-size trailer after the torch archive:
+// "\nmotionstream-crc32 XXXXXXXX size XXXXXXXXXXXXXXXX\n" (hex), the CRC-32 and length of
+// the archive's bytes. LibTorch's reader does not check the CRCs its zip entries carry, so
+// a damaged tensor would otherwise load silently.
+constexpr const char* kTrailerTag = "\nmotionstream-crc32 ";
+constexpr size_t kTrailerSize = 20 + 8 + 6 + 16 + 1;
+
+uint32_t crc32_of(const std::string& bytes) {
+  uLong crc = crc32(0L, Z_NULL, 0);
+  for (size_t at = 0; at < bytes.size(); at += 1u << 30) {
+    const size_t n = std::min<size_t>(bytes.size() - at, 1u << 30);
+    crc = crc32(crc, reinterpret_cast<const Bytef*>(bytes.data() + at), static_cast<uInt>(n));
+  }
+  return static_cast<uint32_t>(crc);
+}
+
+std::string checksum_trailer(const std::string& archive) {
+  return fmt::format("{}{:08x} size {:016x}\n", kTrailerTag, crc32_of(archive), archive.size());
+}
+
+struct Trailer {
+  uint32_t crc;
+  size_t size;
+};
+
+std::optional<Trailer> parse_checksum_trailer(const std::string& bytes) {
+  if (bytes.size() < kTrailerSize) return std::nullopt;
+  const std::string tail = bytes.substr(bytes.size() - kTrailerSize);
+  if (tail.rfind(kTrailerTag, 0) != 0 || tail.compare(28, 6, " size ") != 0 || tail.back() != '\n') return std::nullopt;
+  try {
+    return Trailer{static_cast<uint32_t>(std::stoul(tail.substr(20, 8), nullptr, 16)),
+                   static_cast<size_t>(std::stoull(tail.substr(34, 16), nullptr, 16))};
+  } catch (const std::exception&) {
+    return std::nullopt;  // not a trailer after all
+  }
+}
 
 }  // namespace
 
@@ -74,11 +114,25 @@ void read_module_tensors(torch::serialize::InputArchive& archive, const NamedMod
 }
 
 void write_archive(const fs::path& path, torch::serialize::OutputArchive& archive) {
-  write_file_atomic(path, [&](std::ostream& out) { archive.save_to(out); });
+  std::string bytes;
+  archive.save_to([&](const void* data, size_t size) {
+    bytes.append(static_cast<const char*>(data), size);
+    return size;
+  });
+  const std::string trailer = checksum_trailer(bytes);
+  write_file_atomic(path, [&](std::ostream& out) { out << bytes << trailer; });
 }
 
 torch::serialize::InputArchive read_archive(const fs::path& path, const c10::Device& device) {
-  const std::string bytes = read_file(path);
+  std::string bytes = read_file(path);
+  // Files written before checksums existed end in the archive itself and load unchecked.
+  if (const auto trailer = parse_checksum_trailer(bytes)) {
+    bytes.resize(bytes.size() - kTrailerSize);
+    if (trailer->size != bytes.size() || trailer->crc != crc32_of(bytes))
+      throw DataError(fmt::format("{}: checksum mismatch, the file is damaged ({} bytes of archive recorded, {} found{})",
+                                  path.string(), trailer->size, bytes.size(),
+                                  trailer->size == bytes.size() ? ", contents differ" : ""));
+  }
   torch::serialize::InputArchive archive;
   try {
     archive.load_from(bytes.data(), bytes.size(), device);

@@ -6,6 +6,7 @@
 //   format, step, [best_score]            scalars
 //   model                                 Dict "module.param" -> tensor (parameters, buffers)
 //   optimizer, scheduler, sampler, stage  nested archives
+// After the archive's bytes, a trailer holds their CRC-32 and length, verified on load.
 #pragma once
 #include <torch/torch.h>
 
@@ -38,7 +39,8 @@ void read_module_tensors(torch::serialize::InputArchive& archive, const NamedMod
 // Serialises `archive` to `path` atomically (temporary file beside it, fsync, rename).
 void write_archive(const std::filesystem::path& path, torch::serialize::OutputArchive& archive);
 // Reads a checkpoint with its tensors mapped to `device`; a file that is not a readable
-// checkpoint (truncated, corrupt, foreign) is a DataError naming it.
+// checkpoint (truncated, damaged: a checksum mismatch, foreign) is a DataError naming it.
+// Files from before the trailer load unchecked.
 torch::serialize::InputArchive read_archive(const std::filesystem::path& path, const c10::Device& device);
 
 // For a later stage consuming an earlier run: only the module weights of a checkpoint.
