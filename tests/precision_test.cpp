@@ -17,10 +17,13 @@ namespace {
 
 const c10::Device kCpu(c10::kCPU);
 
-// ||a − b|| / ||b||, both read as float32.
-double relative_error(const torch::Tensor& a, const torch::Tensor& b) {
-  const torch::Tensor x = a.to(torch::kFloat), y = b.to(torch::kFloat);
-  return ((x - y).norm() / y.norm()).item<double>();
+// Within 3 % (relative L2) of the float32 result, and not equal to it: the products ran
+// in bfloat16.
+void expect_bfloat16_close(const torch::Tensor& bfloat16, const torch::Tensor& float32) {
+  const torch::Tensor x = bfloat16.to(torch::kFloat), y = float32.to(torch::kFloat);
+  const double error = ((x - y).norm() / y.norm()).item<double>();
+  EXPECT_LT(error, 0.03);
+  EXPECT_GT(error, 1e-5);
 }
 
 TEST(Precision, CpuinfoFlagsTellFastBfloat16) {
@@ -110,12 +113,8 @@ TEST(Precision, TokenizerTrainsWithFloat32MasterWeightsAndDecodesCloseToFloat32)
   const torch::Tensor bfloat16_stream = torch::cat({tokenizer->detokenize_stream(codes.narrow(2, 0, 3), bfloat16_state),
                                                     tokenizer->detokenize_stream(codes.narrow(2, 3, 5), bfloat16_state)},
                                                    1);
-  for (const auto& [bfloat16_result, float32_result] :
-       {std::pair{bfloat16_motion, float32_motion}, std::pair{bfloat16_stream, float32_stream}}) {
-    const double error = relative_error(bfloat16_result, float32_result);
-    EXPECT_LT(error, 0.03);
-    EXPECT_GT(error, 1e-5);
-  }
+  expect_bfloat16_close(bfloat16_motion, float32_motion);
+  expect_bfloat16_close(bfloat16_stream, float32_stream);
 }
 
 TEST(Precision, EvaluatorEmbeddingsInBfloat16StayCloseToFloat32) {
@@ -132,11 +131,8 @@ TEST(Precision, EvaluatorEmbeddingsInBfloat16StayCloseToFloat32) {
   const auto [text_float32, motion_float32] = embed();
   const PrecisionScope bfloat16(Precision::kBFloat16, kCpu);
   const auto [text_bfloat16, motion_bfloat16] = embed();
-  for (const auto& [b, f] : {std::pair{text_bfloat16, text_float32}, std::pair{motion_bfloat16, motion_float32}}) {
-    const double error = relative_error(b, f);
-    EXPECT_LT(error, 0.03);
-    EXPECT_GT(error, 1e-5);
-  }
+  expect_bfloat16_close(text_bfloat16, text_float32);
+  expect_bfloat16_close(motion_bfloat16, motion_float32);
 }
 
 TransformerOptions backbone(ConditionMode mode) {
@@ -171,13 +167,10 @@ TEST_P(EveryInjection, TransformerLogitsInBfloat16StayCloseToFloat32) {
   const auto [mask_float32, residual_float32] = logits();
   const PrecisionScope bfloat16(Precision::kBFloat16, kCpu);
   const auto [mask_bfloat16, residual_bfloat16] = logits();
-  for (const auto& [b, f] : {std::pair{mask_bfloat16, mask_float32}, std::pair{residual_bfloat16, residual_float32}}) {
-    const double error = relative_error(b, f);
-    EXPECT_LT(error, 0.03);
-    EXPECT_GT(error, 1e-5);
-    // Guidance and sampling read bfloat16 logits as float32.
-    EXPECT_EQ(guided(b, b, 2.0).scalar_type(), torch::kFloat);
-  }
+  expect_bfloat16_close(mask_bfloat16, mask_float32);
+  expect_bfloat16_close(residual_bfloat16, residual_float32);
+  // Guidance and sampling read bfloat16 logits as float32.
+  EXPECT_EQ(guided(mask_bfloat16, residual_bfloat16, 2.0).scalar_type(), torch::kFloat);
 }
 
 INSTANTIATE_TEST_SUITE_P(CrossAttentionInContextAdaLn, EveryInjection,

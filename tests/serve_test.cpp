@@ -164,6 +164,7 @@ TEST(Serve, InstructionsStreamToEveryWatcherInOrder) {
     return text.find("event: finished") == std::string::npos;
   });
   EXPECT_EQ(text.find("event: started"), std::string::npos) << text;
+  EXPECT_NE(text.find("\"frames\":60"), std::string::npos) << text;  // the greeting tells where the stream is
   EXPECT_NE(text.find("id: " + std::to_string(first.size() - 1)), std::string::npos) << text;
 }
 

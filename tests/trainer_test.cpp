@@ -635,6 +635,12 @@ TEST_F(CheckpointTest, ADamagedCheckpointIsCaughtByItsChecksumAndFallsBackWhenAs
   EXPECT_NE(message.find("--resume --fallback"), std::string::npos) << message;
   EXPECT_TRUE(fs::exists(newest));  // nothing is moved unless asked
 
+  // A readable checkpoint of another model is an error, not a reason to fall back.
+  auto narrower = make_stage({.hidden = 8});
+  message = data_error_of([&] { Trainer(*narrower, options, run.path()).resume(/*fall_back=*/true); });
+  EXPECT_NE(message.find("'toy.fc1.weight'"), std::string::npos) << message;
+  EXPECT_TRUE(fs::exists(run / "checkpoints" / "step_00000008.pt"));
+
   const auto result = Trainer(*resumed, options, run.path()).resume(/*fall_back=*/true);
   EXPECT_EQ(result.status, TrainStatus::kCompleted);
   EXPECT_EQ(result.step, 16);

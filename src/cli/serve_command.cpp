@@ -39,7 +39,7 @@ int run_serve(int argc, char** argv) {
   studio.queue_limit = args["queue-limit"].as<int64_t>();
   studio.lead_seconds = args["lead"].as<double>();
   if (studio.queue_limit < 1) throw UsageError("--queue-limit must be at least 1");
-  if (!(studio.lead_seconds >= 0)) throw UsageError("--lead must be at least 0");
+  if (!(studio.lead_seconds >= 0 && studio.lead_seconds <= 86400)) throw UsageError("--lead must be between 0 and 86400 seconds");
   serve::ServerOptions server_options;
   server_options.host = args["host"].as<std::string>();
   server_options.port = port;

@@ -1,4 +1,4 @@
-// torch::nn::LayerNorm computed in float32 whatever its input's type: under bfloat16
+// torch::nn::LayerNorm that reads a bfloat16 or float16 input as float32: under bfloat16
 // autocast (model/precision.h) a layer norm is a float32 island, as CUDA autocast makes it
 // and as LibTorch 1.13's CPU kernel needs (it rejects bfloat16 inputs with float32
 // weights). The same parameters and names, so checkpoints and CLIP weights load unchanged.

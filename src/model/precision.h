@@ -1,6 +1,7 @@
 // Numeric precision of the models' computation. `bfloat16` runs the forward passes under
 // autocast (PyTorch's automatic mixed precision, torch.autocast): matrix products and
-// convolutions in bfloat16 on the matrix units, everything else in float32. The weights,
+// convolutions run in bfloat16 on the matrix units, and their results stay bfloat16
+// through elementwise operations until they meet a float32 tensor. The weights,
 // their gradients and the optimiser state stay float32 (master weights), and the work
 // whose rounding matters stays float32 by construction: the RVQ's codebook distances and
 // EMA statistics (Float32Scope), losses (autocast's float32 list), softmax statistics

@@ -43,7 +43,9 @@ const studio = window.studio = {fps: 20, frames: [], segments: [], captions_show
 const canvas = document.getElementById('view'), time = document.getElementById('time');
 const play = document.getElementById('play'), statusLine = document.getElementById('status');
 const list = document.getElementById('instructions');
-let view = null, playhead = 0, playing = true, last = performance.now(), shownCaption = null, note = '';
+// A page opened on a running stream starts at its live end (the frames before it arrive
+// too, for scrubbing back).
+let view = null, playhead = 0, playing = true, last = performance.now(), shownCaption = null, note = '', liveFrom = 0;
 const items = new Map();  // id -> what this page knows of the instruction
 
 function item(id) {
@@ -75,7 +77,7 @@ const source = new EventSource('/api/events');
 source.addEventListener('hello', (e) => {
   const hello = JSON.parse(e.data);
   studio.fps = hello.fps;
-  if (!view) view = new SkeletonView(canvas, hello.parents);
+  if (!view) { view = new SkeletonView(canvas, hello.parents); liveFrom = hello.frames; }
   note = 'ready: type an instruction';
 });
 source.addEventListener('queued', (e) => {
@@ -96,6 +98,7 @@ source.addEventListener('frames', (e) => {
     studio.frames.push(joints);
   }
   studio.frames_received += d.millimetres.length;
+  if (liveFrom > 0 && studio.frames.length >= liveFrom) { playhead = liveFrom - 1; liveFrom = 0; }
   const it = items.get(d.id);
   if (it && it.state === 'generating') { it.state = 'playing'; render(it); }
   if (studio.generating && studio.generating.id === d.id) studio.generating = null;

@@ -143,7 +143,9 @@ std::vector<Event> StudioSession::events_after(int64_t after_id, std::chrono::mi
 Event StudioSession::hello() const {
   const auto& parents = motion::Skeleton::parents();
   const double longest = static_cast<double>(generator_.max_tokens() * generator_.frames_per_token()) / fps();
+  const std::lock_guard<std::mutex> lock(mutex_);
   const nlohmann::json data = {{"fps", fps()},
+                               {"frames", recording_.joints.rows()},
                                {"parents", std::vector<int>(parents.begin(), parents.end())},
                                {"max_seconds", longest},
                                {"max_text_chars", options_.max_text_chars},

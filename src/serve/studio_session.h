@@ -61,7 +61,7 @@ class StudioSession {
   // Events after `after_id` (0: from the start), waiting up to `timeout` for one; empty
   // when none came or the session is stopping.
   std::vector<Event> events_after(int64_t after_id, std::chrono::milliseconds timeout) const;
-  // The first event every reader gets: frame rate, skeleton, limits.
+  // The first event every reader gets: frame rate, skeleton, limits, frames so far.
   Event hello() const;
   // Queue, instruction in progress, counts: GET /api/state.
   nlohmann::json state() const;
