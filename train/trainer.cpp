@@ -113,9 +113,10 @@ TrainResult Trainer::resume(bool fall_back) {
   }
   for (auto it = candidates.rbegin();; ++it) {
     const fs::path& path = it->second;
+    std::optional<InArchive> archive;
     try {
-      load_checkpoint(path);  // a damaged file fails on reading, before anything is restored
-    } catch (const DataError& e) {
+      archive = runtime::read_archive(path, options_.device);
+    } catch (const DataError& e) {  // unreadable or damaged; a readable checkpoint of another model is no reason to fall back
       const bool older = std::next(it) != candidates.rend();
       if (!fall_back)
         throw DataError(std::string(e.what()) +
@@ -128,6 +129,7 @@ TrainResult Trainer::resume(bool fall_back) {
       }
       continue;
     }
+    restore_checkpoint(*archive, path);
     if (collective_->is_main()) {
       checkpoints_.remove_stale_temporaries();
       MetricsLog::truncate_after(metrics_path(), step_);
@@ -364,6 +366,10 @@ void Trainer::save_checkpoint(const fs::path& path) const {
 
 void Trainer::load_checkpoint(const fs::path& path) {
   InArchive archive = runtime::read_archive(path, options_.device);
+  restore_checkpoint(archive, path);
+}
+
+void Trainer::restore_checkpoint(InArchive& archive, const fs::path& path) {
   const std::string source = path.string();
   // Architecture first: its errors name the tensor, the optimiser's would not.
   runtime::read_module_tensors(archive, modules_, source);

@@ -70,6 +70,8 @@ class Trainer {
   };
 
   TrainResult run();
+  // load_checkpoint's second half: an archive already read from `path`.
+  void restore_checkpoint(torch::serialize::InputArchive& archive, const std::filesystem::path& path);
   // The ranks agree within the step on whether any was signalled (read after the
   // micro-batches, so a signal stops training after the step in progress).
   StepOutcome take_step(const InterruptGuard& interrupt, WindowMeans& window);
