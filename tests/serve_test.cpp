@@ -217,12 +217,15 @@ TEST(Serve, BadRequestsGetClearErrorsAndTheServerKeepsServing) {
 }
 
 TEST(Serve, AFloodIsRefusedWithQueueFull) {
-  StudioOptions small = Studio::no_pacing();
+  // Paced with no lead: once the engine has taken the first instruction up, it waits for
+  // its 0.4 s to play, far longer than the flood takes, so at most one leaves the queue.
+  StudioOptions small;
   small.queue_limit = 3;
+  small.lead_seconds = 0;
   Studio studio("serve_flood", small);
   int accepted = 0, refused = 0;
   for (int i = 0; i < 12; ++i) {
-    const auto r = studio.send("a person walks forward", 3.0);
+    const auto r = studio.send("a person walks forward", 0.4);
     ASSERT_TRUE(r);
     if (r->status == 202) ++accepted;
     if (r->status == 429) {
@@ -231,8 +234,8 @@ TEST(Serve, AFloodIsRefusedWithQueueFull) {
     }
   }
   EXPECT_EQ(accepted + refused, 12);
-  EXPECT_GE(accepted, 3);      // the queue's worth, plus those the engine took up meanwhile
-  EXPECT_GE(refused, 12 - 3 - 3);
+  EXPECT_GE(accepted, 3);  // the queue's worth, and the one the engine may have taken up
+  EXPECT_LE(accepted, 4);
   watch(studio.http.port(), finished(accepted));  // every accepted one is streamed
   EXPECT_EQ(nlohmann::json::parse(studio.client.Get("/api/state")->body)["finished"], accepted);
 }
