@@ -27,11 +27,12 @@ inline std::string browser_missing() {
   return "";
 }
 
-// check_page.js's report of `page` (a file or URL); `options` are its other arguments.
-// A failure to run it fails the calling test and returns null.
-inline nlohmann::json check_page(const std::string& page, const std::vector<std::string>& options) {
-  std::string cmd = "node '" + (source_dir() / "tests" / "browser" / "check_page.js").string() + "' --page '" + page + "'";
-  for (const auto& o : options) cmd += " '" + o + "'";
+// The one-line JSON report of the node script tests/browser/`script` run with
+// `arguments` (each shell-quoted here). A failure to run it fails the calling test and
+// returns null.
+inline nlohmann::json run_browser_script(const std::string& script, const std::vector<std::string>& arguments) {
+  std::string cmd = "node '" + (source_dir() / "tests" / "browser" / script).string() + "'";
+  for (const auto& a : arguments) cmd += " '" + a + "'";
   FILE* pipe = popen((cmd + " 2>&1").c_str(), "r");
   std::string output;
   char buf[4096];
@@ -43,6 +44,12 @@ inline nlohmann::json check_page(const std::string& page, const std::vector<std:
     return nullptr;
   }
   return report;
+}
+
+// check_page.js's report of `page` (a file or URL); `options` are its other arguments.
+inline nlohmann::json check_page(const std::string& page, std::vector<std::string> options) {
+  options.insert(options.begin(), {"--page", page});
+  return run_browser_script("check_page.js", options);
 }
 
 }  // namespace ms::test

@@ -329,16 +329,11 @@ TEST(Serve, TheStudioPageStreamsThreeInstructionsInABrowser) {
   if (const std::string why = test::browser_missing(); !why.empty()) GTEST_SKIP() << why;
   Studio studio("serve_browser");
   const std::string shot = (studio.dir / "studio.png").string();
-  std::string cmd = "node '" + (test::source_dir() / "tests" / "browser" / "studio_check.js").string() + "' --url '" +
-                    studio.http.url() + "' --seconds 2 --screenshot '" + shot + "'";
   const std::vector<std::string> sent = {"a person walks forward", "a person waves", "jumps up"};
-  for (const auto& text : sent) cmd += " --instruction '" + text + "'";
-  FILE* pipe = popen((cmd + " 2>&1").c_str(), "r");
-  std::string output;
-  char buf[4096];
-  for (size_t n; (n = fread(buf, 1, sizeof buf, pipe)) > 0;) output.append(buf, n);
-  ASSERT_EQ(pclose(pipe), 0) << output;
-  const auto report = nlohmann::json::parse(output);
+  std::vector<std::string> arguments = {"--url", studio.http.url(), "--seconds", "2", "--screenshot", shot};
+  for (const auto& text : sent) arguments.insert(arguments.end(), {"--instruction", text});
+  const auto report = test::run_browser_script("studio_check.js", arguments);
+  ASSERT_FALSE(report.is_null());
   EXPECT_EQ(report["status"], 200);
   EXPECT_TRUE(report["console_errors"].empty()) << report["console_errors"];
   EXPECT_TRUE(report["page_errors"].empty()) << report["page_errors"];

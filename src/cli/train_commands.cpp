@@ -28,6 +28,16 @@ namespace {
 using MakeStage = std::function<std::unique_ptr<train::Stage>(const config::Config&, const c10::Device&)>;
 using StageSettings = std::function<const train::TrainerOptions&(const config::Config&)>;
 
+// A stage's trainer options with the settings the config holds outside train.<stage>.
+train::TrainerOptions trainer_options(const StageSettings& settings, const config::Config& c, const c10::Device& device) {
+  train::TrainerOptions o = settings(c);
+  o.seed = c.seed;
+  o.device = device;
+  o.precision = c.precision;
+  o.tensorboard = c.log.tensorboard;
+  return o;
+}
+
 int run_training(int argc, char** argv, const std::string& stage_name, const std::string& description,
                  const MakeStage& make_stage, const StageSettings& settings) {
   cxxopts::Options options(argv[0], description);
@@ -47,12 +57,7 @@ int run_training(int argc, char** argv, const std::string& stage_name, const std
                                  : context.device();
   const std::filesystem::path run_dir = std::filesystem::path(c.run_dir) / stage_name;
   std::unique_ptr<train::Stage> stage = make_stage(c, device);
-  train::TrainerOptions trainer_options = settings(c);
-  trainer_options.seed = c.seed;
-  trainer_options.device = device;
-  trainer_options.precision = c.precision;
-  trainer_options.tensorboard = c.log.tensorboard;
-  train::Trainer trainer(*stage, trainer_options, run_dir, collective);
+  train::Trainer trainer(*stage, trainer_options(settings, c, device), run_dir, collective);
   if (collective->is_main()) config::write_resolved(context.resolved(), run_dir);
   if (args.count("fallback") && !args.count("resume")) throw UsageError("--fallback goes with --resume");
   const train::TrainResult result = args.count("resume") ? trainer.resume(args.count("fallback") > 0) : trainer.train();
@@ -127,10 +132,7 @@ int run_bench_train(int argc, char** argv) {
   const CommandContext context(args);
   const config::Config& c = context.config();
   std::unique_ptr<train::Stage> stage = entry->make(c, context.device());
-  train::TrainerOptions o = entry->settings(c);
-  o.seed = c.seed;
-  o.device = context.device();
-  o.precision = c.precision;
+  train::TrainerOptions o = trainer_options(entry->settings, c, context.device());
   o.steps = warmup + steps;
   o.log_every = 1;
   o.validate_every = 0;

@@ -12,8 +12,7 @@
 'use strict';
 const fs = require('fs');
 const path = require('path');
-const { chromium } = require('playwright-core');
-const { pixelStats } = require('./pixels');
+const { launchBrowser, openPage, pixelStats } = require('./browser_tools');
 
 function parseArgs(argv) {
   const args = { counts: [], waitMs: 500, intervalMs: 0, viewport: { width: 800, height: 600 } };
@@ -37,19 +36,10 @@ function parseArgs(argv) {
 async function main() {
   const args = parseArgs(process.argv.slice(2));
   const url = /^[a-z]+:\/\//.test(args.page) ? args.page : 'file://' + path.resolve(args.page);
-  const browser = await chromium.launch({
-    executablePath: process.env.CHROMIUM || '/usr/bin/chromium',
-    args: ['--no-sandbox', '--use-gl=swiftshader', '--enable-unsafe-swiftshader'],
-  });
+  const browser = await launchBrowser();
   try {
-    const page = await browser.newPage({ viewport: args.viewport });
-    const report = { url, console_errors: [], page_errors: [], counts: {} };
-    page.on('console', (message) => {
-      if (message.type() === 'error') report.console_errors.push(message.text());
-    });
-    page.on('pageerror', (error) => report.page_errors.push(String(error)));
-    const response = await page.goto(url, { waitUntil: 'load' });
-    report.status = response ? response.status() : null;
+    const report = { url, counts: {} };
+    const page = await openPage(browser, url, args.viewport, report);
     await page.waitForTimeout(args.waitMs);
     const first = await page.screenshot({ fullPage: false });
     let second = null;

@@ -10,8 +10,7 @@
 //                        [--seconds S] [--screenshot OUT.png] [--timeout-ms 120000]
 'use strict';
 const fs = require('fs');
-const { chromium } = require('playwright-core');
-const { pixelStats } = require('./pixels');
+const { launchBrowser, openPage, pixelStats } = require('./browser_tools');
 
 function parseArgs(argv) {
   const args = { instructions: [], seconds: '', timeoutMs: 120000 };
@@ -31,19 +30,10 @@ function parseArgs(argv) {
 
 async function main() {
   const args = parseArgs(process.argv.slice(2));
-  const browser = await chromium.launch({
-    executablePath: process.env.CHROMIUM || '/usr/bin/chromium',
-    args: ['--no-sandbox', '--use-gl=swiftshader', '--enable-unsafe-swiftshader'],
-  });
+  const browser = await launchBrowser();
   try {
-    const page = await browser.newPage({ viewport: { width: 1000, height: 640 } });
-    const report = { console_errors: [], page_errors: [] };
-    page.on('console', (message) => {
-      if (message.type() === 'error') report.console_errors.push(message.text());
-    });
-    page.on('pageerror', (error) => report.page_errors.push(String(error)));
-    const response = await page.goto(args.url, { waitUntil: 'load' });
-    report.status = response ? response.status() : null;
+    const report = {};
+    const page = await openPage(browser, args.url, { width: 1000, height: 640 }, report);
     await page.waitForFunction(() => document.getElementById('status').textContent.startsWith('ready'));
     // What the page shows while an instruction is being generated, seen once.
     report.status_while_generating = null;

@@ -1,6 +1,31 @@
 'use strict';
-// Screenshot statistics shared by the page checks (check_page.js, studio_check.js): the
-// fractions of pixels unlike the background (the most common colour of the first
+// What the page checks (check_page.js, studio_check.js) share: starting headless
+// Chromium ($CHROMIUM, else Debian's /usr/bin/chromium), opening a page while recording
+// its console errors and uncaught exceptions, and screenshot statistics.
+const { chromium } = require('playwright-core');
+
+function launchBrowser() {
+  return chromium.launch({
+    executablePath: process.env.CHROMIUM || '/usr/bin/chromium',
+    args: ['--no-sandbox', '--use-gl=swiftshader', '--enable-unsafe-swiftshader'],
+  });
+}
+
+// A new page of `browser` at `url`; report.console_errors, .page_errors and .status fill in.
+async function openPage(browser, url, viewport, report) {
+  const page = await browser.newPage({ viewport });
+  report.console_errors = [];
+  report.page_errors = [];
+  page.on('console', (message) => {
+    if (message.type() === 'error') report.console_errors.push(message.text());
+  });
+  page.on('pageerror', (error) => report.page_errors.push(String(error)));
+  const response = await page.goto(url, { waitUntil: 'load' });
+  report.status = response ? response.status() : null;
+  return page;
+}
+
+// The fractions of pixels unlike the background (the most common colour of the first
 // screenshot) and unlike the second screenshot, computed by the browser's own PNG decoder.
 async function pixelStats(page, first, second) {
   return page.evaluate(async ([a, b]) => {
@@ -37,4 +62,4 @@ async function pixelStats(page, first, second) {
   }, [first.toString('base64'), second ? second.toString('base64') : null]);
 }
 
-module.exports = { pixelStats };
+module.exports = { launchBrowser, openPage, pixelStats };
