@@ -35,6 +35,23 @@ pkg_check_modules(UTF8PROC REQUIRED IMPORTED_TARGET libutf8proc)
 pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 
+# Sanitizer and fuzzing builds live in their own build tree (scripts/sanitize.sh,
+# scripts/fuzz.sh): every target is instrumented, so the flags are set before any.
+option(MS_SANITIZE "Instrument everything with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(MS_FUZZ "Also build the libFuzzer targets of tests/fuzz (needs clang; implies MS_SANITIZE)" OFF)
+if(MS_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "MS_FUZZ needs clang (libFuzzer): configure with -DCMAKE_CXX_COMPILER=clang++")
+  endif()
+  set(MS_SANITIZE ON)
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
+if(MS_SANITIZE)
+  # Any finding stops the process, so a test or fuzz run with one fails.
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer -g)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
 # One static library per layer, each linking only the layers below it (the picture is in
 # the README's "Architecture"); cmake/check_layers.cmake rejects a backward #include at
 # configure time.
@@ -87,9 +104,13 @@ target_link_libraries(ms_serve PUBLIC PkgConfig::HTTPLIB)
 # One binary, git-style subcommands; commands register themselves (src/cli/command.h).
 file(GLOB MS_CLI_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/cli/*.cpp)
 add_executable(motionstream ${MS_CLI_SOURCES})
-# jemalloc replaces malloc in the binary (src/cli/process_policy.cpp says why).
-find_library(MS_JEMALLOC jemalloc REQUIRED)
-target_link_libraries(motionstream PRIVATE ms_train ms_synth ms_experiment ms_serve ${MS_JEMALLOC})
+# jemalloc replaces malloc in the binary (src/cli/process_policy.cpp says why); under
+# AddressSanitizer its own allocator must serve malloc.
+target_link_libraries(motionstream PRIVATE ms_train ms_synth ms_experiment ms_serve)
+if(NOT MS_SANITIZE)
+  find_library(MS_JEMALLOC jemalloc REQUIRED)
+  target_link_libraries(motionstream PRIVATE ${MS_JEMALLOC})
+endif()
 target_compile_options(motionstream PRIVATE -Wall -Wextra -Wno-missing-field-initializers)
 target_precompile_headers(motionstream REUSE_FROM ms_util)
 
@@ -100,7 +121,9 @@ if(BUILD_TESTING)
   set(MS_TEST_ENV "OMP_WAIT_POLICY=PASSIVE;MS_SHARED_DATA=${MS_SHARED_DATA};MS_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
   file(GLOB MS_TEST_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tests/*_test.cpp)
   list(REMOVE_ITEM MS_TEST_SOURCES ${PROJECT_SOURCE_DIR}/tests/pipeline_smoke_test.cpp)
-  add_executable(motionstream_tests ${MS_TEST_SOURCES})
+  # The fuzz targets too: tests/fuzz_corpus_test.cpp runs them on their committed corpora.
+  file(GLOB MS_FUZZ_TARGET_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tests/fuzz/*_fuzz.cpp)
+  add_executable(motionstream_tests ${MS_TEST_SOURCES} ${MS_FUZZ_TARGET_SOURCES})
   target_link_libraries(motionstream_tests PRIVATE ms_train ms_synth ms_experiment ms_serve GTest::gtest_main)
   target_precompile_headers(motionstream_tests REUSE_FROM ms_util)
   add_dependencies(motionstream_tests motionstream)
@@ -120,4 +143,20 @@ if(BUILD_TESTING)
   add_test(NAME PipelineSmoke COMMAND motionstream_smoke)
   # COST: the longest test starts first, beside the rest.
   set_tests_properties(PipelineSmoke PROPERTIES LABELS integration ENVIRONMENT "${MS_TEST_ENV}" TIMEOUT 1800 COST 10000)
+endif()
+
+# libFuzzer targets, one per parser of outside input: tests/fuzz/<name>_fuzz.cpp ->
+# fuzz_<name>, linked with the layer holding that parser only (fewer libraries to build
+# before fuzzing starts), run by scripts/fuzz.sh on its corpus tests/fuzz/corpus/<name>.
+if(MS_FUZZ)
+  foreach(entry npy:ms_util caption_line:ms_data babel_json:ms_data packed:ms_data config:ms_config
+                bvh:ms_export prompts:ms_stream pickle:ms_eval checkpoint:ms_runtime)
+    string(REPLACE ":" ";" parts ${entry})
+    list(GET parts 0 name)
+    list(GET parts 1 layer)
+    add_executable(fuzz_${name} ${PROJECT_SOURCE_DIR}/tests/fuzz/${name}_fuzz.cpp ${PROJECT_SOURCE_DIR}/tests/fuzz/fuzz_main.cpp)
+    target_link_libraries(fuzz_${name} PRIVATE ${layer})
+    target_link_options(fuzz_${name} PRIVATE -fsanitize=fuzzer)
+    target_precompile_headers(fuzz_${name} REUSE_FROM ms_util)
+  endforeach()
 endif()

@@ -1,8 +1,20 @@
 #!/usr/bin/env bash
 # Installs what motionstream needs from Debian packages (only what is missing) and
 # builds it into build/. Safe to run again. Needs root (or sudo) the first time.
+#   --sanitizers   also clang and its sanitizer and libFuzzer runtimes (scripts/sanitize.sh,
+#                  scripts/fuzz.sh)
+#   --no-build     packages only
 set -euo pipefail
 cd "$(dirname "$0")/.."
+sanitizers=0
+build=1
+for arg in "$@"; do
+  case "$arg" in
+    --sanitizers) sanitizers=1 ;;
+    --no-build) build=0 ;;
+    *) echo "setup.sh: unknown option '$arg' (--sanitizers, --no-build)" >&2; exit 2 ;;
+  esac
+done
 
 packages=(
   cmake ninja-build g++ ccache pkg-config
@@ -17,6 +29,7 @@ packages=(
   chromium                                        # the browser tests of the pages and figures
 )
 command -v npm > /dev/null || packages+=(nodejs npm)  # runs playwright-core, which drives chromium
+((sanitizers)) && packages+=(clang libclang-rt-dev)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
@@ -32,6 +45,7 @@ fi
 # playwright-core from npm, pinned by tests/browser/package-lock.json.
 [ -d tests/browser/node_modules/playwright-core ] || npm ci --prefix tests/browser --no-audit --no-fund --silent
 
+((build)) || exit 0
 # An official LibTorch (e.g. a CUDA build) is used instead when Torch_DIR is set.
 cmake_args=(-S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release)
 [ -n "${Torch_DIR:-}" ] && cmake_args+=(-DTorch_DIR="$Torch_DIR")

@@ -2,6 +2,7 @@
 
 #include "src/util/error.h"
 #include "src/util/npy.h"
+#include "tests/expect_error.h"
 #include "tests/humanml3d_fixture.h"
 
 namespace ms::data {
@@ -135,6 +136,11 @@ TEST(Babel, MalformedJsonNamesFileAndKey) {
     EXPECT_EQ(std::string(e.what()), (dir / "entry.json").string() + ": sequence '5': frame_ann.labels[0].end_t: missing");
   }
   EXPECT_THROW(load_babel(dir / "nosuch.json", options), DataError);
+  // A number too large for a double is nlohmann's out_of_range, not a parse_error: it
+  // escaped as a crash until the fuzzer found it (tests/fuzz/corpus/babel_json/regression-*).
+  test::write_text(dir / "huge.json", R"({"1": {"babel_sid": 1, "dur": 8808898888898889888888888888988888888E88968}})");
+  const std::string huge = test::error_of([&] { load_babel(dir / "huge.json", options); });
+  EXPECT_EQ(huge.rfind((dir / "huge.json").string() + ": invalid JSON: ", 0), 0u) << huge;
 }
 
 }  // namespace

@@ -10,6 +10,7 @@
 #include "src/util/files.h"
 #include "src/util/npy.h"
 #include "tests/browser_check.h"
+#include "tests/expect_error.h"
 
 namespace ms::exporter {
 namespace {
@@ -48,6 +49,29 @@ TEST(Bvh, NamesTheLineOfAMalformedFile) {
   } catch (const DataError& e) {
     EXPECT_NE(std::string(e.what()).find("bad.bvh:4: 'zero' is not a number"), std::string::npos) << e.what();
   }
+}
+
+// Inputs the fuzzer found (tests/fuzz/corpus/bvh/regression-*) and their relatives: a
+// count far out of range was undefined behaviour, a deep nesting a stack overflow.
+TEST(Bvh, OutOfRangeCountsUnknownChannelsAndDeepNestingAreRefused) {
+  test::ScratchDir dir("bvh_limits");
+  const std::string root = "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  CHANNELS ";
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {root + "366666666666666666666666666666666666666666666666 Xposition\n", "CHANNELS '3666"},
+      {root + "7 Xposition\n", "is not a whole number from 0 to 6"},
+      {root + "1 Wposition\n", "unknown channel 'Wposition' in joint Hips"},
+      {root + "1 Xposition\n}\nMOTION\nFrames: -1\n", "Frames: '-1' is not a whole number"},
+      {root + "1 Xposition\n}\nMOTION\nFrames: 1\nFrame Time: 0.05\nnan\n", "'nan' is not a finite number"},
+  };
+  for (const auto& [text, expected] : cases) {
+    std::ofstream(dir / "bad.bvh") << text;
+    const std::string message = test::error_of([&] { read_bvh(dir / "bad.bvh"); });
+    EXPECT_NE(message.find(expected), std::string::npos) << message;
+  }
+  std::string deep = "HIERARCHY\nROOT j\n{\nOFFSET 0 0 0\nCHANNELS 0\n";
+  for (int i = 0; i < 300; ++i) deep += "JOINT j\n{\nOFFSET 0 0 0\nCHANNELS 0\n";
+  std::ofstream(dir / "deep.bvh") << deep;
+  EXPECT_NE(test::error_of([&] { read_bvh(dir / "deep.bvh"); }).find("joints nested deeper than 256"), std::string::npos);
 }
 
 TEST(HtmlViewer, EmbedsTheMotionAndCaptionsSafely) {

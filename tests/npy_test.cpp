@@ -1,8 +1,11 @@
 #include "src/util/npy.h"
 
+#include <cmath>
+#include <cstring>
 #include <fstream>
 
 #include "src/util/error.h"
+#include "tests/expect_error.h"
 #include "tests/test_support.h"
 
 namespace ms {
@@ -70,6 +73,30 @@ TEST(Npy, RejectsBadFilesNamingThem) {
     } catch (const DataError& e) {
       EXPECT_NE(std::string(e.what()).find(path.filename().string()), std::string::npos) << e.what();
     }
+  }
+}
+
+// Inputs the fuzzer found (tests/fuzz/corpus/npy/regression-*): each is a DataError, where
+// they were undefined behaviour or a read past the buffer.
+TEST(Npy, ValuesThatDoNotFitTheArraysTypeAndShapesLargerThanTheDataAreRefused) {
+  const auto bytes_of = [](const std::string& dict, const std::string& payload) {
+    return header_v(1, dict + "\n") + payload;
+  };
+  const double nan = std::nan("");
+  const double big = 1e300;
+  std::string doubles(16, '\0');
+  std::memcpy(doubles.data(), &nan, 8);
+  std::memcpy(doubles.data() + 8, &big, 8);
+  const std::string file = bytes_of("{'descr': '<f8', 'fortran_order': False, 'shape': (2,), }", doubles);
+  EXPECT_NE(test::error_of([&] { parse_npy<int64_t>(file, "a.npy"); }).find("a.npy: not a valid .npy file: element 0"),
+            std::string::npos);
+  EXPECT_NE(test::error_of([&] { parse_npy<float>(file, "a.npy"); }).find("element 1"), std::string::npos);
+  EXPECT_EQ(parse_npy<double>(file, "a.npy").data[1], big);
+  // A scalar, and a shape whose element count overflows 64 bits, with no data behind them.
+  for (const std::string shape : {"()", "(4294967296, 4294967296, 16)", "(99999999999999999999,)"}) {
+    const std::string bad = bytes_of("{'descr': '<f8', 'fortran_order': False, 'shape': " + shape + ", }", "");
+    const std::string message = test::error_of([&] { parse_npy<float>(bad, "b.npy"); });
+    EXPECT_EQ(message.rfind("b.npy: not a valid .npy file: ", 0), 0u) << shape << ": " << message;
   }
 }
 

@@ -5,6 +5,7 @@
 #include "src/data/hdf5_io.h"
 #include "src/data/humanml3d.h"
 #include "src/data/random_humanml3d.h"
+#include "src/util/checksum.h"
 #include "src/util/error.h"
 #include "tests/expect_error.h"
 #include "tests/humanml3d_fixture.h"
@@ -122,6 +123,14 @@ TEST(Packed, CorruptOrForeignFilesAreDataErrorsNamingTheFile) {
     future.attribute("format_version", int64_t{2});
     future.close();
   }
+  // Files the project writes end in a checksum trailer (hdf5::write_atomic); these were
+  // written without one, so they get theirs here.
+  append_checksum_trailer(dir / "foreign.h5");
+  append_checksum_trailer(dir / "future.h5");
+  std::string damaged = bytes;
+  damaged[damaged.size() / 3] ^= 0x20;
+  test::write_text(dir / "damaged.h5", damaged);
+  test::write_text(dir / "untrailed.h5", bytes.substr(0, bytes.size() - kChecksumTrailerSize));
   const auto error_for = [&](const std::string& name) {
     return test::error_of([&] { load_dataset(dir / name); });
   };
@@ -129,11 +138,18 @@ TEST(Packed, CorruptOrForeignFilesAreDataErrorsNamingTheFile) {
   const std::string truncated = error_for("truncated.h5");
   const std::string foreign = error_for("foreign.h5");
   const std::string future = error_for("future.h5");
+  const std::string damaged_error = error_for("damaged.h5");
+  const std::string untrailed = error_for("untrailed.h5");
   EXPECT_EQ(testing::internal::GetCapturedStderr(), "");  // HDF5's error stack is not printed
   EXPECT_EQ(truncated.rfind((dir / "truncated.h5").string() + ": ", 0), 0u) << truncated;
   EXPECT_EQ(error_for("text.h5"), (dir / "text.h5").string() + ": not an HDF5 file");
   EXPECT_EQ(foreign.rfind((dir / "foreign.h5").string() + ": attribute format: ", 0), 0u) << foreign;
   EXPECT_EQ(future, (dir / "future.h5").string() + ": format_version 2 is not supported (this build reads 1)");
+  // A damaged or trailer-less file never reaches libhdf5 (which can hang on one).
+  EXPECT_EQ(damaged_error.rfind((dir / "damaged.h5").string() + ": checksum mismatch, the file is damaged", 0), 0u)
+      << damaged_error;
+  EXPECT_EQ(untrailed.rfind((dir / "untrailed.h5").string() + ": no checksum trailer", 0), 0u) << untrailed;
+  EXPECT_NE(untrailed.find("motionstream data pack"), std::string::npos) << untrailed;
   EXPECT_EQ(error_for("missing.h5"), (dir / "missing.h5").string() + ": no such dataset folder or packed file");
 }
 
@@ -148,6 +164,7 @@ TEST(Packed, InconsistentTablesAreDataErrors) {
   out.int64s("/clips/offset", {0, 5});
   out.int64s("/clips/length", {5, 6});  // 11 rows claimed, 10 stored
   out.close();
+  append_checksum_trailer(dir / "bad.h5");
   EXPECT_EQ(test::error_of([&] { load_packed(dir / "bad.h5"); }),
             (dir / "bad.h5").string() + ": /features: 10 rows, clips cover 11");
 }

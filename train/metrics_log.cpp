@@ -13,17 +13,12 @@
 namespace ms::train {
 namespace fs = std::filesystem;
 
-MetricsLog::MetricsLog(const fs::path& path, const fs::path& tensorboard) : path_(path) {
-  fs::create_directories(path.parent_path());
-  out_.open(path, std::ios::app);
-  if (!out_) throw DataError(path.string() + ": cannot open for appending");
+MetricsLog::MetricsLog(const fs::path& path, const fs::path& tensorboard) : out_(path) {
   if (!tensorboard.empty()) events_ = std::make_unique<EventFileWriter>(tensorboard);
 }
 
 void MetricsLog::write(const nlohmann::json& line) {
-  out_ << line.dump() << '\n';
-  out_.flush();
-  if (!out_) throw DataError(path_.string() + ": write failed (disk full?)");
+  out_.append(line.dump() + '\n');
   if (!events_ || !line.contains("step")) return;
   const std::string split = line.value("split", "train");
   std::vector<std::pair<std::string, double>> scalars;

@@ -8,7 +8,6 @@
 #include <chrono>
 #include <cstdint>
 #include <filesystem>
-#include <fstream>
 #include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -30,8 +29,7 @@ class MetricsLog {
   static void truncate_after(const std::filesystem::path& path, int64_t step);
 
  private:
-  std::filesystem::path path_;
-  std::ofstream out_;
+  AppendFile out_;
   std::unique_ptr<EventFileWriter> events_;
 };
 

@@ -113,10 +113,8 @@ EventFileWriter::EventFileWriter(const fs::path& dir) {
   fs::create_directories(dir);
   char host[256] = "localhost";
   gethostname(host, sizeof host - 1);
-  path_ = dir / ("events.out.tfevents." + std::to_string(static_cast<int64_t>(wall_time())) + "." + host + "." +
-                 std::to_string(getpid()));
-  out_.open(path_, std::ios::binary | std::ios::app);
-  if (!out_) throw DataError(path_.string() + ": cannot open for writing");
+  out_ = std::make_unique<AppendFile>(dir / ("events.out.tfevents." + std::to_string(static_cast<int64_t>(wall_time())) +
+                                              "." + host + "." + std::to_string(getpid())));
   write_record(event(0, 3, "brain.Event:2"));
 }
 
@@ -126,9 +124,7 @@ void EventFileWriter::add_scalars(int64_t step, const std::vector<std::pair<std:
 
 void EventFileWriter::write_record(const std::string& data) {
   const std::string length = little_endian(data.size(), 8);
-  out_ << length << little_endian(masked_crc32c(length), 4) << data << little_endian(masked_crc32c(data), 4);
-  out_.flush();
-  if (!out_) throw DataError(path_.string() + ": write failed (disk full?)");
+  out_->append(length + little_endian(masked_crc32c(length), 4) + data + little_endian(masked_crc32c(data), 4));
 }
 
 std::vector<std::string> read_tfrecords(const fs::path& file) {

@@ -8,10 +8,12 @@
 #pragma once
 #include <cstdint>
 #include <filesystem>
-#include <fstream>
+#include <memory>
 #include <string>
 #include <utility>
 #include <vector>
+
+#include "src/util/files.h"
 
 namespace ms::train {
 
@@ -21,12 +23,11 @@ class EventFileWriter {
   // TensorBoard reads every file of the folder).
   explicit EventFileWriter(const std::filesystem::path& dir);
   void add_scalars(int64_t step, const std::vector<std::pair<std::string, double>>& scalars);
-  const std::filesystem::path& path() const { return path_; }
+  const std::filesystem::path& path() const { return out_->path(); }
 
  private:
   void write_record(const std::string& data);
-  std::filesystem::path path_;
-  std::ofstream out_;
+  std::unique_ptr<AppendFile> out_;
 };
 
 // CRC-32C (Castagnoli), as TFRecord frames use it, and its masked form.

@@ -332,7 +332,15 @@ void Trainer::validate(MetricsLog* log, ProgressReporter& progress) {
 void Trainer::save_step_checkpoint(ProgressReporter& progress) {
   if (!collective_->is_main() || last_checkpoint_ == checkpoints_.step_path(step_)) return;
   const fs::path path = checkpoints_.step_path(step_);
-  save_checkpoint(path);
+  try {
+    save_checkpoint(path);
+  } catch (const DataError& e) {
+    const auto previous = checkpoints_.latest();
+    throw DataError(std::string(e.what()) + "; " +
+                    (previous ? "the newest complete checkpoint, " + previous->filename().string() +
+                                    ", is intact: `--resume` continues from it"
+                              : std::string("no checkpoint of this run was written before")));
+  }
   last_checkpoint_ = path;
   checkpoints_.prune(options_.keep_checkpoints);
   if (!ProgressReporter::stderr_is_terminal()) progress.note("checkpoint " + path.string());

@@ -2,6 +2,7 @@
 
 #include "src/cli/process_policy.h"
 #include "src/model/precision.h"
+#include "src/pipeline/text_to_motion.h"
 #include "src/util/runtime.h"
 
 namespace ms::cli {
@@ -28,5 +29,24 @@ CommandContext::CommandContext(const cxxopts::ParseResult& args, const std::vect
   configure_command_threads(resolved_.config.threads, resolved_.config.threads);
   seed_everything(resolved_.config.seed);
 }
+
+void add_random_weights_option(cxxopts::Options& options) {
+  options.add_options()("random-weights",
+                        "Every model at random weights of the config's sizes (latency checks; the motion is noise)");
+}
+
+GeneratorContext::GeneratorContext(const cxxopts::ParseResult& args) {
+  std::vector<std::string> extra;
+  const bool random = args.count("random-weights") > 0;
+  if (random) {
+    scratch_.emplace("motionstream_random_weights");
+    extra.push_back("run_dir=" + scratch_->path().string());
+  }
+  context_.emplace(args, extra);
+  generator_ = random ? pipeline::TextToMotion::untrained(config(), context_->device(), {"a person walks forward"})
+                      : std::make_unique<pipeline::TextToMotion>(config(), context_->device());
+}
+
+GeneratorContext::~GeneratorContext() = default;
 
 }  // namespace ms::cli

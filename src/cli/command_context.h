@@ -4,11 +4,18 @@
 #pragma once
 #include <c10/core/Device.h>
 
+#include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "src/cli/command.h"
 #include "src/config/config.h"
+#include "src/util/files.h"
+
+namespace ms::pipeline {
+class TextToMotion;
+}
 
 namespace ms::cli {
 
@@ -30,6 +37,26 @@ class CommandContext {
  private:
   config::Resolved resolved_;
   c10::Device device_;
+};
+
+// The pipeline of a command that generates: the run's trained models, or with
+// --random-weights (add_random_weights_option) every model at random weights of the
+// config's sizes, its text artifacts in a scratch folder instead of a user's run
+// directory (latency checks and soaks; the motion is noise).
+void add_random_weights_option(cxxopts::Options& options);
+
+class GeneratorContext {
+ public:
+  explicit GeneratorContext(const cxxopts::ParseResult& args);
+  ~GeneratorContext();
+  const CommandContext& context() const { return *context_; }
+  const config::Config& config() const { return context_->config(); }
+  pipeline::TextToMotion& generator() { return *generator_; }
+
+ private:
+  std::optional<ScratchDirectory> scratch_;
+  std::optional<CommandContext> context_;
+  std::unique_ptr<pipeline::TextToMotion> generator_;
 };
 
 }  // namespace ms::cli

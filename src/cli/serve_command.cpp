@@ -9,7 +9,6 @@
 #include "src/cli/command_context.h"
 #include "src/serve/studio_server.h"
 #include "src/util/error.h"
-#include "src/util/files.h"
 #include "train/interrupt.h"
 
 namespace ms::cli {
@@ -30,8 +29,8 @@ int run_serve(int argc, char** argv) {
       "lead", "Seconds of motion left to play when the next instruction is generated",
       cxxopts::value<double>()->default_value(fmt::format("{}", studio_defaults.lead_seconds)))(
       "max-watchers", "Pages that may watch at once",
-      cxxopts::value<int64_t>()->default_value(std::to_string(server_defaults.max_watchers)))(
-      "random-weights", "Every model at random weights of the config's sizes (latency checks; the motion is noise)");
+      cxxopts::value<int64_t>()->default_value(std::to_string(server_defaults.max_watchers)));
+  add_random_weights_option(options);
   auto args = parse_or_throw(options, argc, argv);
   const int port = args["port"].as<int>();
   if (port < 0 || port > 65535) throw UsageError(fmt::format("--port {}: expected 0..65535", port));
@@ -46,19 +45,8 @@ int run_serve(int argc, char** argv) {
   server_options.max_watchers = args["max-watchers"].as<int64_t>();
   if (server_options.max_watchers < 1) throw UsageError("--max-watchers must be at least 1");
 
-  // Random weights write their text artifacts into a scratch run directory, not a user's.
-  std::optional<ScratchDirectory> scratch;
-  std::vector<std::string> extra;
-  if (args.count("random-weights")) {
-    scratch.emplace("motionstream_serve_random");
-    extra.push_back("run_dir=" + scratch->path().string());
-  }
-  const CommandContext context(args, extra);
-  const std::unique_ptr<pipeline::TextToMotion> generator =
-      scratch ? pipeline::TextToMotion::untrained(context.config(), context.device(), {"a person walks forward"})
-              : std::make_unique<pipeline::TextToMotion>(context.config(), context.device());
-
-  serve::StudioSession session(*generator, studio);
+  GeneratorContext pipeline(args);
+  serve::StudioSession session(pipeline.generator(), studio);
   serve::StudioServer server(session, server_options);
   const train::InterruptGuard interrupt;
   std::atomic<bool> done{false};

@@ -68,7 +68,7 @@ json parse_json_file(const fs::path& path) {
   if (!in) throw DataError(path.string() + ": cannot open");
   try {
     return json::parse(in);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {
     throw DataError(path.string() + ": invalid JSON: " + e.what());
   }
 }

@@ -3,7 +3,9 @@
 #include <fcntl.h>
 #include <unistd.h>
 
+#include "src/util/checksum.h"
 #include "src/util/error.h"
+#include "src/util/files.h"
 
 namespace ms::data::hdf5 {
 namespace {
@@ -59,6 +61,10 @@ H5::H5File open_file(const std::filesystem::path& path, unsigned mode) {
     } catch (const H5::Exception&) {
     }
     if (!is_hdf5) throw DataError(path.string() + ": not an HDF5 file");
+    // libhdf5 can loop forever on a damaged file: the checksum is checked first.
+    if (!verify_checksum_trailer(path))
+      throw DataError(path.string() + ": no checksum trailer (cut short, or written before motionstream added "
+                                      "them): make the file again (`motionstream data pack` for a packed dataset)");
   }
   try {
     return H5::H5File(path.string(), mode);
@@ -280,11 +286,12 @@ void write_atomic(const std::filesystem::path& path, const std::function<void(Wr
     Writer out(temporary);
     fill(out);
     out.close();
+    append_checksum_trailer(temporary);
   } catch (const DataError& e) {
     fs::remove(temporary, ec);
     std::string message = e.what();
     if (message.rfind(temporary.string(), 0) == 0) message = path.string() + message.substr(temporary.string().size());
-    throw DataError(message);
+    throw DataError(message + unchanged_note(path));
   }
   if (const int fd = ::open(temporary.c_str(), O_RDONLY); fd >= 0) {
     ::fsync(fd);
@@ -293,7 +300,7 @@ void write_atomic(const std::filesystem::path& path, const std::function<void(Wr
   fs::rename(temporary, path, ec);
   if (ec) {
     fs::remove(temporary, ec);
-    throw DataError(path.string() + ": cannot replace: " + ec.message());
+    throw DataError(path.string() + ": cannot replace: " + ec.message() + unchanged_note(path));
   }
 }
 

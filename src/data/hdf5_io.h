@@ -1,7 +1,10 @@
 // Thin HDF5 helpers for the packed dataset: 1-D string and number datasets, a 2-D
 // float32 matrix written and read in row blocks, scalar attributes on the root.
 // Every failure is a DataError "<file>: <object>: <reason>"; HDF5's own error stack
-// printing is turned off, so a bad file gives one message and no stack dump.
+// printing is turned off, so a bad file gives one message and no stack dump. Every file
+// written ends in a checksum trailer (src/util/checksum.h), checked before libhdf5 reads
+// a byte of it: a damaged file is refused instead of reaching the library, which can
+// hang on one (found by tests/fuzz/packed_fuzz.cpp).
 #pragma once
 #include <H5Cpp.h>
 

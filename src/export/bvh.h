@@ -8,17 +8,42 @@
 // own zero-offset "aim" joint (e.g. Pelvis_L_Hip). Positions read back equal the input up
 // to the bones' length variation (exact for a fixed skeleton).
 #pragma once
+#include <cstdint>
 #include <filesystem>
+#include <memory>
 #include <string>
 #include <vector>
 
 #include "src/motion/skeleton.h"
+#include "src/util/files.h"
 
 namespace ms::exporter {
 
 const std::array<const char*, motion::kJoints>& joint_names();
 
 void write_bvh(const std::filesystem::path& path, const motion::JointMatrix& joints, double fps);
+
+// The same file written as frames arrive (GrowingFile: PATH.partial until finish()), for
+// streams too long to hold in memory. The offsets come from the mean bone lengths of the
+// first frames appended; the frame count is brought up to date by flush(), after which
+// the .partial file is a complete BVH of the frames so far.
+class BvhWriter {
+ public:
+  BvhWriter(const std::filesystem::path& path, double fps);
+  ~BvhWriter();
+  void append(const motion::JointMatrix& joints);
+  void flush();
+  void finish();
+
+ private:
+  struct Hierarchy;
+  std::string frame_count_line() const;
+  GrowingFile file_;
+  double fps_;
+  std::unique_ptr<Hierarchy> hierarchy_;  // from the first append
+  std::string hierarchy_text_;
+  int64_t frames_ = 0;
+};
 
 struct BvhMotion {
   std::vector<std::string> names;                // every joint (End Sites excluded)

@@ -3,13 +3,12 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
-#include <zlib.h>
-
 #include <algorithm>
 #include <optional>
 #include <regex>
 #include <unordered_map>
 
+#include "src/util/checksum.h"
 #include "src/util/error.h"
 #include "src/util/files.h"
 
@@ -24,43 +23,6 @@ std::string describe(const torch::Tensor& t) {
 
 // First line of a LibTorch error: the rest is a C++ backtrace.
 std::string first_line(const std::string& text) { return text.substr(0, text.find('\n')); }
-
-// Every checkpoint ends in a fixed-size trailer after the torch archive:
-// "\nmotionstream-crc32 XXXXXXXX size XXXXXXXXXXXXXXXX\n" (hex), the CRC-32 and length of
-// the archive's bytes. LibTorch's reader does not check the CRCs its zip entries carry, so
-// a damaged tensor would otherwise load silently.
-constexpr const char* kTrailerTag = "\nmotionstream-crc32 ";
-constexpr size_t kTrailerSize = 20 + 8 + 6 + 16 + 1;
-
-uint32_t crc32_of(const std::string& bytes) {
-  uLong crc = crc32(0L, Z_NULL, 0);
-  for (size_t at = 0; at < bytes.size(); at += 1u << 30) {
-    const size_t n = std::min<size_t>(bytes.size() - at, 1u << 30);
-    crc = crc32(crc, reinterpret_cast<const Bytef*>(bytes.data() + at), static_cast<uInt>(n));
-  }
-  return static_cast<uint32_t>(crc);
-}
-
-std::string checksum_trailer(const std::string& archive) {
-  return fmt::format("{}{:08x} size {:016x}\n", kTrailerTag, crc32_of(archive), archive.size());
-}
-
-struct Trailer {
-  uint32_t crc;
-  size_t size;
-};
-
-std::optional<Trailer> parse_checksum_trailer(const std::string& bytes) {
-  if (bytes.size() < kTrailerSize) return std::nullopt;
-  const std::string tail = bytes.substr(bytes.size() - kTrailerSize);
-  if (tail.rfind(kTrailerTag, 0) != 0 || tail.compare(28, 6, " size ") != 0 || tail.back() != '\n') return std::nullopt;
-  try {
-    return Trailer{static_cast<uint32_t>(std::stoul(tail.substr(20, 8), nullptr, 16)),
-                   static_cast<size_t>(std::stoull(tail.substr(34, 16), nullptr, 16))};
-  } catch (const std::exception&) {
-    return std::nullopt;  // not a trailer after all
-  }
-}
 
 }  // namespace
 
@@ -119,6 +81,8 @@ void write_archive(const fs::path& path, torch::serialize::OutputArchive& archiv
     bytes.append(static_cast<const char*>(data), size);
     return size;
   });
+  // LibTorch's reader skips the CRCs of its zip entries: without the trailer a damaged
+  // tensor would load silently.
   const std::string trailer = checksum_trailer(bytes);
   write_file_atomic(path, [&](std::ostream& out) { out << bytes << trailer; });
 }
@@ -126,13 +90,7 @@ void write_archive(const fs::path& path, torch::serialize::OutputArchive& archiv
 torch::serialize::InputArchive read_archive(const fs::path& path, const c10::Device& device) {
   std::string bytes = read_file(path);
   // Files written before checksums existed end in the archive itself and load unchecked.
-  if (const auto trailer = parse_checksum_trailer(bytes)) {
-    bytes.resize(bytes.size() - kTrailerSize);
-    if (trailer->size != bytes.size() || trailer->crc != crc32_of(bytes))
-      throw DataError(fmt::format("{}: checksum mismatch, the file is damaged ({} bytes of archive recorded, {} found{})",
-                                  path.string(), trailer->size, bytes.size(),
-                                  trailer->size == bytes.size() ? ", contents differ" : ""));
-  }
+  strip_checksum_trailer(bytes, path.string());
   torch::serialize::InputArchive archive;
   try {
     archive.load_from(bytes.data(), bytes.size(), device);

@@ -119,6 +119,7 @@ SegmentTiming MotionStream::generate(const Instruction& instruction) {
   const int64_t keep = std::min(generator_.memory_tokens(), history.size(2) / r * r);
   memory_ = keep > 0 ? history.narrow(2, history.size(2) - keep, keep).clone() : torch::Tensor();
   timings_.push_back(timing);
+  if (options_.on_segment) options_.on_segment(timing);
   return timing;
 }
 

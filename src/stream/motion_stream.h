@@ -50,6 +50,7 @@ struct SegmentTiming {
 
 struct StreamOptions {
   int64_t chunk_tokens = 2;  // tokens decoded (frames_per_token() frames each) per emitted chunk
+  std::function<void(const SegmentTiming&)> on_segment;  // optional: after each instruction's last frame
 };
 
 class MotionStream {

@@ -6,8 +6,11 @@
 #include <cerrno>
 #include <cstdlib>
 #include <cstring>
+#include <stdexcept>
 #include <fstream>
 #include <sstream>
+#include <streambuf>
+#include <vector>
 
 #include "src/util/error.h"
 
@@ -15,13 +18,64 @@ namespace ms {
 namespace fs = std::filesystem;
 
 namespace {
-void fsync_path(const fs::path& path, int flags) {
-  int fd = ::open(path.c_str(), flags);
+
+// Writes everything or returns the errno of the failure.
+int write_all(int fd, const char* data, size_t size) {
+  while (size > 0) {
+    const ssize_t n = ::write(fd, data, size);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      return errno;
+    }
+    data += n;
+    size -= static_cast<size_t>(n);
+  }
+  return 0;
+}
+
+// An ostream's buffer over a file descriptor that keeps the errno of a failed write, so
+// the message can say why (std::ofstream only sets failbit).
+class DescriptorBuffer : public std::streambuf {
+ public:
+  explicit DescriptorBuffer(int fd) : fd_(fd), buffer_(1 << 20) { reset(); }
+  int error() const { return error_; }
+
+ protected:
+  int_type overflow(int_type c) override {
+    if (!drain()) return traits_type::eof();
+    if (!traits_type::eq_int_type(c, traits_type::eof())) {
+      *pptr() = traits_type::to_char_type(c);
+      pbump(1);
+    }
+    return traits_type::not_eof(c);
+  }
+  int sync() override { return drain() ? 0 : -1; }
+
+ private:
+  void reset() { setp(buffer_.data(), buffer_.data() + buffer_.size()); }
+  bool drain() {
+    if (!error_) error_ = write_all(fd_, pbase(), static_cast<size_t>(pptr() - pbase()));
+    reset();
+    return error_ == 0;
+  }
+  int fd_;
+  std::vector<char> buffer_;
+  int error_ = 0;
+};
+
+void fsync_directory(const fs::path& path) {
+  int fd = ::open(path.c_str(), O_RDONLY | O_DIRECTORY);
   if (fd < 0) return;  // best effort for directories on exotic filesystems
   ::fsync(fd);
   ::close(fd);
 }
+
 }  // namespace
+
+std::string unchanged_note(const fs::path& path) {
+  std::error_code ec;
+  return fs::exists(path, ec) ? " (the previous file is unchanged)" : " (nothing was written)";
+}
 
 void write_file_atomic(const fs::path& path, const std::function<void(std::ostream&)>& write) {
   fs::path parent = path.parent_path().empty() ? fs::path(".") : path.parent_path();
@@ -29,23 +83,87 @@ void write_file_atomic(const fs::path& path, const std::function<void(std::ostre
   fs::create_directories(parent, ec);
   if (ec) throw DataError(path.string() + ": cannot create directory: " + ec.message());
   fs::path tmp = parent / ("." + path.filename().string() + ".tmp" + std::to_string(::getpid()));
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw DataError(path.string() + ": cannot write: " + std::strerror(errno));
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);
+  if (fd < 0) throw DataError(path.string() + ": cannot write: " + std::strerror(errno) + unchanged_note(path));
+  int error = 0;
+  try {
+    DescriptorBuffer buffer(fd);
+    std::ostream out(&buffer);
     write(out);
     out.flush();
-    if (!out) {
-      fs::remove(tmp, ec);
-      throw DataError(path.string() + ": write failed (disk full?)");
-    }
-  }
-  fsync_path(tmp, O_RDONLY);
-  fs::rename(tmp, path, ec);
-  if (ec) {
+    error = buffer.error() ? buffer.error() : (out ? 0 : EIO);
+  } catch (...) {
+    ::close(fd);
     fs::remove(tmp, ec);
-    throw DataError(path.string() + ": cannot replace: " + ec.message());
+    throw;
   }
-  fsync_path(parent, O_RDONLY | O_DIRECTORY);
+  // Delayed allocation can report a full disk only here.
+  if (!error && ::fsync(fd) != 0) error = errno;
+  if (::close(fd) != 0 && !error) error = errno;
+  if (!error) {
+    fs::rename(tmp, path, ec);
+    if (ec) error = ec.value();
+  }
+  if (error) {
+    fs::remove(tmp, ec);
+    throw DataError(path.string() + ": cannot write: " + std::strerror(error) + unchanged_note(path));
+  }
+  fsync_directory(parent);
+}
+
+AppendFile::AppendFile(const fs::path& path) : path_(path) {
+  std::error_code ec;
+  if (path.has_parent_path()) fs::create_directories(path.parent_path(), ec);
+  fd_ = ::open(path.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0666);
+  if (fd_ < 0) throw DataError(path.string() + ": cannot open for appending: " + std::strerror(errno));
+}
+
+AppendFile::~AppendFile() { ::close(fd_); }
+
+void AppendFile::append(const std::string& bytes) {
+  if (const int error = write_all(fd_, bytes.data(), bytes.size()))
+    throw DataError(path_.string() + ": cannot append: " + std::strerror(error) + " (the earlier records are kept)");
+}
+
+GrowingFile::GrowingFile(const fs::path& path) : path_(path) {
+  std::error_code ec;
+  if (path.has_parent_path()) fs::create_directories(path.parent_path(), ec);
+  if (ec) throw DataError(path.string() + ": cannot create directory: " + ec.message());
+  fd_ = ::open(partial_path().c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);
+  if (fd_ < 0) throw DataError(partial_path().string() + ": cannot write: " + std::strerror(errno));
+}
+
+GrowingFile::~GrowingFile() {
+  if (fd_ >= 0) ::close(fd_);
+}
+
+fs::path GrowingFile::partial_path() const { return path_.string() + ".partial"; }
+
+void GrowingFile::append(const std::string& bytes) {
+  if (header_size_ == 0) header_size_ = bytes.size();
+  if (const int error = write_all(fd_, bytes.data(), bytes.size()))
+    throw DataError(partial_path().string() + ": cannot write: " + std::strerror(error) +
+                    " (what it held before is kept)");
+}
+
+void GrowingFile::rewrite_header(const std::string& header) {
+  if (header.size() != header_size_)
+    throw std::logic_error(partial_path().string() + ": a header must keep its length");
+  if (::pwrite(fd_, header.data(), header.size(), 0) != static_cast<ssize_t>(header.size()))
+    throw DataError(partial_path().string() + ": cannot write: " + std::strerror(errno));
+}
+
+void GrowingFile::finish() {
+  if (::fsync(fd_) != 0 || ::close(fd_) != 0) {
+    const int error = errno;
+    fd_ = -1;
+    throw DataError(partial_path().string() + ": cannot write: " + std::strerror(error) + " (left as it is)");
+  }
+  fd_ = -1;
+  std::error_code ec;
+  fs::rename(partial_path(), path_, ec);
+  if (ec) throw DataError(path_.string() + ": cannot replace with " + partial_path().string() + ": " + ec.message());
+  fsync_directory(path_.has_parent_path() ? path_.parent_path() : fs::path("."));
 }
 
 std::string read_file(const fs::path& path) {

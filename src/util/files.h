@@ -9,9 +9,56 @@ namespace ms {
 
 // Writes `path` atomically: `write` fills a temporary file beside it, which is
 // flushed, fsync'ed and renamed over `path`, so a killed process never leaves a
-// half-written file. Parent directories are created. Throws DataError on failure.
+// half-written file. Parent directories are created. A failed write (a full disk, a
+// read-only folder, a file size limit) removes the temporary and throws DataError
+// naming the file and the system's reason, and saying the previous file is unchanged.
 void write_file_atomic(const std::filesystem::path& path,
                        const std::function<void(std::ostream&)>& write);
+
+// A log that only grows (metrics lines, TensorBoard records): each append() reaches the
+// file in one write(2) before it returns. A failed append throws DataError naming the
+// file and the system's reason; what was appended before stays (at most the failed
+// record is cut short, which readers of these logs skip).
+class AppendFile {
+ public:
+  explicit AppendFile(const std::filesystem::path& path);  // created if absent
+  ~AppendFile();
+  AppendFile(const AppendFile&) = delete;
+  AppendFile& operator=(const AppendFile&) = delete;
+  void append(const std::string& bytes);
+  const std::filesystem::path& path() const { return path_; }
+
+ private:
+  std::filesystem::path path_;
+  int fd_ = -1;
+};
+
+// An output too long to hold in memory (a long stream's motion.npy or motion.bvh),
+// written front to back into PATH.partial and renamed to PATH by finish(). Its header
+// (the first bytes, of a length fixed by the first append) is rewritten in place as it
+// grows, so after each rewrite_header() the .partial file is a complete, readable file of
+// what came so far: a killed process leaves it, never a broken PATH. Errors are
+// DataErrors naming the file and the system's reason.
+class GrowingFile {
+ public:
+  explicit GrowingFile(const std::filesystem::path& path);
+  ~GrowingFile();  // unfinished: the .partial file stays
+  GrowingFile(const GrowingFile&) = delete;
+  GrowingFile& operator=(const GrowingFile&) = delete;
+  void append(const std::string& bytes);
+  void rewrite_header(const std::string& header);  // exactly as long as the first append
+  void finish();                                    // fsync, then rename over the path
+  std::filesystem::path partial_path() const;
+
+ private:
+  std::filesystem::path path_;
+  int fd_ = -1;
+  size_t header_size_ = 0;
+};
+
+// What a failed write of `path` leaves: " (the previous file is unchanged)" when there
+// is one, else " (nothing was written)"; every failed-write message ends in it.
+std::string unchanged_note(const std::filesystem::path& path);
 
 // Whole file as bytes; DataError naming the file when it cannot be read.
 std::string read_file(const std::filesystem::path& path);

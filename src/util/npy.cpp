@@ -1,9 +1,13 @@
 #include "src/util/npy.h"
 
+#include <algorithm>
+#include <cmath>
 #include <cstring>
+#include <limits>
 #include <fstream>
 #include <regex>
 #include <sstream>
+#include <type_traits>
 
 #include "src/util/error.h"
 #include "src/util/files.h"
@@ -50,17 +54,38 @@ Header parse_header(const std::string& path, const std::string& bytes) {
   if (!std::regex_search(dict, m, std::regex(R"('shape'\s*:\s*\(([^)]*)\))"))) fail(path, "no shape");
   std::string dims = m[1];
   std::regex number(R"(\d+)");
-  for (auto it = std::sregex_iterator(dims.begin(), dims.end(), number); it != std::sregex_iterator(); ++it)
+  for (auto it = std::sregex_iterator(dims.begin(), dims.end(), number); it != std::sregex_iterator(); ++it) {
+    if (it->length() > 18) fail(path, "shape entry " + it->str() + " is too large");
     h.shape.push_back(std::stoll(it->str()));
+  }
   return h;
 }
 
+// Every value must be representable in T: a float becomes an integer only when it is
+// one, and float64 narrows to float32 only within its range (NaN and infinities stay).
+template <typename T, typename Src>
+bool representable(Src value) {
+  if constexpr (std::is_floating_point_v<Src> && std::is_integral_v<T>) {
+    return std::isfinite(value) && value == std::trunc(value) &&
+           value >= static_cast<Src>(std::numeric_limits<T>::min()) &&
+           value < -static_cast<Src>(std::numeric_limits<T>::min());
+  } else if constexpr (std::is_floating_point_v<Src> && std::is_floating_point_v<T> && sizeof(T) < sizeof(Src)) {
+    return !std::isfinite(value) || std::abs(value) <= static_cast<Src>(std::numeric_limits<T>::max());
+  } else if constexpr (std::is_integral_v<Src> && std::is_integral_v<T>) {
+    return std::is_signed_v<Src> || value <= static_cast<std::make_unsigned_t<T>>(std::numeric_limits<T>::max());
+  } else {
+    return true;  // integers to floats round
+  }
+}
+
 template <typename Src, typename T>
-void convert(const char* src, size_t count, std::vector<T>& out) {
+void convert(const char* src, size_t count, std::vector<T>& out, const std::string& path) {
   out.resize(count);
   for (size_t i = 0; i < count; ++i) {
     Src value;
     std::memcpy(&value, src + i * sizeof(Src), sizeof(Src));
+    if (!representable<T>(value))
+      fail(path, "element " + std::to_string(i) + " (" + std::to_string(value) + ") does not fit the array's type");
     out[i] = static_cast<T>(value);
   }
 }
@@ -82,6 +107,12 @@ std::vector<T> to_c_order(const std::vector<T>& f, const std::vector<int64_t>& s
   return c;
 }
 
+std::string array_shape_string(const std::vector<int64_t>& shape) {
+  std::string s = "(";
+  for (size_t i = 0; i < shape.size(); ++i) s += (i ? ", " : "") + std::to_string(shape[i]);
+  return s + (shape.size() == 1 ? ",)" : ")");
+}
+
 template <typename T>
 const char* descr_of();
 template <>
@@ -93,16 +124,12 @@ const char* descr_of<int64_t>() { return "<i8"; }
 
 template <typename T>
 std::string Array<T>::shape_string() const {
-  std::string s = "(";
-  for (size_t i = 0; i < shape.size(); ++i) s += (i ? ", " : "") + std::to_string(shape[i]);
-  return s + (shape.size() == 1 ? ",)" : ")");
+  return array_shape_string(shape);
 }
 
 template <typename T>
 Array<T> parse_npy(const std::string& bytes, const std::string& path) {
   const Header h = parse_header(path, bytes);
-  size_t count = 1;
-  for (int64_t d : h.shape) count *= static_cast<size_t>(d);
   std::string type = h.descr;
   if (!type.empty() && (type[0] == '<' || type[0] == '|' || type[0] == '=')) type = type.substr(1);
   else if (!type.empty() && type[0] == '>') fail(path, "big-endian dtype '" + h.descr + "' is not supported");
@@ -110,18 +137,26 @@ Array<T> parse_npy(const std::string& bytes, const std::string& path) {
   if (type == "f4" || type == "i4" || type == "u4") item = 4;
   else if (type == "f8" || type == "i8" || type == "u8") item = 8;
   else fail(path, "dtype '" + h.descr + "' is not supported (float32/64, int32/64, uint32/64)");
-  if (bytes.size() - h.data_offset < count * item)
-    fail(path, "data truncated: expected " + std::to_string(count * item) + " bytes, found " +
-                   std::to_string(bytes.size() - h.data_offset));
+  // The element count, checked against the bytes present as it is multiplied up, so a
+  // huge shape can neither overflow nor allocate.
+  const size_t available = (bytes.size() - h.data_offset) / item;
+  size_t count = 1;
+  for (int64_t d : h.shape) {
+    if (d != 0 && count > available / static_cast<size_t>(d)) count = available + 1;  // more than present
+    else count *= static_cast<size_t>(d);
+  }
+  if (count > available)
+    fail(path, "data truncated: shape " + array_shape_string(h.shape) + " needs more than the " +
+                   std::to_string(bytes.size() - h.data_offset) + " bytes present");
   Array<T> array;
   array.shape = h.shape;
   const char* src = bytes.data() + h.data_offset;
-  if (type == "f4") convert<float>(src, count, array.data);
-  else if (type == "f8") convert<double>(src, count, array.data);
-  else if (type == "i4") convert<int32_t>(src, count, array.data);
-  else if (type == "u4") convert<uint32_t>(src, count, array.data);
-  else if (type == "u8") convert<uint64_t>(src, count, array.data);
-  else convert<int64_t>(src, count, array.data);
+  if (type == "f4") convert<float>(src, count, array.data, path);
+  else if (type == "f8") convert<double>(src, count, array.data, path);
+  else if (type == "i4") convert<int32_t>(src, count, array.data, path);
+  else if (type == "u4") convert<uint32_t>(src, count, array.data, path);
+  else if (type == "u8") convert<uint64_t>(src, count, array.data, path);
+  else convert<int64_t>(src, count, array.data, path);
   if (h.fortran_order && h.shape.size() > 1) array.data = to_c_order(array.data, h.shape);
   return array;
 }
@@ -134,11 +169,10 @@ Array<T> read_npy(const std::filesystem::path& path) {
 std::string parse_npy_string(const std::string& bytes, const std::string& path, bool* is_bytes) {
   const Header h = parse_header(path, bytes);
   std::smatch m;
-  if (!std::regex_match(h.descr, m, std::regex(R"(([<|=]?)([US])(\d+))")))
+  if (!std::regex_match(h.descr, m, std::regex(R"(([<|=]?)([US])(\d{1,9}))")))
     fail(path, "dtype '" + h.descr + "' is not a string (<U or |S)");
-  size_t count = 1;
-  for (int64_t d : h.shape) count *= static_cast<size_t>(d);
-  if (count != 1) fail(path, "expected one string, found " + std::to_string(count));
+  for (int64_t d : h.shape)
+    if (d != 1) fail(path, "expected one string, found shape " + array_shape_string(h.shape));
   const bool unicode = m[2] == "U";
   if (is_bytes) *is_bytes = !unicode;
   const size_t chars = std::stoul(m[3]);
@@ -156,29 +190,63 @@ std::string parse_npy_string(const std::string& bytes, const std::string& path, 
   return out;
 }
 
-template <typename T>
-void write_npy(const std::filesystem::path& path, const std::vector<int64_t>& shape, const T* data) {
+namespace {
+
+// A version 1.0 header padded with spaces to at least `min_size` bytes and so the data
+// starts on a 64-byte boundary, ending in '\n'.
+std::string npy_header(const char* descr, const std::vector<int64_t>& shape, size_t min_size = 0) {
   std::string dims;
-  size_t count = 1;
   for (size_t i = 0; i < shape.size(); ++i) {
     dims += std::to_string(shape[i]) + (shape.size() == 1 || i + 1 < shape.size() ? "," : "");
     if (i + 1 < shape.size()) dims += " ";
-    count *= static_cast<size_t>(shape[i]);
   }
-  std::string dict = std::string("{'descr': '") + descr_of<T>() + "', 'fortran_order': False, 'shape': (" +
-                     dims + "), }";
-  // Version 1.0 header padded so the data starts on a 64-byte boundary, ending in '\n'.
-  size_t total = 10 + dict.size() + 1;
-  dict.append((64 - total % 64) % 64, ' ');
+  std::string dict = std::string("{'descr': '") + descr + "', 'fortran_order': False, 'shape': (" + dims + "), }";
+  size_t total = std::max(10 + dict.size() + 1, min_size);
+  total += (64 - total % 64) % 64;
+  dict.append(total - 10 - dict.size() - 1, ' ');
   dict += '\n';
+  const uint16_t len = static_cast<uint16_t>(dict.size());
+  return std::string("\x93NUMPY\x01\x00", 8) + static_cast<char>(len & 0xff) + static_cast<char>(len >> 8) + dict;
+}
+
+}  // namespace
+
+template <typename T>
+void write_npy(const std::filesystem::path& path, const std::vector<int64_t>& shape, const T* data) {
+  size_t count = 1;
+  for (int64_t d : shape) count *= static_cast<size_t>(d);
+  const std::string header = npy_header(descr_of<T>(), shape);
   write_file_atomic(path, [&](std::ostream& out) {
-    out.write("\x93NUMPY\x01\x00", 8);
-    const uint16_t len = static_cast<uint16_t>(dict.size());
-    const char len_bytes[2] = {static_cast<char>(len & 0xff), static_cast<char>(len >> 8)};
-    out.write(len_bytes, 2);
-    out.write(dict.data(), static_cast<std::streamsize>(dict.size()));
+    out << header;
     out.write(reinterpret_cast<const char*>(data), static_cast<std::streamsize>(count * sizeof(T)));
   });
+}
+
+NpyRowWriter::NpyRowWriter(const std::filesystem::path& path, std::vector<int64_t> row_shape)
+    : file_(path), row_shape_(std::move(row_shape)) {
+  for (int64_t d : row_shape_) row_size_ *= d;
+  file_.append(header());
+}
+
+std::string NpyRowWriter::header() const {
+  std::vector<int64_t> shape = {rows_};
+  shape.insert(shape.end(), row_shape_.begin(), row_shape_.end());
+  // Room for a row count of 19 digits whatever the count is now.
+  std::vector<int64_t> widest = shape;
+  widest[0] = std::numeric_limits<int64_t>::max();
+  return npy_header(descr_of<float>(), shape, npy_header(descr_of<float>(), widest).size());
+}
+
+void NpyRowWriter::append(const float* rows, int64_t count) {
+  file_.append(std::string(reinterpret_cast<const char*>(rows), static_cast<size_t>(count * row_size_) * sizeof(float)));
+  rows_ += count;
+}
+
+void NpyRowWriter::flush() { file_.rewrite_header(header()); }
+
+void NpyRowWriter::finish() {
+  flush();
+  file_.finish();
 }
 
 template struct Array<float>;

@@ -6,6 +6,8 @@
 #include <string>
 #include <vector>
 
+#include "src/util/files.h"
+
 namespace ms {
 
 // A dense C-order array with its shape.
@@ -41,5 +43,24 @@ template <typename T>
 void write_npy(const std::filesystem::path& path, const Array<T>& array) {
   write_npy(path, array.shape, array.data.data());
 }
+
+// A float32 array of shape (rows, row_shape...) written as rows arrive, for outputs too
+// long to hold in memory (GrowingFile: PATH.partial until finish()). After each flush()
+// the .partial file is a valid .npy of the rows so far (its header has room for any row
+// count), so a killed writer leaves those.
+class NpyRowWriter {
+ public:
+  NpyRowWriter(const std::filesystem::path& path, std::vector<int64_t> row_shape);
+  void append(const float* rows, int64_t count);  // count rows, C order
+  void flush();
+  void finish();
+  int64_t rows() const { return rows_; }
+
+ private:
+  std::string header() const;
+  GrowingFile file_;
+  std::vector<int64_t> row_shape_;
+  int64_t row_size_ = 1, rows_ = 0;
+};
 
 }  // namespace ms

@@ -1,0 +1,115 @@
+// A full disk and a read-only run directory, for real: the motionstream binary runs on a
+// small tmpfs mounted in a private user and mount namespace (unshare), so no privilege is
+// needed where unprivileged user namespaces are on. A failed checkpoint or output write
+// must stop the command with a message naming the file and the reason, leave every
+// earlier file byte for byte as it was, and leave a run that resumes once there is room.
+#include <gtest/gtest.h>
+
+#include <fstream>
+
+#include "src/util/files.h"
+#include "tests/test_support.h"
+
+namespace ms {
+namespace {
+
+namespace fs = std::filesystem;
+
+bool namespaces_available() { return std::system("unshare --user --map-root-user --mount true 2>/dev/null") == 0; }
+
+std::string text_of(const fs::path& file) { return fs::exists(file) ? read_file(file) : "(missing " + file.string() + ")"; }
+
+// The line of `text` holding `needle` ("" when none).
+std::string line_with(const std::string& text, const std::string& needle) {
+  const size_t at = text.find(needle);
+  if (at == std::string::npos) return "";
+  const size_t start = text.rfind('\n', at) == std::string::npos ? 0 : text.rfind('\n', at) + 1;
+  return text.substr(start, text.find('\n', at) - start);
+}
+
+// Runs `script` (sh) as root of a fresh user and mount namespace with $1 the binary and
+// $2 the scratch folder; its exit code.
+int run_in_namespace(const fs::path& scratch, const std::string& script) {
+  const fs::path file = scratch / "faults.sh";
+  std::ofstream(file) << "set -u\nms=\"$1\"; w=\"$2\"; m=\"$w/mnt\"\nmkdir -p \"$m\"\n"
+                         "mount -t tmpfs -o size=24m tmpfs \"$m\" || exit 77\n"
+                         "sums() { (cd \"$1\" && find . -type f | sort | xargs sha256sum); }\n"
+                         "fill() { avail=$(df --output=avail -k \"$m\" | tail -n 1); "
+                         "dd if=/dev/zero of=\"$m/filler\" bs=1024 count=$((avail - $1)) 2>/dev/null; }\n"
+                      << script;
+  const std::string command = "unshare --user --map-root-user --mount sh '" + file.string() + "' '" +
+                              test::binary_path() + "' '" + scratch.string() + "' > '" +
+                              (scratch / "script.log").string() + "' 2>&1";
+  const int status = std::system(command.c_str());
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+TEST(DiskFaultsCli, AFullDiskOrAReadOnlyRunDirectoryStopsTrainingAndKeepsEveryCheckpoint) {
+  if (!namespaces_available()) GTEST_SKIP() << "unprivileged user namespaces are off here (unshare --user fails)";
+  test::ScratchDir dir("disk_faults");
+  ASSERT_EQ(test::run_cli("synth --out " + (dir / "data").string() + " --clips 24 --sequences 0 --seed 5").exit_code, 0);
+  const std::string train = "train tokenizer --set data.root=" + (dir / "data").string() +
+                            " --set train.tokenizer.checkpoint_every=3 --set train.tokenizer.validate_every=100"
+                            " --set train.tokenizer.log_every=1 --set train.tokenizer.warmup_steps=1";
+  const auto first = test::run_cli(train + " --run-dir " + (dir / "run").string() + " --set train.tokenizer.steps=3");
+  ASSERT_EQ(first.exit_code, 0) << first.output;
+
+  const std::string resume = "\"$ms\" " + train + " --resume --run-dir \"$m/run\" --set train.tokenizer.steps=";
+  const int rc = run_in_namespace(dir.path(),
+      "cp -a \"$w/run\" \"$m/run\"\nsums \"$m/run\" > \"$w/before_full.sums\"\n"
+      // 1. The disk fills up: 256 KiB left, room for the log lines, not for a checkpoint.
+      "fill 256\n" + resume + "6 > \"$w/full.log\" 2>&1; echo $? > \"$w/full.rc\"\n"
+      "sums \"$m/run\" > \"$w/after_full.sums\"\n"
+      "ls -a \"$m/run/tokenizer/checkpoints\" > \"$w/after_full.ls\"\n"
+      "rm \"$m/filler\"\n" + resume + "6 > \"$w/resumed.log\" 2>&1; echo $? > \"$w/resumed.rc\"\n"
+      "ls \"$m/run/tokenizer/checkpoints\" > \"$w/resumed.ls\"\n"
+      // 2. The run directory turns read-only.
+      "sums \"$m/run\" > \"$w/before_ro.sums\"\n"
+      "mount -o remount,ro \"$m\" || exit 78\n" + resume + "9 > \"$w/ro.log\" 2>&1; echo $? > \"$w/ro.rc\"\n"
+      "sums \"$m/run\" > \"$w/after_ro.sums\"\n");
+  ASSERT_NE(rc, 77) << "tmpfs could not be mounted: " << text_of(dir / "script.log");
+  ASSERT_EQ(rc, 0) << text_of(dir / "script.log");
+
+  // The full disk: exit code 1 and a message naming the checkpoint, the reason and the
+  // checkpoint a resume starts from; that checkpoint is untouched and no temporary is left.
+  const std::string full = text_of(dir / "full.log");
+  EXPECT_EQ(text_of(dir / "full.rc"), "1\n") << full;
+  EXPECT_NE(full.find("step_00000006.pt: cannot write: No space left on device (nothing was written)"), std::string::npos) << full;
+  EXPECT_NE(full.find("the newest complete checkpoint, step_00000003.pt, is intact"), std::string::npos) << full;
+  EXPECT_EQ(text_of(dir / "after_full.ls"), ".\n..\nstep_00000003.pt\n");
+  const std::string step3 = line_with(text_of(dir / "before_full.sums"), "step_00000003.pt");
+  ASSERT_FALSE(step3.empty()) << text_of(dir / "before_full.sums");
+  EXPECT_EQ(line_with(text_of(dir / "after_full.sums"), "step_00000003.pt"), step3);
+  // Freed space: the same command resumes from step 3 and finishes.
+  EXPECT_EQ(text_of(dir / "resumed.rc"), "0\n") << text_of(dir / "resumed.log");
+  EXPECT_NE(text_of(dir / "resumed.log").find("step_00000003.pt"), std::string::npos) << text_of(dir / "resumed.log");
+  EXPECT_EQ(text_of(dir / "resumed.ls"), "step_00000003.pt\nstep_00000006.pt\n");
+
+  // Read-only: exit code 1, the reason named, not one byte changed.
+  const std::string read_only = text_of(dir / "ro.log");
+  EXPECT_EQ(text_of(dir / "ro.rc"), "1\n") << read_only;
+  EXPECT_NE(read_only.find("Read-only file system"), std::string::npos) << read_only;
+  EXPECT_EQ(text_of(dir / "after_ro.sums"), text_of(dir / "before_ro.sums"));
+}
+
+TEST(DiskFaultsCli, AnOutputWriteOnAFullDiskKeepsThePreviousOutput) {
+  if (!namespaces_available()) GTEST_SKIP() << "unprivileged user namespaces are off here (unshare --user fails)";
+  test::ScratchDir dir("disk_faults_output");
+  ASSERT_EQ(test::run_cli("synth --out " + (dir / "data").string() + " --clips 24 --sequences 0 --seed 5").exit_code, 0);
+  const std::string pack = "\"$ms\" data pack --root \"$w/data\" --out \"$m/data.h5\"";
+  const int rc = run_in_namespace(dir.path(),
+      pack + " > \"$w/first.log\" 2>&1 || exit 79\n"
+      "sha256sum \"$m/data.h5\" > \"$w/before.sum\"\n"
+      "fill 64\n" + pack + " > \"$w/full.log\" 2>&1; echo $? > \"$w/full.rc\"\n"
+      "sha256sum \"$m/data.h5\" > \"$w/after.sum\"\nls -a \"$m\" > \"$w/after.ls\"\n");
+  ASSERT_EQ(rc, 0) << text_of(dir / "script.log") << text_of(dir / "first.log");
+  const std::string full = text_of(dir / "full.log");
+  EXPECT_EQ(text_of(dir / "full.rc"), "1\n") << full;
+  EXPECT_NE(full.find("data.h5"), std::string::npos) << full;
+  EXPECT_NE(full.find("(the previous file is unchanged)"), std::string::npos) << full;
+  EXPECT_EQ(text_of(dir / "after.sum"), text_of(dir / "before.sum"));
+  EXPECT_EQ(text_of(dir / "after.ls"), ".\n..\ndata.h5\nfiller\n");  // no temporary left
+}
+
+}  // namespace
+}  // namespace ms
