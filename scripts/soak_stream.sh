@@ -21,7 +21,12 @@ mkfifo "$work/in" "$work/lines"
 pid=$!
 # The instructions, cycling through a few, written as fast as the pipe takes them.
 texts=("a person walks forward | 1.5" "then turns around and waves | 1.5" "sits down slowly | 2" "jumps on the spot | 1")
-{ for ((i = 0; i < n; ++i)); do echo "${texts[i % ${#texts[@]}]}"; done; } > "$work/in" &
+# The pipe stays open until the last instruction's memory is read, so the process is
+# still streaming then.
+{
+  for ((i = 0; i < n; ++i)); do echo "${texts[i % ${#texts[@]}]}"; done
+  while [ ! -e "$work/sampled" ]; do sleep 0.1; done
+} > "$work/in" &
 
 rss_kib() { awk '/^VmRSS/ {print $2}' "/proc/$pid/status"; }
 # Median and 95th percentile of the first-frame latencies (ms) in $work/window.
@@ -37,14 +42,19 @@ percentiles() { sort -g "$work/window" | awk '{v[NR] = $1} END {printf "%.1f | %
 count=0
 : > "$work/window"
 while IFS= read -r line; do
-  case "$line" in segment*) ;; *) echo "$line"; continue ;; esac
+  case "$line" in
+    segment*) ;;
+    wrote*) printf '\nAt the end: %s\n' "${line#wrote $work/out/}" >> "$out"; continue ;;
+    *) echo "$line"; continue ;;
+  esac
   count=$((count + 1))
   echo "$line" | sed -n 's/.*first frame *\([0-9.]*\) s.*/\1/p' >> "$work/window"
   tail -n 100 "$work/window" > "$work/window.tmp" && mv "$work/window.tmp" "$work/window"
   if [ "$count" -eq 100 ] || [ "$count" -eq 1000 ] || [ "$count" -eq "$n" ]; then
     echo "| $count | $(( $(rss_kib) / 1024 )) | $(percentiles) |" | tee -a "$out"
+    [ "$count" -eq "$n" ] && touch "$work/sampled"
   fi
 done < "$work/lines"
 wait "$pid" || { cat "$work/stderr" >&2; exit 1; }
-ls -l "$work/out" >&2
+echo "Files: $(cd "$work/out" && du -h --apparent-size motion.npy joints.npy motion.bvh motion.html | awk '{printf "%s %s, ", $2, $1}' | sed 's/, $//')." >> "$out"
 echo "soak_stream.sh: wrote $out"

@@ -113,9 +113,9 @@ TrainResult Trainer::resume(bool fall_back) {
   }
   for (auto it = candidates.rbegin();; ++it) {
     const fs::path& path = it->second;
-    std::optional<InArchive> archive;
+    std::unique_ptr<InArchive> archive;  // not std::optional: clang rejects an optional of its copy constructor
     try {
-      archive = runtime::read_archive(path, options_.device);
+      archive = std::make_unique<InArchive>(runtime::read_archive(path, options_.device));
     } catch (const DataError& e) {  // unreadable or damaged; a readable checkpoint of another model is no reason to fall back
       const bool older = std::next(it) != candidates.rend();
       if (!fall_back)

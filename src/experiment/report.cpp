@@ -249,8 +249,8 @@ void write_report(const Report& report, const Sweep& sweep, const fs::path& dir)
   fs::create_directories(dir);
   write_file_atomic(dir / (sweep.name + ".md"), [&](std::ostream& out) { out << report.markdown; });
   write_file_atomic(dir / (sweep.name + ".csv"), [&](std::ostream& out) { out << report.csv; });
-  for (const auto& [name, svg] : report.figures)
-    write_file_atomic(dir / name, [&](std::ostream& out) { out << svg; });
+  for (const auto& figure : report.figures)  // (C++17 lambdas cannot capture structured bindings)
+    write_file_atomic(dir / figure.first, [&](std::ostream& out) { out << figure.second; });
 }
 
 }  // namespace ms::experiment

@@ -1,7 +1,8 @@
 // BVH export of 22-joint motions, and a BVH reader (forward kinematics of any BVH file).
 //
 // The hierarchy is HumanML3D's skeleton with SMPL joint names. Offsets are the rest
-// directions (t2m_raw_offsets) times the motion's mean bone lengths, in centimetres;
+// directions (t2m_raw_offsets) times the motion's mean bone lengths (a BvhWriter's:
+// those of the first frames it is given), in centimetres;
 // every joint rotates (ZXY Euler channels) so that its bone points where the joint
 // positions say. Pelvis and Spine3 have several children whose relative directions move
 // (they are separate chains in HumanML3D), so each of their child bones hangs from its

@@ -49,6 +49,8 @@ void read_module_tensors(torch::serialize::InputArchive& archive, const NamedMod
   std::unordered_map<std::string, torch::Tensor> saved;
   std::vector<std::string> saved_order;
   for (const auto& entry : value.toGenericDict()) {
+    if (!entry.key().isString() || !entry.value().isTensor())
+      throw DataError(source + ": not a motionstream checkpoint (its model entries are not named tensors)");
     saved_order.push_back(entry.key().toStringRef());
     saved.emplace(saved_order.back(), entry.value().toTensor());
   }
@@ -97,6 +99,10 @@ torch::serialize::InputArchive read_archive(const fs::path& path, const c10::Dev
   } catch (const c10::Error& e) {
     throw DataError(path.string() + ": not a readable checkpoint (truncated or corrupt?): " +
                     first_line(e.what_without_backtrace()));
+  } catch (const std::exception& e) {
+    // LibTorch's unpickler also throws the standard library's errors on damaged bytes
+    // (found by tests/fuzz/checkpoint_fuzz.cpp: a vector index out of range).
+    throw DataError(path.string() + ": not a readable checkpoint (truncated or corrupt?): " + first_line(e.what()));
   }
   return archive;
 }
