@@ -294,9 +294,10 @@ TEST(SynthFamilies, RaiseBothArmsLiftsBothHandsAboveTheHeadTogether) {
 }
 
 TEST(SynthFamilies, KickLiftsOnlyTheNamedFoot) {
-  for (auto [family, kicking, standing] : {std::tuple{Family::kick_left, kLeftToe, kRightToe},
-                                           std::tuple{Family::kick_right, kRightToe, kLeftToe}})
+  for (auto [family, kicking_joint, standing_joint] : {std::tuple{Family::kick_left, kLeftToe, kRightToe},
+                                                       std::tuple{Family::kick_right, kRightToe, kLeftToe}})
     for (const GeneratedClip& clip : instances(family)) {
+      const auto kicking = kicking_joint, standing = standing_joint;  // C++17 lambdas cannot capture bindings
       const JointMatrix& j = clip.motion.joints;
       EXPECT_GT(max_over_frames(j, [&](Eigen::Index t) { return at(j, t, kicking).y(); }), 0.3) << info(family).name;
       EXPECT_LT(max_over_frames(j, [&](Eigen::Index t) { return at(j, t, standing).y(); }), 0.03) << info(family).name;

@@ -9,8 +9,6 @@
 // failed among them (tests/fuzz_corpus_test.cpp). A target whose seed input only the
 // project's own writer can make registers a SeedWriter too (MS_FUZZ_WRITE_SEED=FILE).
 #pragma once
-#include <unistd.h>
-
 #include <cstddef>
 #include <cstdint>
 #include <filesystem>
