@@ -3,7 +3,10 @@
 #include <fmt/format.h>
 
 #include <atomic>
+#include <chrono>
 #include <filesystem>
+#include <mutex>
+#include <thread>
 
 #include "src/export/bvh.h"
 #include "src/export/html_viewer.h"
@@ -38,6 +41,11 @@ struct StudioServer::Impl {
   std::atomic<int64_t> watchers{0};
   std::atomic<int64_t> downloads{0};
   ScratchDirectory scratch{"motionstream_serve"};
+  // httplib's stop() does nothing until listen has started its loop: a stop() that comes
+  // first (a test's quick teardown, SIGTERM at start-up) must keep run() from listening,
+  // or wait for the loop to start (found by the sanitizer build, whose timing exposed it).
+  std::mutex lifecycle;
+  bool stopped = false, running = false;
 
   Impl(StudioSession& s, ServerOptions o) : session(s), options(std::move(o)) {}
 
@@ -184,10 +192,27 @@ std::string StudioServer::url() const {
   return fmt::format("http://{}:{}/", host.find(':') != std::string::npos ? "[" + host + "]" : host, impl_->port);
 }
 
-void StudioServer::run() { impl_->server.listen_after_bind(); }
+void StudioServer::run() {
+  {
+    std::lock_guard<std::mutex> lock(impl_->lifecycle);
+    if (impl_->stopped) return;
+    impl_->running = true;
+  }
+  impl_->server.listen_after_bind();
+  std::lock_guard<std::mutex> lock(impl_->lifecycle);
+  impl_->running = false;
+}
 
 void StudioServer::stop() {
   impl_->session.stop();  // wakes the event streams, which then end
+  for (;;) {
+    {
+      std::lock_guard<std::mutex> lock(impl_->lifecycle);
+      impl_->stopped = true;
+      if (!impl_->running || impl_->server.is_running()) break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));  // run() is about to start listening
+  }
   impl_->server.stop();
 }
 
