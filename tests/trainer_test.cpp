@@ -167,6 +167,15 @@ bool all_equal(const std::vector<torch::Tensor>& a, const std::vector<torch::Ten
   return true;
 }
 
+// The parameters a run of the toy stage ends with when nothing interrupts it (in a fresh
+// run directory named `name`): what a resumed run must reach exactly.
+std::vector<torch::Tensor> uninterrupted_parameters(const TrainerOptions& options, const std::string& name) {
+  test::ScratchDir straight(name);
+  auto uninterrupted = make_stage();
+  Trainer(*uninterrupted, options, straight.path()).train();
+  return uninterrupted->parameters();
+}
+
 std::string data_error_of(const std::function<void()>& action) {
   try {
     action();
@@ -534,10 +543,7 @@ TEST_F(TrainerTest, SigtermFinishesTheStepCheckpointsAndResumes) {
 
   auto resumed = make_stage({}, 5);
   EXPECT_EQ(Trainer(*resumed, options, run.path()).resume().status, TrainStatus::kCompleted);
-  test::ScratchDir straight("sigterm_straight");
-  auto uninterrupted = make_stage();
-  Trainer(*uninterrupted, options, straight.path()).train();
-  EXPECT_TRUE(all_equal(resumed->parameters(), uninterrupted->parameters()));
+  EXPECT_TRUE(all_equal(resumed->parameters(), uninterrupted_parameters(options, "sigterm_straight")));
 }
 
 // ---------------------------------------------------------------- checkpoints
@@ -646,10 +652,7 @@ TEST_F(CheckpointTest, ADamagedCheckpointIsCaughtByItsChecksumAndFallsBackWhenAs
   EXPECT_EQ(result.step, 16);
   EXPECT_TRUE(fs::exists(run / "checkpoints" / "step_00000012.pt.damaged"));
   // Resumed from step 8: the same parameters as a run that was never damaged.
-  test::ScratchDir straight("damaged_straight");
-  auto uninterrupted = make_stage();
-  Trainer(*uninterrupted, options, straight.path()).train();
-  EXPECT_TRUE(all_equal(resumed->parameters(), uninterrupted->parameters()));
+  EXPECT_TRUE(all_equal(resumed->parameters(), uninterrupted_parameters(options, "damaged_straight")));
 }
 
 // Checkpoints written before the checksum trailer existed still load.
