@@ -16,6 +16,7 @@
 #include "src/util/error.h"
 #include "src/util/files.h"
 #include "src/util/runtime.h"
+#include "tests/expect_error.h"
 #include "tests/test_support.h"
 #include "src/runtime/checkpoint.h"
 #include "train/lr_schedule.h"
@@ -656,19 +657,52 @@ TEST_F(CheckpointTest, ADamagedCheckpointIsCaughtByItsChecksumAndFallsBackWhenAs
 }
 
 // Checkpoints written before the checksum trailer existed still load.
-TEST_F(CheckpointTest, CheckpointsWithoutAChecksumTrailerStillLoad) {
+// Written before checkpoints carried a trailer: refused by every reader (LibTorch's reader
+// can crash on damaged bytes), until `checkpoint seal` has loaded it in a child process.
+TEST_F(CheckpointTest, CheckpointsWithoutAChecksumTrailerAreRefusedUntilSealed) {
   test::ScratchDir run("legacy");
   auto stage = make_stage();
   Trainer(*stage, toy_options(2), run.path()).train();
   const fs::path file = run / "checkpoints" / "step_00000002.pt";
-  const std::string bytes = read_file(file);
-  const size_t trailer = bytes.rfind("\nmotionstream-crc32 ");
+  const std::string sealed = read_file(file);
+  const size_t trailer = sealed.rfind("\nmotionstream-crc32 ");
   ASSERT_NE(trailer, std::string::npos);
-  EXPECT_EQ(bytes.size() - trailer, 51u);
-  write_file_atomic(file, [&](std::ostream& out) { out << bytes.substr(0, trailer); });
+  EXPECT_EQ(sealed.size() - trailer, 51u);
+  const std::string legacy = sealed.substr(0, trailer);
+  write_file_atomic(file, [&](std::ostream& out) { out << legacy; });
   auto reader = make_stage({}, /*torch_seed=*/7);
-  runtime::load_module_weights(file, reader->modules(), c10::Device(c10::kCPU));
+  const auto load = [&] { runtime::load_module_weights(file, reader->modules(), c10::Device(c10::kCPU)); };
+  EXPECT_EQ(test::error_of(load), file.string() + ": has no checksum trailer (a checkpoint from before motionstream "
+                                  "wrote one, or not a checkpoint): `motionstream checkpoint seal " +
+                                  file.string() + "` checks that it loads and adds one");
+
+  // One bit flipped in a checkpoint without a trailer makes LibTorch's reader SEGV (found
+  // by tests/fuzz/checkpoint_fuzz.cpp) once the process has read a valid checkpoint, as
+  // the seal of the first file does (alone, LibTorch throws "ident is not a valid Expr"):
+  // the seal reports it and leaves the file alone.
+  const fs::path crashing = run / "crashing.pt";
+  fs::copy_file(test::source_dir() / "tests/fuzz/corpus/checkpoint/regression-libtorch-segv-without-trailer", crashing);
+  const std::string crashing_bytes = read_file(crashing);
+  const auto result = test::run_cli("checkpoint seal " + file.string() + " " + file.string() + " " + crashing.string());
+  EXPECT_EQ(result.exit_code, 1) << result.output;
+  // Line by line: under scripts/sanitize.sh the child's crash also brings AddressSanitizer's
+  // report (and an abort instead of the SEGV).
+  EXPECT_NE(result.output.find(file.string() + ": sealed\n" + file.string() +
+                               ": already has a checksum trailer (verified)\n"),
+            std::string::npos)
+      << result.output;
+  EXPECT_NE(result.output.find(crashing.string() +
+                               ": not a readable checkpoint (damaged): LibTorch's reader crashed on it ("),
+            std::string::npos)
+      << result.output;
+  EXPECT_NE(result.output.find("checkpoint seal: 1 of 3 file(s) could not be sealed; each was left as it was\n"),
+            std::string::npos)
+      << result.output;
+  EXPECT_EQ(read_file(file), sealed);  // the same trailer the trainer wrote
+  EXPECT_EQ(read_file(crashing), crashing_bytes);
+  load();
   EXPECT_TRUE(all_equal(reader->parameters(), stage->parameters()));
+  EXPECT_EQ(test::run_cli("checkpoint seal").exit_code, 2);
 }
 
 TEST_F(CheckpointTest, AtomicWritesLeaveNoTemporaryFiles) {

@@ -3,7 +3,16 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
+#include <signal.h>
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
 #include <optional>
 #include <regex>
 #include <unordered_map>
@@ -17,12 +26,17 @@ namespace fs = std::filesystem;
 
 namespace {
 
+constexpr unsigned kLegacyCheckSeconds = 600;
+
 std::string describe(const torch::Tensor& t) {
   return fmt::format("[{}] {}", fmt::join(t.sizes(), ", "), c10::toString(t.scalar_type()));
 }
 
-// First line of a LibTorch error: the rest is a C++ backtrace.
-std::string first_line(const std::string& text) { return text.substr(0, text.find('\n')); }
+// First line of a LibTorch error: the rest is a C++ backtrace. Some start with a newline.
+std::string first_line(const std::string& text) {
+  const size_t start = std::min(text.find_first_not_of(" \n"), text.size());
+  return text.substr(start, text.find('\n', start) - start);
+}
 
 }  // namespace
 
@@ -89,22 +103,112 @@ void write_archive(const fs::path& path, torch::serialize::OutputArchive& archiv
   write_file_atomic(path, [&](std::ostream& out) { out << bytes << trailer; });
 }
 
-torch::serialize::InputArchive read_archive(const fs::path& path, const c10::Device& device) {
-  std::string bytes = read_file(path);
-  // Files written before checksums existed end in the archive itself and load unchecked.
-  strip_checksum_trailer(bytes, path.string());
+namespace {
+
+torch::serialize::InputArchive load_archive_bytes(const std::string& bytes, const std::string& name,
+                                                  const c10::Device& device) {
   torch::serialize::InputArchive archive;
   try {
     archive.load_from(bytes.data(), bytes.size(), device);
   } catch (const c10::Error& e) {
-    throw DataError(path.string() + ": not a readable checkpoint (truncated or corrupt?): " +
+    throw DataError(name + ": not a readable checkpoint (truncated or corrupt?): " +
                     first_line(e.what_without_backtrace()));
   } catch (const std::exception& e) {
     // LibTorch's unpickler also throws the standard library's errors on damaged bytes
     // (found by tests/fuzz/checkpoint_fuzz.cpp: a vector index out of range).
-    throw DataError(path.string() + ": not a readable checkpoint (truncated or corrupt?): " + first_line(e.what()));
+    throw DataError(name + ": not a readable checkpoint (truncated or corrupt?): " + first_line(e.what()));
   }
   return archive;
+}
+
+// The child's address space: what it has (the parent's mappings, the file's bytes) plus
+// room for the tensors. A damaged length once made LibTorch's unpickler grow a buffer to
+// 4 GiB for a 2 KB file; with the limit that is a bad_alloc. Not under AddressSanitizer,
+// whose shadow memory needs terabytes of address space.
+void limit_address_space(size_t file_size) {
+#if !defined(__SANITIZE_ADDRESS__) && !(defined(__has_feature) && __has_feature(address_sanitizer))
+  std::ifstream statm("/proc/self/statm");
+  size_t pages = 0;
+  if (!(statm >> pages)) return;
+  const rlim_t limit = pages * static_cast<size_t>(::sysconf(_SC_PAGESIZE)) + 2 * file_size + (size_t{1} << 30);
+  const rlimit address_space{limit, limit};
+  ::setrlimit(RLIMIT_AS, &address_space);
+#else
+  (void)file_size;
+#endif
+}
+
+// Loads unchecked bytes in a child process: on damaged bytes LibTorch's TorchScript reader
+// can crash (a SEGV in ScriptTypeParser::parseClassConstant from one flipped bit, found by
+// fuzzing), which must not take the caller with it. The child only reads; its error, if
+// it throws one, comes back through a pipe.
+void check_loads_in_child(const std::string& bytes, const std::string& name) {
+  int channel[2];
+  if (::pipe(channel) != 0) throw DataError(name + ": cannot check it: pipe: " + std::strerror(errno));
+  std::fflush(nullptr);
+  const pid_t child = ::fork();
+  if (child < 0) throw DataError(name + ": cannot check it: fork: " + std::strerror(errno));
+  if (child == 0) {
+    ::close(channel[0]);
+    ::alarm(kLegacyCheckSeconds);
+    limit_address_space(bytes.size());
+    int code = 0;
+    std::string message;
+    try {
+      auto archive = load_archive_bytes(bytes, name, torch::kCPU);
+      c10::IValue format;
+      if (!archive.try_read("format", format) || !format.isInt())
+        throw DataError(name + ": not a motionstream checkpoint (no 'format' entry)");
+    } catch (const std::exception& e) {
+      message = e.what();
+      code = 1;
+    }
+    for (size_t done = 0; done < message.size();) {
+      const ssize_t n = ::write(channel[1], message.data() + done, message.size() - done);
+      if (n <= 0) break;
+      done += static_cast<size_t>(n);
+    }
+    ::_exit(code);
+  }
+  ::close(channel[1]);
+  std::string message;
+  char buffer[4096];
+  for (ssize_t n; (n = ::read(channel[0], buffer, sizeof buffer)) != 0;) {
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0) break;
+    message.append(buffer, static_cast<size_t>(n));
+  }
+  ::close(channel[0]);
+  int status = 0;
+  while (::waitpid(child, &status, 0) < 0 && errno == EINTR) {}
+  if (WIFEXITED(status) && WEXITSTATUS(status) == 0) return;
+  if (WIFEXITED(status)) throw DataError(message.empty() ? name + ": not a readable checkpoint" : message);
+  const int signal = WTERMSIG(status);
+  if (signal == SIGALRM)
+    throw DataError(fmt::format("{}: not a readable checkpoint: LibTorch's reader did not finish within {} s",
+                                name, kLegacyCheckSeconds));
+  throw DataError(fmt::format("{}: not a readable checkpoint (damaged): LibTorch's reader crashed on it ({})", name,
+                              strsignal(signal)));
+}
+
+}  // namespace
+
+torch::serialize::InputArchive read_archive(const fs::path& path, const c10::Device& device) {
+  std::string bytes = read_file(path);
+  if (!strip_checksum_trailer(bytes, path.string()))
+    throw DataError(path.string() + ": has no checksum trailer (a checkpoint from before motionstream wrote one, "
+                    "or not a checkpoint): `motionstream checkpoint seal " + path.string() +
+                    "` checks that it loads and adds one");
+  return load_archive_bytes(bytes, path.string(), device);
+}
+
+bool seal_checkpoint(const fs::path& path) {
+  std::string bytes = read_file(path);
+  if (strip_checksum_trailer(bytes, path.string())) return false;
+  check_loads_in_child(bytes, path.string());
+  write_file_atomic(path, [&](std::ostream& out) { out << bytes << checksum_trailer(bytes); });
+  read_archive(path, torch::kCPU);  // what every reader will now do
+  return true;
 }
 
 void load_module_weights(const fs::path& path, const NamedModules& modules, const c10::Device& device) {

@@ -39,9 +39,15 @@ void read_module_tensors(torch::serialize::InputArchive& archive, const NamedMod
 // Serialises `archive` to `path` atomically (temporary file beside it, fsync, rename).
 void write_archive(const std::filesystem::path& path, torch::serialize::OutputArchive& archive);
 // Reads a checkpoint with its tensors mapped to `device`; a file that is not a readable
-// checkpoint (truncated, damaged: a checksum mismatch, foreign) is a DataError naming it.
-// Files from before the trailer load unchecked.
+// checkpoint (truncated, damaged: a checksum mismatch, foreign) is a DataError naming it,
+// and so is a file without the trailer (written before it existed), naming `checkpoint
+// seal`: LibTorch's reader can crash on damaged bytes, so it only ever sees checked ones.
 torch::serialize::InputArchive read_archive(const std::filesystem::path& path, const c10::Device& device);
+
+// Adds the trailer to a checkpoint written before it existed, after loading it in a child
+// process (a crash there is a DataError naming the file, which stays as it was); the
+// rewrite is atomic. False if the file already has a trailer (then verified).
+bool seal_checkpoint(const std::filesystem::path& path);
 
 // For a later stage consuming an earlier run: only the module weights of a checkpoint.
 void load_module_weights(const std::filesystem::path& path, const NamedModules& modules,

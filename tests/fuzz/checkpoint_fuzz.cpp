@@ -1,6 +1,8 @@
-// Checkpoint files as every stage reads them: the archive (with or without the CRC-32
-// trailer: files from before it load unchecked, so the torch archive reader meets raw
-// bytes), then the model tensors by name and shape, then the scalars.
+// Checkpoint files as every stage reads them: the CRC-32 trailer, the archive, then the
+// model tensors by name and shape. Bytes without a trailer are refused before LibTorch's
+// reader sees them (it crashed on them: regression-libtorch-segv-without-trailer), so the
+// fuzzer reaches LibTorch only through a valid trailer; `checkpoint seal` checks such
+// files in a child process instead.
 // MS_FUZZ_WRITE_SEED=FILE writes a valid checkpoint of the harness's model to FILE and
 // exits (how tests/fuzz/corpus/checkpoint was made).
 #include "src/runtime/checkpoint.h"
