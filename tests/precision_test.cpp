@@ -7,6 +7,7 @@
 
 #include "eval/evaluator_model.h"
 #include "src/model/decoding.h"
+#include "src/model/inference_weights.h"
 #include "src/model/mask_transformer.h"
 #include "src/model/precision.h"
 #include "src/model/residual_transformer.h"
@@ -115,6 +116,10 @@ TEST(Precision, TokenizerTrainsWithFloat32MasterWeightsAndDecodesCloseToFloat32)
                                                    1);
   expect_bfloat16_close(bfloat16_motion, float32_motion);
   expect_bfloat16_close(bfloat16_stream, float32_stream);
+  // Convolution weights stored in bfloat16 once give exactly what autocast computed.
+  store_matmul_weights_for_inference(*tokenizer, Precision::kBFloat16);
+  EXPECT_TRUE(torch::equal(tokenizer->detokenize(codes), bfloat16_motion));
+  EXPECT_EQ(tokenizer->quantizer->named_buffers()["codebooks"].scalar_type(), torch::kFloat);
 }
 
 TEST(Precision, EvaluatorEmbeddingsInBfloat16StayCloseToFloat32) {
@@ -171,6 +176,23 @@ TEST_P(EveryInjection, TransformerLogitsInBfloat16StayCloseToFloat32) {
   expect_bfloat16_close(residual_bfloat16, residual_float32);
   // Guidance and sampling read bfloat16 logits as float32.
   EXPECT_EQ(guided(mask_bfloat16, residual_bfloat16, 2.0).scalar_type(), torch::kFloat);
+
+  // The matrix-product weights stored in bfloat16 once (inference): bit for bit what
+  // autocast computes casting them on every call; biases, embeddings and layer norms stay
+  // float32.
+  store_matmul_weights_for_inference(*mask, Precision::kBFloat16);
+  store_matmul_weights_for_inference(*residual, Precision::kBFloat16);
+  store_matmul_weights_for_inference(*residual, Precision::kBFloat16);  // idempotent
+  const auto [mask_stored, residual_stored] = logits();
+  EXPECT_TRUE(torch::equal(mask_stored, mask_bfloat16));
+  EXPECT_TRUE(torch::equal(residual_stored, residual_bfloat16));
+  const auto parameters = mask->named_parameters();
+  for (const char* name : {"head.weight", "backbone.blocks.0.self_attention.in_proj_weight",
+                           "backbone.blocks.0.self_attention.out_proj.weight", "backbone.blocks.0.ffn.0.weight"})
+    EXPECT_EQ(parameters[name].scalar_type(), torch::kBFloat16) << name;
+  for (const char* name :
+       {"head.bias", "token_embedding.weight", "backbone.position_embedding.weight", "backbone.final_norm.weight"})
+    EXPECT_EQ(parameters[name].scalar_type(), torch::kFloat) << name;
 }
 
 INSTANTIATE_TEST_SUITE_P(CrossAttentionInContextAdaLn, EveryInjection,

@@ -2,6 +2,7 @@
 // `motionstream text encode`: the configured text encoder's features of caption lines.
 #include <fstream>
 #include <iostream>
+#include <optional>
 #include <string>
 
 #include "src/cli/command_context.h"
@@ -74,6 +75,9 @@ int text_encode(int argc, char** argv) {
   ms::text::TextEncoder& encoder = trained ? trained->mask_text() : *frozen;
 
   torch::InferenceMode inference;
+  // A trained run's encoder runs as generation runs it, in the run's precision.
+  std::optional<ms::model::PrecisionScope> precision;
+  if (trained) precision.emplace(c.precision, context.device());
   constexpr size_t kBatch = 64;
   std::vector<torch::Tensor> pooled, tokens;
   int64_t longest = 0;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "src/model/inference_weights.h"
 #include "src/motion/eigen_torch.h"
 #include "src/runtime/model_factory.h"
 #include "src/runtime/trained_run.h"
@@ -54,6 +55,15 @@ TextToMotion::TextToMotion(const config::Config& c, const c10::Device& device, c
     length_ = model::LengthEstimator(runtime::length_options(c, *length_text_));
     prepare("length", length_.ptr(), *length_text_);
   }
+  store_weights_for_inference();
+}
+
+void TextToMotion::store_weights_for_inference() {
+  const std::vector<torch::nn::Module*> models = {
+      tokenizer_.get(), mask_text_->model.get(), residual_text_->model.get(), mask_.get(), residual_.get(),
+      length_ ? length_.get() : nullptr, length_text_ ? length_text_->model.get() : nullptr};
+  for (torch::nn::Module* m : models)
+    if (m) model::store_matmul_weights_for_inference(*m, config_.precision);
 }
 
 int64_t TextToMotion::tokens_for(double seconds) const {
@@ -71,6 +81,7 @@ torch::Tensor TextToMotion::estimate_tokens(const std::vector<std::string>& capt
     runtime::load_trained_stage(config_, "length", length.ptr(), *text, device_);
     length_text_ = std::move(text);
     length_ = std::move(length);
+    store_weights_for_inference();
   }
   const torch::Tensor probs = torch::softmax(model::at_least_float32(length_(length_text_->encode(captions).pooled)), -1);
   return torch::multinomial(probs, 1).squeeze(1).clamp_min(2);

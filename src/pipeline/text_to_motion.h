@@ -51,7 +51,9 @@ class TextToMotion {
   motion::FeatureMatrix decode(const torch::Tensor& codes);
 
   // Autocast to the config's precision on this pipeline's device while it lives; every
-  // method above opens one, a caller may hold one around several calls.
+  // method above opens one, a caller may hold one around several calls. A caller that runs
+  // the models itself (mask_text().encode) must hold one: in bfloat16 their matrix-product
+  // weights are stored in bfloat16.
   model::PrecisionScope precision_scope() const { return {config_.precision, device_}; }
 
   int64_t frames_per_token() const { return tokenizer_->options.frames_per_token(); }
@@ -67,6 +69,9 @@ class TextToMotion {
 
  private:
   TextToMotion(const config::Config& config, const c10::Device& device, const std::vector<std::string>* captions);
+  // In bfloat16 the models' matrix-product weights are kept in bfloat16
+  // (model/inference_weights.h): every forward pass here runs in a precision scope.
+  void store_weights_for_inference();
 
   config::Config config_;
   c10::Device device_;

@@ -1,0 +1,27 @@
+#include "src/model/inference_weights.h"
+
+#include <torch/torch.h>
+
+#include "src/model/attention.h"
+
+namespace ms::model {
+
+void store_matmul_weights_for_inference(torch::nn::Module& module, Precision precision) {
+  if (precision != Precision::kBFloat16) return;
+  torch::NoGradGuard no_grad;
+  const auto store = [](torch::Tensor& parameter) {
+    if (parameter.defined() && parameter.scalar_type() == torch::kFloat32)
+      parameter.set_data(parameter.to(torch::kBFloat16));
+  };
+  for (const auto& child : module.modules(/*include_self=*/true)) {
+    if (auto* linear = dynamic_cast<torch::nn::LinearImpl*>(child.get())) {
+      store(linear->weight);
+    } else if (auto* conv = dynamic_cast<torch::nn::Conv1dImpl*>(child.get())) {
+      store(conv->weight);
+    } else if (auto* attention = dynamic_cast<MultiheadAttentionImpl*>(child.get())) {
+      store(attention->in_proj_weight);
+    }
+  }
+}
+
+}  // namespace ms::model

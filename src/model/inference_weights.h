@@ -1,0 +1,25 @@
+// Inference in bfloat16 without casting the weights again on every call. Under autocast
+// (model/precision.h) every matrix product casts its float32 weight to bfloat16 each time
+// it runs: in `bench stream` that conversion was 23 % of the time, as much as the products
+// themselves, because streaming multiplies a few dozen rows by large weight matrices (the
+// mask transformer runs its whole stack once per decoding iteration). Autocast's own cache
+// would not help: it skips views (the attention's packed projections) and is dropped at
+// the end of each scope.
+#pragma once
+#include "src/model/precision_options.h"
+
+namespace torch::nn {
+class Module;
+}
+
+namespace ms::model {
+
+// With `precision` bfloat16, stores the weights that autocast hands to matrix products in
+// bfloat16 (of every Linear, Conv1d and MultiheadAttention in `module`): the same rounding
+// autocast applies, so the same results, once. Biases stay float32: the products add them
+// in float32 (a bfloat16 bias would round them first and change results), and so does
+// everything else (embeddings, layer norms, codebooks). For models that only run forward passes inside
+// a bfloat16 PrecisionScope; nothing for float32. Idempotent.
+void store_matmul_weights_for_inference(torch::nn::Module& module, Precision precision);
+
+}  // namespace ms::model
