@@ -1,7 +1,10 @@
 // The benchmark commands leave a user's run directory as it was: they work in a scratch
-// directory of their own and remove it.
+// directory of their own and remove it. `bench eval` runs the whole protocol and counts
+// what it generated.
 #include <fstream>
+#include <nlohmann/json.hpp>
 
+#include "src/config/config.h"
 #include "src/util/files.h"
 
 #include "tests/test_support.h"
@@ -9,21 +12,50 @@
 namespace ms {
 namespace {
 
-TEST(BenchCli, StreamNeverTouchesTheRunDirectory) {
-  test::ScratchDir dir("bench_stream");
-  const std::filesystem::path run = dir / "run";
-  std::filesystem::create_directories(run / "text");
-  { std::ofstream(run / "text" / "vocabulary.json") << "[\"kept\"]\n"; }
-  auto bench = test::run_cli("bench stream --config " + (test::source_dir() / "configs/tiny.yaml").string() +
-                             " --run-dir " + run.string() + " --instructions 2 --seconds 1 --json " +
-                             (dir / "bench.json").string());
+namespace fs = std::filesystem;
+
+// A run directory holding one file of the user's, then what a benchmark left in it.
+class BenchCli : public ::testing::Test {
+ protected:
+  BenchCli() {
+    fs::create_directories(run / "text");
+    std::ofstream(run / "text" / "vocabulary.json") << "[\"kept\"]\n";
+  }
+  void expect_run_directory_untouched() const {
+    EXPECT_EQ(read_file(run / "text" / "vocabulary.json"), "[\"kept\"]\n");
+    size_t entries = 0;
+    for (auto it = fs::recursive_directory_iterator(run); it != fs::recursive_directory_iterator(); ++it) ++entries;
+    EXPECT_EQ(entries, 2u) << "only text/ and its vocabulary.json";
+  }
+  std::string tiny_config() const { return (test::source_dir() / "configs/tiny.yaml").string(); }
+
+  test::ScratchDir dir{"bench"};
+  fs::path run = dir / "run";
+};
+
+TEST_F(BenchCli, StreamNeverTouchesTheRunDirectory) {
+  auto bench = test::run_cli("bench stream --config " + tiny_config() + " --run-dir " + run.string() +
+                             " --instructions 2 --seconds 1 --json " + (dir / "bench.json").string());
   ASSERT_EQ(bench.exit_code, 0) << bench.output;
-  EXPECT_EQ(read_file(run / "text" / "vocabulary.json"), "[\"kept\"]\n");
-  size_t entries = 0;
-  for (auto it = std::filesystem::recursive_directory_iterator(run); it != std::filesystem::recursive_directory_iterator(); ++it)
-    ++entries;
-  EXPECT_EQ(entries, 2u) << "only text/ and its vocabulary.json";
+  expect_run_directory_untouched();
   EXPECT_NE(read_file(dir / "bench.json").find("latency_p50_s"), std::string::npos);
+}
+
+TEST_F(BenchCli, EvalRunsTheWholeProtocolOnTheAskedTestSize) {
+  auto bench = test::run_cli("bench eval --config " + tiny_config() + " --run-dir " + run.string() +
+                             " --motions 70 --repeats 2 --json " + (dir / "bench.json").string());
+  ASSERT_EQ(bench.exit_code, 0) << bench.output;
+  expect_run_directory_untouched();
+  const auto result = nlohmann::json::parse(read_file(dir / "bench.json"));
+  const config::Config tiny = config::load(tiny_config(), {}).config;
+  ASSERT_EQ(tiny.eval.batch_size, 32);
+  EXPECT_EQ(result["test_items"], 70);
+  EXPECT_EQ(result["scored_per_repeat"], 64);  // whole batches of 32, as T2M's loader drops the last
+  EXPECT_EQ(result["repeats"], 2);
+  EXPECT_EQ(result["motions_generated"], 2 * (64 + std::min<int64_t>(tiny.eval.mm_samples, 64) * tiny.eval.mm_repeats));
+  EXPECT_GT(result["protocol_s"].get<double>(), 0.0);
+  EXPECT_DOUBLE_EQ(result["projected_20_repeats_s"].get<double>(), result["protocol_s"].get<double>() * 10.0);
+  EXPECT_EQ(test::run_cli("bench eval --config " + tiny_config() + " --motions 8").exit_code, 2);  // < one batch
 }
 
 }  // namespace

@@ -10,6 +10,7 @@
 #include "src/cli/command.h"
 #include "src/data/amass.h"
 #include "src/util/error.h"
+#include "src/util/stopwatch.h"
 
 namespace ms::cli {
 namespace {
@@ -49,10 +50,6 @@ int report(const data::ConversionCounts& counts, const fs::path& out, double sec
   if (counts.skipped_absent) std::cout << ", " << counts.skipped_absent << " humanact12 row(s) without --humanact12";
   std::cout << std::endl;
   return 0;
-}
-
-double seconds_since(std::chrono::steady_clock::time_point start) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
 
 void add_source_options(cxxopts::Options& options, const std::string& default_fps, const std::string& default_rule) {

@@ -106,20 +106,7 @@ int run_bench_stream(int argc, char** argv) {
   // vocabulary of its prompts) go to a scratch directory, removed afterwards.
   const ScratchDirectory scratch("motionstream_bench_stream");
   const std::string scratch_run = "run_dir=" + scratch.path().string();
-  if (!args.count("config")) {
-    const std::filesystem::path paper = "configs/humanml3d/paper.yaml";  // like every config path: from the working directory
-    if (!std::filesystem::exists(paper))
-      throw UsageError(paper.string() + " not found: run from the repository root or pass --config");
-    // The paper config, with the CLIP text tower's sizes as a small encoder (random weights;
-    // "trainable" only so that no frozen-weight file is written for it).
-    std::vector<std::string> sets = {"text.encoder=small", "text.merges=", "text.clip_weights=", "text.width=512",
-                                     "text.layers=12", "text.heads=8", "text.embed_dim=512", "text.trainable=true", "device=cpu"};
-    if (args.count("set"))
-      for (const auto& s : args["set"].as<std::vector<std::string>>()) sets.push_back(s);
-    sets.push_back(scratch_run);
-    return run_with(config::load(paper, sets), args);
-  }
-  return run_with(load_config(args, {scratch_run}), args);
+  return run_with(load_benchmark_config(args, scratch_run), args);
 }
 
 const CommandRegistration registration("bench stream", "Streaming latency vs the compute bound (paper-size, random weights)",

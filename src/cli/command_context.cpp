@@ -1,8 +1,11 @@
 #include "src/cli/command_context.h"
 
+#include <filesystem>
+
 #include "src/cli/process_policy.h"
 #include "src/model/precision.h"
 #include "src/pipeline/text_to_motion.h"
+#include "src/util/error.h"
 #include "src/util/runtime.h"
 
 namespace ms::cli {
@@ -21,6 +24,21 @@ config::Resolved load_config(const cxxopts::ParseResult& args, const std::vector
   overrides.insert(overrides.end(), extra.begin(), extra.end());
   const std::string file = args.count("config") ? args["config"].as<std::string>() : "";
   return config::load(file, overrides);
+}
+
+config::Resolved load_benchmark_config(const cxxopts::ParseResult& args, const std::string& scratch_run) {
+  if (args.count("config")) return load_config(args, {scratch_run});
+  const std::filesystem::path paper = "configs/humanml3d/paper.yaml";
+  if (!std::filesystem::exists(paper))
+    throw UsageError(paper.string() + " not found: run from the repository root or pass --config");
+  // "trainable" only so that no frozen-weight file is written for the encoder.
+  std::vector<std::string> sets = {"text.encoder=small", "text.merges=",      "text.clip_weights=",
+                                   "text.width=512",     "text.layers=12",    "text.heads=8",
+                                   "text.embed_dim=512", "text.trainable=true", "device=cpu"};
+  if (args.count("set"))
+    for (const auto& s : args["set"].as<std::vector<std::string>>()) sets.push_back(s);
+  sets.push_back(scratch_run);
+  return config::load(paper, sets);
 }
 
 CommandContext::CommandContext(const cxxopts::ParseResult& args, const std::vector<std::string>& extra)

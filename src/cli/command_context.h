@@ -23,6 +23,12 @@ void add_config_options(cxxopts::Options& options);
 // The config the shared options name, with `extra` overrides ("key=value") last.
 config::Resolved load_config(const cxxopts::ParseResult& args, const std::vector<std::string>& extra = {});
 
+// A benchmark's config: --config, or by default configs/humanml3d/paper.yaml (from the
+// working directory) with the CLIP text tower's sizes as a small encoder of random
+// weights (CLIP's cannot be downloaded everywhere; the work is the same). `scratch_run`
+// ("run_dir=...") comes last: a benchmark never writes into a user's run directory.
+config::Resolved load_benchmark_config(const cxxopts::ParseResult& args, const std::string& scratch_run);
+
 class CommandContext {
  public:
   // Loads the config, resolves the device and the precision it can run (config() holds

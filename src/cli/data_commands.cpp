@@ -17,14 +17,11 @@
 #include "src/data/random_humanml3d.h"
 #include "src/util/error.h"
 #include "src/util/files.h"
+#include "src/util/stopwatch.h"
 
 namespace ms::cli {
 namespace {
 namespace fs = std::filesystem;
-
-double seconds_since(std::chrono::steady_clock::time_point start) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-}
 
 void add_dataset_options(cxxopts::Options& options) {
   options.add_options()("root", "HumanML3D folder (new_joint_vecs/, texts/, <split>.txt, Mean.npy, Std.npy)",

@@ -7,16 +7,9 @@
 
 #include "src/motion/eigen_torch.h"
 #include "src/util/error.h"
+#include "src/util/stopwatch.h"
 
 namespace ms::stream {
-
-namespace {
-
-double seconds_since(std::chrono::steady_clock::time_point start) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-}
-
-}  // namespace
 
 Instruction parse_instruction(const std::string& line, const std::string& where) {
   Instruction instruction;

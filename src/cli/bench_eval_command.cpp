@@ -1,0 +1,127 @@
+// motionstream bench eval: the whole text-to-motion protocol (`eval t2m`, generation
+// included) at the paper's scale, timed: a test split of HumanML3D's size (4,384 motions,
+// random features and captions) scored with paper-size models at random weights, both the
+// generator and the evaluator. The work does not depend on the weights' values, so this is
+// what a trained run costs on this machine.
+#include <sys/resource.h>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include <chrono>
+#include <iostream>
+
+#include "eval/evaluator.h"
+#include "eval/t2m_protocol.h"
+#include "src/cli/command_context.h"
+#include "src/cli/process_policy.h"
+#include "src/data/packed.h"
+#include "src/data/random_humanml3d.h"
+#include "src/model/precision.h"
+#include "src/pipeline/text_to_motion.h"
+#include "src/util/error.h"
+#include "src/util/files.h"
+#include "src/util/runtime.h"
+#include "src/util/stopwatch.h"
+
+namespace ms::cli {
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr int kHumanMl3dTestMotions = 4384;  // HumanML3D's test.txt, mirrored motions included
+
+int run_with(config::Config c, const cxxopts::ParseResult& args, const fs::path& scratch) {
+  const int motions = args["motions"].as<int>();
+  const int64_t repeats = args.count("repeats") ? args["repeats"].as<int64_t>() : c.eval.repeats;
+  if (motions < c.eval.batch_size)
+    throw UsageError(fmt::format("--motions must be at least eval.batch_size ({})", c.eval.batch_size));
+  if (repeats < 1) throw UsageError("--repeats must be at least 1");
+  c.eval.repeats = repeats;
+  const c10::Device device = resolve_device(c.device);
+  c.precision = model::usable_precision(c.precision, device);
+  configure_command_threads(c.threads, c.threads);
+  seed_everything(c.seed);
+
+  // Every clip of the random folder in its test split: the protocol's items.
+  const fs::path root = scratch / "HumanML3D";
+  data::RandomFolderSpec spec;
+  spec.clips = motions;
+  auto start = std::chrono::steady_clock::now();
+  data::write_random_humanml3d(root, spec);
+  write_file_atomic(root / "test.txt", [&](std::ostream& out) { out << read_file(root / "train.txt")
+                                                                    << read_file(root / "val.txt")
+                                                                    << read_file(root / "test.txt"); });
+  c.data.root = root.string();
+  const data::MotionDataset dataset = data::load_dataset(root, c.data);
+  // Every 10th random caption describes a sub-clip, an item of its own: keep `motions`.
+  auto items = data::training_items(dataset, "test", c.data);
+  items.resize(std::min(items.size(), static_cast<size_t>(motions)));
+  const double data_s = seconds_since(start);
+
+  start = std::chrono::steady_clock::now();
+  std::vector<std::string> captions;
+  std::vector<std::vector<std::string>> tokens;
+  for (const auto& item : items)
+    for (const auto& caption : item.captions) {
+      captions.push_back(caption.text);
+      tokens.push_back(caption.tokens);
+    }
+  c.evaluator.glove = "";  // a learned vocabulary of the captions: the same network
+  eval::TextMotionEvaluator evaluator =
+      eval::TextMotionEvaluator::create(c, dataset.statistics, tokens, scratch / "evaluator");
+  evaluator.model->to(device);
+  auto generator = pipeline::TextToMotion::untrained(c, device, captions);
+  const double models_s = seconds_since(start);
+
+  start = std::chrono::steady_clock::now();
+  const eval::ProtocolReport report = eval::evaluate_text_to_motion(c, *generator, evaluator, dataset, items);
+  const double protocol_s = seconds_since(start);
+  const int64_t mm_items = std::min<int64_t>(c.eval.mm_samples, report.samples);
+  const int64_t generated = repeats * (report.samples + mm_items * c.eval.mm_repeats);
+  rusage usage{};
+  ::getrusage(RUSAGE_SELF, &usage);
+
+  const nlohmann::json result = {{"config", args.count("config") ? args["config"].as<std::string>() : "configs/humanml3d/paper.yaml"},
+                                 {"precision", model::precision_name(c.precision)},
+                                 {"threads", c.threads},
+                                 {"test_items", static_cast<int64_t>(items.size())},
+                                 {"scored_per_repeat", report.samples},
+                                 {"repeats", repeats},
+                                 {"motions_generated", generated},
+                                 {"protocol_s", protocol_s},
+                                 {"seconds_per_repeat", protocol_s / static_cast<double>(repeats)},
+                                 {"projected_20_repeats_s", protocol_s / static_cast<double>(repeats) * 20.0},
+                                 {"motions_per_s", static_cast<double>(generated) / protocol_s},
+                                 {"write_and_load_data_s", data_s},
+                                 {"build_models_s", models_s},
+                                 {"peak_resident_mb", static_cast<double>(usage.ru_maxrss) / 1024.0}};
+  std::cout << result.dump(2) << "\n";
+  if (args.count("json"))
+    write_file_atomic(args["json"].as<std::string>(), [&](std::ostream& out) { out << result.dump(2) << "\n"; });
+  return 0;
+}
+
+int run_bench_eval(int argc, char** argv) {
+  cxxopts::Options options(argv[0],
+                           "Times the whole text-to-motion protocol (eval t2m, generation included) on a random "
+                           "test split of HumanML3D's size with paper-size models at random weights (--config "
+                           "picks the sizes, default configs/humanml3d/paper.yaml with a CLIP-sized small text "
+                           "encoder).");
+  add_config_options(options);
+  options.add_options()("motions", "Test motions", cxxopts::value<int>()->default_value(std::to_string(kHumanMl3dTestMotions)))(
+      "repeats", "Repetitions (default: the config's eval.repeats); the report projects 20", cxxopts::value<int64_t>())(
+      "json", "Also write the result as JSON to this file", cxxopts::value<std::string>());
+  const auto args = parse_or_throw(options, argc, argv);
+  // The random folder (about 0.5 GB at 4,384 motions) and the text artifacts go to a
+  // scratch directory, removed afterwards.
+  const ScratchDirectory scratch("motionstream_bench_eval");
+  return run_with(load_benchmark_config(args, "run_dir=" + scratch.path().string()).config, args, scratch.path());
+}
+
+const CommandRegistration registration("bench eval",
+                                       "Whole text-to-motion protocol at HumanML3D's test size (paper-size, random weights)",
+                                       run_bench_eval);
+
+}  // namespace
+}  // namespace ms::cli
