@@ -2,13 +2,15 @@
 // included) at the paper's scale, timed: a test split of HumanML3D's size (4,384 motions,
 // random features and captions) scored with paper-size models at random weights, both the
 // generator and the evaluator. The work does not depend on the weights' values, so this is
-// what a trained run costs on this machine.
+// what a trained run costs on this machine; against the compute bound of its generation.
 #include <sys/resource.h>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <iostream>
 
 #include "eval/evaluator.h"
@@ -19,6 +21,7 @@
 #include "src/data/random_humanml3d.h"
 #include "src/model/precision.h"
 #include "src/pipeline/text_to_motion.h"
+#include "src/stream/compute_bound.h"
 #include "src/util/error.h"
 #include "src/util/files.h"
 #include "src/util/runtime.h"
@@ -82,6 +85,25 @@ int run_with(config::Config c, const cxxopts::ParseResult& args, const fs::path&
   rusage usage{};
   ::getrusage(RUSAGE_SELF, &usage);
 
+  // The compute bound: every generated motion's work counted from the model sizes (as
+  // `bench stream` counts a segment's: text encoder, guided mask and residual passes, the
+  // whole decoder) at the items' mean length and caption tokens, over the matrix-product
+  // throughput at a generation batch's rows. Scoring with the evaluator is left out.
+  double frames = 0, text_tokens = 0;
+  for (const auto& item : items) {
+    frames += item.length();
+    text_tokens += static_cast<double>(generator->mask_text().token_ids(item.captions.front().text).size());
+  }
+  const double n = static_cast<double>(items.size());
+  const int64_t motion_tokens =
+      std::max<int64_t>(std::llround(frames / n / static_cast<double>(generator->frames_per_token())), 2);
+  const double flop_per_motion =
+      2.0 * stream::first_frame_macs(c, std::llround(text_tokens / n), motion_tokens, 0, *generator, motion_tokens);
+  const model::TransformerOptions& mask = c.mask.backbone();
+  const double gflops = stream::matmul_gflops(2 * c.eval.batch_size * motion_tokens / mask.compression(), mask.width(),
+                                              mask.ffn_width(), c.precision);
+  const double bound_s = flop_per_motion * static_cast<double>(generated) / (gflops * 1e9);
+
   const nlohmann::json result = {{"config", args.count("config") ? args["config"].as<std::string>() : "configs/humanml3d/paper.yaml"},
                                  {"precision", model::precision_name(c.precision)},
                                  {"threads", c.threads},
@@ -93,6 +115,11 @@ int run_with(config::Config c, const cxxopts::ParseResult& args, const fs::path&
                                  {"seconds_per_repeat", protocol_s / static_cast<double>(repeats)},
                                  {"projected_20_repeats_s", protocol_s / static_cast<double>(repeats) * 20.0},
                                  {"motions_per_s", static_cast<double>(generated) / protocol_s},
+                                 {"gflop_per_motion", flop_per_motion / 1e9},
+                                 {"matmul_gflops_per_s", gflops},
+                                 {"compute_bound_s", bound_s},
+                                 {"protocol_over_bound", protocol_s / bound_s},
+                                 {"compute_bound_20_repeats_s", bound_s / static_cast<double>(repeats) * 20.0},
                                  {"write_and_load_data_s", data_s},
                                  {"build_models_s", models_s},
                                  {"peak_resident_mb", static_cast<double>(usage.ru_maxrss) / 1024.0}};
