@@ -142,7 +142,14 @@ if(BUILD_TESTING)
   add_dependencies(motionstream_smoke motionstream)
   add_test(NAME PipelineSmoke COMMAND motionstream_smoke)
   # COST: the longest test starts first, beside the rest.
-  set_tests_properties(PipelineSmoke PROPERTIES LABELS integration ENVIRONMENT "${MS_TEST_ENV}" TIMEOUT 1800 COST 10000)
+  # Under the sanitizers the smoke run took 27 minutes on 2 shared cores (scripts/sanitize.sh).
+  if(MS_SANITIZE)
+    set(MS_SMOKE_TIMEOUT 5400)
+  else()
+    set(MS_SMOKE_TIMEOUT 1800)
+  endif()
+  set_tests_properties(PipelineSmoke PROPERTIES LABELS integration ENVIRONMENT "${MS_TEST_ENV}" TIMEOUT ${MS_SMOKE_TIMEOUT}
+                       COST 10000)
 endif()
 
 # libFuzzer targets, one per parser of outside input: tests/fuzz/<name>_fuzz.cpp ->
