@@ -65,6 +65,10 @@ done
 
 echo "bench_report: stream" >&2
 "$ms" bench stream --instructions 20 --set threads=1 --set precision="$precision" --blas-threads "$threads" --json "$work/stream.json" > /dev/null 2>&1
+echo "bench_report: eval" >&2
+# 640 motions without MultiModality: the protocol's rate and its compute bound in minutes;
+# the whole protocol (4,384 motions + 3,000 for MultiModality, 20 times) takes hours on a CPU.
+"$ms" bench eval --motions 640 --repeats 1 --set eval.mm_samples=0 --set threads="$threads" --set precision="$precision" --json "$work/eval.json" > /dev/null 2>&1
 echo "bench_report: data" >&2
 "$ms" bench data --clips 2000 --json "$work/data.json" > /dev/null 2>&1
 j="$work/stream.json"
@@ -75,6 +79,13 @@ j="$work/stream.json"
   echo "| latency p50 | p95 | compute bound | p50 / bound | real-time factor | matmul GFLOP/s |"
   echo "|---|---|---|---|---|---|"
   echo "| $(field "$j" latency_p50_s) s | $(field "$j" latency_p95_s) s | $(field "$j" compute_bound_s) s | $(field "$j" p50_over_bound) | $(field "$j" realtime_factor) | $(field "$j" matmul_gflops_per_s) |"
+  j="$work/eval.json"
+  echo
+  echo "## Text-to-motion protocol (\`bench eval --motions 640 --repeats 1\`, no MultiModality, paper-size models, random weights)"
+  echo
+  echo "| motions | seconds | motions/s | GFLOP a motion | compute bound | time / bound |"
+  echo "|---|---|---|---|---|---|"
+  echo "| $(field "$j" motions_generated) | $(field "$j" protocol_s) | $(field "$j" motions_per_s) | $(field "$j" gflop_per_motion) | $(field "$j" compute_bound_s) s | $(field "$j" protocol_over_bound) |"
   echo
   echo "## Data loading (\`bench data --clips 2000\`)"
   echo
