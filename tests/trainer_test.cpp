@@ -656,7 +656,6 @@ TEST_F(CheckpointTest, ADamagedCheckpointIsCaughtByItsChecksumAndFallsBackWhenAs
   EXPECT_TRUE(all_equal(resumed->parameters(), uninterrupted_parameters(options, "damaged_straight")));
 }
 
-// Checkpoints written before the checksum trailer existed still load.
 // Written before checkpoints carried a trailer: refused by every reader (LibTorch's reader
 // can crash on damaged bytes), until `checkpoint seal` has loaded it in a child process.
 TEST_F(CheckpointTest, CheckpointsWithoutAChecksumTrailerAreRefusedUntilSealed) {

@@ -147,7 +147,12 @@ void check_loads_in_child(const std::string& bytes, const std::string& name) {
   if (::pipe(channel) != 0) throw DataError(name + ": cannot check it: pipe: " + std::strerror(errno));
   std::fflush(nullptr);
   const pid_t child = ::fork();
-  if (child < 0) throw DataError(name + ": cannot check it: fork: " + std::strerror(errno));
+  if (child < 0) {
+    const std::string reason = std::strerror(errno);
+    ::close(channel[0]);
+    ::close(channel[1]);
+    throw DataError(name + ": cannot check it: fork: " + reason);
+  }
   if (child == 0) {
     ::close(channel[0]);
     ::alarm(kLegacyCheckSeconds);
@@ -183,12 +188,12 @@ void check_loads_in_child(const std::string& bytes, const std::string& name) {
   while (::waitpid(child, &status, 0) < 0 && errno == EINTR) {}
   if (WIFEXITED(status) && WEXITSTATUS(status) == 0) return;
   if (WIFEXITED(status)) throw DataError(message.empty() ? name + ": not a readable checkpoint" : message);
-  const int signal = WTERMSIG(status);
-  if (signal == SIGALRM)
+  const int number = WTERMSIG(status);
+  if (number == SIGALRM)
     throw DataError(fmt::format("{}: not a readable checkpoint: LibTorch's reader did not finish within {} s",
                                 name, kLegacyCheckSeconds));
   throw DataError(fmt::format("{}: not a readable checkpoint (damaged): LibTorch's reader crashed on it ({})", name,
-                              strsignal(signal)));
+                              strsignal(number)));
 }
 
 }  // namespace
