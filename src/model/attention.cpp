@@ -3,6 +3,7 @@
 #include <cmath>
 #include <limits>
 
+#include "src/model/dropout.h"
 #include "src/model/precision.h"
 
 namespace ms::model {
@@ -44,7 +45,7 @@ torch::Tensor MultiheadAttentionImpl::attend(const torch::Tensor& x, const KeyVa
   if (bias.defined()) scores = scores + bias;
   // Softmax statistics in float32 under bfloat16 autocast (model/precision.h).
   torch::Tensor weights = torch::softmax(at_least_float32(scores), -1);
-  if (options.dropout() > 0) weights = F::dropout(weights, F::DropoutFuncOptions().p(options.dropout()).training(is_training()));
+  weights = fast_dropout(weights, options.dropout(), is_training());
   torch::Tensor out = torch::matmul(weights, kv.values).transpose(1, 2).reshape({x.size(0), x.size(1), w});
   return out_proj(out);
 }

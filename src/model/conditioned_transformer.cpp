@@ -22,7 +22,7 @@ void TransformerBlockImpl::reset() {
   }
   norm_ffn = register_module("norm_ffn", norm());
   ffn = register_module("ffn", torch::nn::Sequential(torch::nn::Linear(w, options.ffn_width()), torch::nn::GELU(),
-                                                     torch::nn::Dropout(options.dropout()),
+                                                     Dropout(options.dropout()),
                                                      torch::nn::Linear(options.ffn_width(), w)));
   if (adaln) {
     modulation = register_module("modulation", torch::nn::Linear(w, 6 * w));
@@ -30,7 +30,7 @@ void TransformerBlockImpl::reset() {
     modulation->weight.zero_();  // "-Zero": every block starts as the identity
     modulation->bias.zero_();
   }
-  dropout = register_module("dropout", torch::nn::Dropout(options.dropout()));
+  dropout = register_module("dropout", Dropout(options.dropout()));
 }
 
 torch::Tensor TransformerBlockImpl::forward(const torch::Tensor& x_in, const torch::Tensor& self_bias,

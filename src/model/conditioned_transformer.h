@@ -23,6 +23,7 @@
 #include <vector>
 
 #include "src/model/attention.h"
+#include "src/model/dropout.h"
 #include "src/model/layer_norm.h"
 #include "src/model/text_features.h"
 #include "src/model/transformer_options.h"
@@ -50,7 +51,7 @@ class TransformerBlockImpl : public torch::nn::Cloneable<TransformerBlockImpl> {
   MultiheadAttention self_attention{nullptr}, cross_attention{nullptr};
   torch::nn::Sequential ffn{nullptr};
   torch::nn::Linear modulation{nullptr};  // adaln_zero: pooled -> 6 x width
-  torch::nn::Dropout dropout{nullptr};
+  Dropout dropout{nullptr};
 };
 TORCH_MODULE(TransformerBlock);
 

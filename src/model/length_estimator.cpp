@@ -1,5 +1,6 @@
 #include "src/model/length_estimator.h"
 
+#include "src/model/dropout.h"
 #include "src/model/layer_norm.h"
 
 namespace ms::model {
@@ -11,9 +12,9 @@ void LengthEstimatorImpl::reset() {
   const auto act = [] { return torch::nn::LeakyReLU(torch::nn::LeakyReLUOptions().negative_slope(0.2)); };
   layers = register_module(
       "layers", torch::nn::Sequential(torch::nn::Linear(options.text_dim(), h), LayerNorm(torch::nn::LayerNormOptions({h})),
-                                      act(), torch::nn::Dropout(options.dropout()), torch::nn::Linear(h, h / 2),
+                                      act(), Dropout(options.dropout()), torch::nn::Linear(h, h / 2),
                                       LayerNorm(torch::nn::LayerNormOptions({h / 2})), act(),
-                                      torch::nn::Dropout(options.dropout()), torch::nn::Linear(h / 2, h / 4),
+                                      Dropout(options.dropout()), torch::nn::Linear(h / 2, h / 4),
                                       LayerNorm(torch::nn::LayerNormOptions({h / 4})), act(),
                                       torch::nn::Linear(h / 4, options.max_tokens() + 1)));
 }

@@ -13,7 +13,7 @@ void ResidualConvBlockImpl::reset() {
                        .dilation(options.dilation())));
   pointwise_conv =
       register_module("pointwise_conv", CausalConv1d(CausalConv1dOptions(options.channels(), options.channels(), 1)));
-  dropout = register_module("dropout", torch::nn::Dropout(options.dropout()));
+  dropout = register_module("dropout", Dropout(options.dropout()));
 }
 
 torch::Tensor ResidualConvBlockImpl::forward(const torch::Tensor& input) {

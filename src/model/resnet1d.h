@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "src/model/causal_conv.h"
+#include "src/model/dropout.h"
 
 namespace ms::model {
 
@@ -30,7 +31,7 @@ class ResidualConvBlockImpl : public torch::nn::Cloneable<ResidualConvBlockImpl>
   ResidualConvBlockOptions options;
   CausalConv1d dilated_conv{nullptr};
   CausalConv1d pointwise_conv{nullptr};
-  torch::nn::Dropout dropout{nullptr};
+  Dropout dropout{nullptr};
 };
 TORCH_MODULE(ResidualConvBlock);
 

@@ -1,0 +1,33 @@
+// Dropout with a fast mask. LibTorch 1.13's CPU dropout draws its Bernoulli mask one
+// element at a time from the locked Mersenne Twister (CPUGeneratorImpl::random64): with
+// dropout 0.2 that was 0.37-0.43 s of a 1.1-1.3 s residual-transformer step at batch 64
+// and 0.45 s of a 3.1 s tokenizer step (bench train, paper config, bfloat16, 2 threads;
+// the same steps with dropout 0). Here one 64-bit draw from LibTorch's generator seeds a
+// SplitMix64 stream that gives four 16-bit uniforms per call, so runs stay reproducible
+// from the seed (the trainer's per-step seeding covers it) and the mask costs a fraction
+// of a nanosecond an element. Keep probability is quantised to 1/65536.
+#pragma once
+#include <torch/torch.h>
+
+namespace ms::model {
+
+// `x` with each element zeroed with probability `p` and the rest scaled by 1/(1-p) when
+// `training`, else `x` itself (torch.nn.functional.dropout's contract).
+torch::Tensor fast_dropout(const torch::Tensor& x, double p, bool training);
+
+struct DropoutOptions {
+  DropoutOptions(double p = 0.5) : p_(p) {}  // NOLINT: implicit, as torch::nn::DropoutOptions
+  TORCH_ARG(double, p);
+};
+
+// torch::nn::Dropout's module with this mask (no parameters: checkpoints are unchanged).
+class DropoutImpl : public torch::nn::Cloneable<DropoutImpl> {
+ public:
+  explicit DropoutImpl(DropoutOptions options = {}) : options(options) {}
+  void reset() override {}
+  torch::Tensor forward(const torch::Tensor& x) { return fast_dropout(x, options.p(), is_training()); }
+  DropoutOptions options;
+};
+TORCH_MODULE(Dropout);
+
+}  // namespace ms::model
