@@ -22,12 +22,14 @@ torch::Tensor fast_dropout(const torch::Tensor& x, double p, bool training) {
   TORCH_CHECK(p >= 0 && p <= 1, "dropout probability must be in [0, 1], got ", p);
   if (!training || p == 0) return x;
   if (p == 1) return x * 0;
+  // CUDA's own kernel already draws its mask in parallel (Philox): only the CPU's is slow.
+  if (!x.device().is_cpu()) return torch::dropout(x, p, training);
   // One draw from LibTorch's default generator seeds the stream (reproducible from the seed).
   uint64_t state = static_cast<uint64_t>(
       torch::randint(std::numeric_limits<int64_t>::max(), {1}, torch::TensorOptions().dtype(torch::kInt64))
           .item<int64_t>());
   const uint32_t drop_below = static_cast<uint32_t>(std::lround(p * 65536.0));
-  torch::Tensor noise = torch::empty(x.sizes(), x.options().device(torch::kCPU).requires_grad(false));
+  torch::Tensor noise = torch::empty(x.sizes(), x.options().requires_grad(false));
   const int64_t n = noise.numel();
   AT_DISPATCH_FLOATING_TYPES_AND2(at::kBFloat16, at::kHalf, noise.scalar_type(), "ms_dropout", [&] {
     scalar_t* out = noise.data_ptr<scalar_t>();
@@ -38,7 +40,7 @@ torch::Tensor fast_dropout(const torch::Tensor& x, double p, bool training) {
         out[i + k] = ((bits >> (16 * k)) & 0xFFFF) < drop_below ? zero : scale;
     }
   });
-  return x * noise.to(x.device());
+  return x * noise;
 }
 
 }  // namespace ms::model
