@@ -3,8 +3,6 @@
 // random features and captions) scored with paper-size models at random weights, both the
 // generator and the evaluator. The work does not depend on the weights' values, so this is
 // what a trained run costs on this machine; against the compute bound of its generation.
-#include <sys/resource.h>
-
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
@@ -15,6 +13,7 @@
 
 #include "eval/evaluator.h"
 #include "eval/t2m_protocol.h"
+#include "src/cli/bench_output.h"
 #include "src/cli/command_context.h"
 #include "src/cli/process_policy.h"
 #include "src/data/packed.h"
@@ -34,7 +33,8 @@ namespace fs = std::filesystem;
 
 constexpr int kHumanMl3dTestMotions = 4384;  // HumanML3D's test.txt, mirrored motions included
 
-int run_with(config::Config c, const cxxopts::ParseResult& args, const fs::path& scratch) {
+int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args, const fs::path& scratch) {
+  config::Config c = resolved.config;
   const int motions = args["motions"].as<int>();
   const int64_t repeats = args.count("repeats") ? args["repeats"].as<int64_t>() : c.eval.repeats;
   if (motions < c.eval.batch_size)
@@ -82,8 +82,6 @@ int run_with(config::Config c, const cxxopts::ParseResult& args, const fs::path&
   const double protocol_s = seconds_since(start);
   const int64_t mm_items = std::min<int64_t>(c.eval.mm_samples, report.samples);
   const int64_t generated = repeats * (report.samples + mm_items * c.eval.mm_repeats);
-  rusage usage{};
-  ::getrusage(RUSAGE_SELF, &usage);
 
   // The compute bound: every generated motion's work counted from the model sizes (as
   // `bench stream` counts a segment's: text encoder, guided mask and residual passes, the
@@ -104,7 +102,7 @@ int run_with(config::Config c, const cxxopts::ParseResult& args, const fs::path&
                                               mask.ffn_width(), c.precision);
   const double bound_s = flop_per_motion * static_cast<double>(generated) / (gflops * 1e9);
 
-  const nlohmann::json result = {{"config", args.count("config") ? args["config"].as<std::string>() : "configs/humanml3d/paper.yaml"},
+  const nlohmann::json result = {{"config", resolved.source},
                                  {"precision", model::precision_name(c.precision)},
                                  {"threads", c.threads},
                                  {"test_items", static_cast<int64_t>(items.size())},
@@ -122,10 +120,8 @@ int run_with(config::Config c, const cxxopts::ParseResult& args, const fs::path&
                                  {"compute_bound_20_repeats_s", bound_s / static_cast<double>(repeats) * 20.0},
                                  {"write_and_load_data_s", data_s},
                                  {"build_models_s", models_s},
-                                 {"peak_resident_mb", static_cast<double>(usage.ru_maxrss) / 1024.0}};
-  std::cout << result.dump(2) << "\n";
-  if (args.count("json"))
-    write_file_atomic(args["json"].as<std::string>(), [&](std::ostream& out) { out << result.dump(2) << "\n"; });
+                                 {"peak_resident_mb", peak_resident_mb()}};
+  print_and_save_json(result, args);
   return 0;
 }
 
@@ -143,7 +139,7 @@ int run_bench_eval(int argc, char** argv) {
   // The random folder (about 0.5 GB at 4,384 motions) and the text artifacts go to a
   // scratch directory, removed afterwards.
   const ScratchDirectory scratch("motionstream_bench_eval");
-  return run_with(load_benchmark_config(args, "run_dir=" + scratch.path().string()).config, args, scratch.path());
+  return run_with(load_benchmark_config(args, "run_dir=" + scratch.path().string()), args, scratch.path());
 }
 
 const CommandRegistration registration("bench eval",

@@ -8,6 +8,7 @@
 #include <chrono>
 #include <iostream>
 
+#include "src/cli/bench_output.h"
 #include "src/cli/command_context.h"
 #include "src/cli/process_policy.h"
 #include "src/stream/compute_bound.h"
@@ -86,9 +87,7 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args)
                                  {"matmul_gflops_per_s", gflops},
                                  {"compute_bound_s", bound},
                                  {"p50_over_bound", p50 / bound}};
-  std::cout << report.dump(2) << "\n";
-  if (args.count("json"))
-    write_file_atomic(args["json"].as<std::string>(), [&](std::ostream& s) { s << report.dump(2) << "\n"; });
+  print_and_save_json(report, args);
   return 0;
 }
 

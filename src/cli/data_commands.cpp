@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "src/cli/bench_output.h"
 #include "src/cli/command.h"
 #include "src/data/humanml3d.h"
 #include "src/data/packed.h"
@@ -180,10 +181,7 @@ int run_bench(int argc, char** argv) {
             << folder_cold_s / packed_cold_s << "x   (folder / packed)\n"
             << "  (write folder " << write_s << " s, pack " << pack_s << " s, file "
             << fs::file_size(packed) / 1e6 << " MB)" << std::endl;
-  if (args.count("json")) {
-    const std::string text = result.dump(2) + "\n";
-    write_file_atomic(args["json"].as<std::string>(), [&](std::ostream& out) { out << text; });
-  }
+  save_json_if_asked(result, args);
   return 0;
 }
 

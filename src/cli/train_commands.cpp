@@ -1,7 +1,6 @@
 // motionstream train tokenizer|mask|residual|length|evaluator: every stage through the
 // same trainer, run directory RUN_DIR/<stage>, resolved config written beside it; and
 // `bench train`, the same steps timed.
-#include <sys/resource.h>
 
 #include <algorithm>
 #include <chrono>
@@ -12,6 +11,7 @@
 #include <nlohmann/json.hpp>
 #include <numeric>
 
+#include "src/cli/bench_output.h"
 #include "src/cli/command_context.h"
 #include "src/model/precision.h"
 #include "src/util/error.h"
@@ -155,8 +155,6 @@ int run_bench_train(int argc, char** argv) {
   }
   const double total = std::accumulate(seconds.begin(), seconds.end(), 0.0);
   std::sort(seconds.begin(), seconds.end());
-  rusage usage{};
-  ::getrusage(RUSAGE_SELF, &usage);
   nlohmann::json report = {{"stage", name},
                            {"config", context.resolved().source},
                            {"device", context.device().str()},
@@ -167,10 +165,8 @@ int run_bench_train(int argc, char** argv) {
                            {"seconds_per_step", total / static_cast<double>(seconds.size())},
                            {"seconds_per_step_p50", seconds[seconds.size() / 2]},
                            {"frames_per_s", frames / total},
-                           {"peak_resident_mb", static_cast<double>(usage.ru_maxrss) / 1024.0}};
-  std::cout << report.dump(2) << "\n";
-  if (args.count("json"))
-    write_file_atomic(args["json"].as<std::string>(), [&](std::ostream& out) { out << report.dump(2) << "\n"; });
+                           {"peak_resident_mb", peak_resident_mb()}};
+  print_and_save_json(report, args);
   return 0;
 }
 

@@ -1,0 +1,28 @@
+#include "src/cli/bench_output.h"
+
+#include <sys/resource.h>
+
+#include <iostream>
+
+#include "src/util/files.h"
+
+namespace ms::cli {
+
+double peak_resident_mb() {
+  rusage usage{};
+  ::getrusage(RUSAGE_SELF, &usage);
+  return static_cast<double>(usage.ru_maxrss) / 1024.0;  // kilobytes on Linux
+}
+
+void save_json_if_asked(const nlohmann::json& result, const cxxopts::ParseResult& args) {
+  if (!args.count("json")) return;
+  const std::string text = result.dump(2) + "\n";
+  write_file_atomic(args["json"].as<std::string>(), [&](std::ostream& out) { out << text; });
+}
+
+void print_and_save_json(const nlohmann::json& result, const cxxopts::ParseResult& args) {
+  std::cout << result.dump(2) << "\n";
+  save_json_if_asked(result, args);
+}
+
+}  // namespace ms::cli

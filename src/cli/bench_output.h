@@ -1,0 +1,18 @@
+// What the `bench` commands end with: their result as JSON, on stdout and in the file
+// `--json` names, and the peak resident memory they report.
+#pragma once
+#include <cxxopts.hpp>
+#include <nlohmann/json.hpp>
+
+namespace ms::cli {
+
+// Peak resident memory of this process so far, in MB.
+double peak_resident_mb();
+
+// Writes `result` to the file `--json` names, when it names one (atomically).
+void save_json_if_asked(const nlohmann::json& result, const cxxopts::ParseResult& args);
+
+// Prints `result` (indented) and saves it as save_json_if_asked does.
+void print_and_save_json(const nlohmann::json& result, const cxxopts::ParseResult& args);
+
+}  // namespace ms::cli
