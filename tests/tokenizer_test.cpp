@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "src/model/causal_conv.h"
+#include "src/model/precision.h"
 #include "src/model/rvq.h"
 #include "src/util/error.h"
 
@@ -64,9 +65,60 @@ TEST(CausalConv1d, PadsOnTheLeftOnly) {
   conv->conv->weight.copy_(torch::tensor({1.0f, 2.0f, 3.0f}).view({1, 1, 3}));
   conv->conv->bias.zero_();
   // An impulse at frame 0: out[t] = w[2 - t]. Symmetric padding would give out[0] = 2.
-  const torch::Tensor impulse = torch::tensor({1.0f, 0.0f, 0.0f, 0.0f, 0.0f}).view({1, 1, 5});
+  const torch::Tensor impulse = torch::tensor({1.0f, 0.0f, 0.0f, 0.0f, 0.0f}).view({1, 5, 1});
   const torch::Tensor out = conv(impulse).flatten();
   EXPECT_TRUE(torch::equal(out, torch::tensor({3.0f, 2.0f, 1.0f, 0.0f, 0.0f}))) << out;
+}
+
+TEST(CausalConv1d, EqualsLibTorchsConvolutionOnTheLeftPaddedInputInBothPrecisions) {
+  // Against torch::conv1d in float64 on (B, C, T) with the causal padding, forward and both
+  // gradients, for every kind of window the tokenizer uses: in float32 (LibTorch's
+  // convolution) and under bfloat16 autocast (the taps-side-by-side product), on inputs and
+  // weights that bfloat16 represents exactly, so only the products' rounding differs.
+  const auto representable = [](const torch::Tensor& x) { return x.to(torch::kBFloat16).to(torch::kFloat); };
+  for (const auto& options : {CausalConv1dOptions(5, 7, 1), CausalConv1dOptions(5, 7, 3),
+                              CausalConv1dOptions(5, 7, 3).dilation(9), CausalConv1dOptions(5, 7, 4).stride(2),
+                              CausalConv1dOptions(5, 7, 6).stride(3).dilation(2)}) {
+    CausalConv1d conv(options);
+    {
+      torch::NoGradGuard no_grad;
+      for (auto& p : conv->parameters()) p.copy_(representable(p));
+    }
+    const torch::Tensor input = representable(torch::randn({3, 23, 5})).requires_grad_(true);
+    const torch::Tensor weight = conv->conv->weight;
+
+    const torch::Tensor input64 = input.detach().to(torch::kDouble).requires_grad_(true);
+    const torch::Tensor weight64 = weight.detach().to(torch::kDouble).requires_grad_(true);
+    const torch::Tensor padded = torch::constant_pad_nd(input64.transpose(1, 2), {conv->left_padding(), 0});
+    const torch::Tensor reference =
+        torch::nn::functional::conv1d(padded, weight64,
+                                      torch::nn::functional::Conv1dFuncOptions()
+                                          .bias(conv->conv->bias.detach().to(torch::kDouble))
+                                          .stride(options.stride())
+                                          .dilation(options.dilation()))
+            .transpose(1, 2);
+    const torch::Tensor upstream = representable(torch::randn(reference.sizes())).to(torch::kDouble);
+    const auto reference_grads = torch::autograd::grad({reference}, {input64, weight64}, {upstream});
+    const auto relative = [](const torch::Tensor& ours, const torch::Tensor& expected) {
+      return max_abs_diff(ours.to(torch::kDouble), expected) / expected.abs().max().item<double>();
+    };
+    for (const Precision precision : {Precision::kFloat32, Precision::kBFloat16}) {
+      torch::Tensor ours;
+      {
+        PrecisionScope scope(precision, torch::kCPU);
+        ours = conv(input);
+      }
+      const auto grads = torch::autograd::grad({ours}, {input, weight}, {upstream.to(ours.scalar_type())});
+      ASSERT_EQ(ours.sizes(), reference.sizes());
+      EXPECT_EQ(ours.size(1), 23 / options.stride());
+      // bfloat16: its 2^-8 rounding of the products' inputs and outputs (up to 1.6 % of the
+      // largest weight gradient measured); a wrong tap or stride is off by the whole value.
+      const double tolerance = precision == Precision::kFloat32 ? 1e-6 : 3e-2;
+      EXPECT_LT(relative(ours, reference), tolerance) << precision_name(precision);
+      EXPECT_LT(relative(grads[0], reference_grads[0]), tolerance) << precision_name(precision);
+      EXPECT_LT(relative(grads[1], reference_grads[1]), tolerance) << precision_name(precision);
+    }
+  }
 }
 
 TEST(CausalConv1d, StridedOutputSeesItsStrideBlockAndNothingLater) {
@@ -74,13 +126,13 @@ TEST(CausalConv1d, StridedOutputSeesItsStrideBlockAndNothingLater) {
   conv->to(torch::kDouble);
   torch::NoGradGuard no_grad;
   const int64_t frames = 15;
-  const torch::Tensor input = torch::randn({1, 3, frames}, torch::kDouble);
+  const torch::Tensor input = torch::randn({1, frames, 3}, torch::kDouble);
   const torch::Tensor base = conv(input);
-  ASSERT_EQ(base.size(2), frames / 2);
+  ASSERT_EQ(base.size(1), frames / 2);
   for (int64_t f = 0; f < 2 * (frames / 2); ++f) {
     torch::Tensor changed = input.clone();
-    changed.select(2, f).add_(1.0);
-    const torch::Tensor diff = (conv(changed) - base).abs().amax({0, 1});
+    changed.select(1, f).add_(1.0);
+    const torch::Tensor diff = (conv(changed) - base).abs().amax({0, 2});
     // Output t reads frames 2t-2 .. 2t+1: the first output frame f reaches is floor(f / 2).
     for (int64_t t = 0; t < f / 2; ++t) EXPECT_EQ(diff[t].item<double>(), 0.0) << "frame " << f << " output " << t;
     EXPECT_GT(diff[f / 2].item<double>(), 1e-6) << "frame " << f;
@@ -90,20 +142,20 @@ TEST(CausalConv1d, StridedOutputSeesItsStrideBlockAndNothingLater) {
 TEST(CausalConv1d, StreamMatchesWholeSequence) {
   std::mt19937 rng(2);
   for (const auto& options : {CausalConv1dOptions(3, 5, 4).stride(2), CausalConv1dOptions(3, 5, 3).dilation(9),
-                              CausalConv1dOptions(3, 5, 6).stride(3).dilation(2)}) {
+                              CausalConv1dOptions(3, 5, 6).stride(3).dilation(2), CausalConv1dOptions(3, 5, 1)}) {
     CausalConv1d conv(options);
     torch::NoGradGuard no_grad;
-    const torch::Tensor input = torch::randn({2, 3, 61});
+    const torch::Tensor input = torch::randn({2, 61, 3});
     CausalConv1dState state;
     std::vector<torch::Tensor> pieces;
     int64_t offset = 0, emitted = 0;
     for (int64_t n : random_chunks(61, rng)) {
-      pieces.push_back(conv->stream(input.narrow(2, offset, n), state));
+      pieces.push_back(conv->stream(input.narrow(1, offset, n), state));
       offset += n;
-      emitted += pieces.back().size(2);
+      emitted += pieces.back().size(1);
       EXPECT_EQ(emitted, offset / options.stride()) << "an output comes as soon as its stride block is complete";
     }
-    const torch::Tensor streamed = torch::cat(pieces, 2);
+    const torch::Tensor streamed = torch::cat(pieces, 1);
     const torch::Tensor whole = conv(input);
     ASSERT_EQ(streamed.sizes(), whole.sizes());
     EXPECT_LT(max_abs_diff(streamed, whole), 1e-5);

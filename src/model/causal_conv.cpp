@@ -1,5 +1,7 @@
 #include "src/model/causal_conv.h"
 
+#include "src/model/precision.h"
+
 namespace ms::model {
 
 CausalConv1dImpl::CausalConv1dImpl(CausalConv1dOptions options_) : options(std::move(options_)) { reset(); }
@@ -24,20 +26,38 @@ torch::Tensor CausalConv1dImpl::forward(const torch::Tensor& input) {
 }
 
 torch::Tensor CausalConv1dImpl::stream(const torch::Tensor& chunk, CausalConv1dState& state) {
-  TORCH_CHECK(chunk.dim() == 3 && chunk.size(1) == options.in_channels(), "CausalConv1d: expected (B, ",
-              options.in_channels(), ", T), got ", chunk.sizes());
-  const torch::Tensor history =
-      state.pending.defined() ? state.pending
-                              : torch::zeros({chunk.size(0), options.in_channels(), left_padding()}, chunk.options());
-  const torch::Tensor buffered = torch::cat({history, chunk}, 2);
-  const int64_t length = buffered.size(2);
+  TORCH_CHECK(chunk.dim() == 3 && chunk.size(2) == options.in_channels(), "CausalConv1d: expected (B, T, ",
+              options.in_channels(), "), got ", chunk.sizes());
+  torch::Tensor buffered = chunk;
+  if (state.pending.defined())
+    buffered = torch::cat({state.pending, chunk}, 1);
+  else if (left_padding() > 0)
+    buffered = torch::cat({torch::zeros({chunk.size(0), left_padding(), options.in_channels()}, chunk.options()), chunk}, 1);
+  const int64_t length = buffered.size(1);
   const int64_t window = receptive_field();
   const int64_t stride = options.stride();
   const int64_t outputs = length >= window ? (length - window) / stride + 1 : 0;
   const int64_t consumed = outputs * stride;
-  state.pending = buffered.narrow(2, consumed, length - consumed).contiguous();
-  if (outputs == 0) return torch::zeros({chunk.size(0), options.out_channels(), 0}, chunk.options());
-  return conv->forward(buffered.narrow(2, 0, (outputs - 1) * stride + window));
+  state.pending = buffered.narrow(1, consumed, length - consumed).contiguous();
+  if (outputs == 0) return torch::zeros({chunk.size(0), 0, options.out_channels()}, chunk.options());
+  return convolve(buffered, outputs);
+}
+
+torch::Tensor CausalConv1dImpl::convolve(const torch::Tensor& buffered, int64_t outputs) {
+  if (!products_in_bfloat16(buffered))
+    return conv->forward(buffered.narrow(1, 0, (outputs - 1) * options.stride() + receptive_field()).transpose(1, 2))
+        .transpose(1, 2);
+  const int64_t kernel = options.kernel_size(), stride = options.stride(), dilation = options.dilation();
+  if (kernel == 1 && stride == 1)
+    return torch::linear(buffered.narrow(1, 0, outputs), conv->weight.squeeze(2), conv->bias);
+  // Tap j of output t is input frame stride·t + j·dilation: the taps side by side, tap-major,
+  // against the weight (C_out, C_in, k) reordered to (C_out, k·C_in).
+  std::vector<torch::Tensor> taps;
+  taps.reserve(static_cast<size_t>(kernel));
+  for (int64_t j = 0; j < kernel; ++j)
+    taps.push_back(buffered.slice(1, j * dilation, j * dilation + (outputs - 1) * stride + 1, stride));
+  const torch::Tensor weight = conv->weight.permute({0, 2, 1}).reshape({options.out_channels(), -1});
+  return torch::linear(torch::cat(taps, 2), weight, conv->bias);
 }
 
 }  // namespace ms::model

@@ -1,6 +1,14 @@
 // Causal 1D convolution along time, runnable on a whole sequence or chunk by chunk.
 //
-// Layout (B, C, T) like torch::nn::Conv1d. Output frame t is computed from the input
+// Layout (B, T, C), time-major like the features and latents around it. The weights are a
+// torch::nn::Conv1d's (its initialisation and checkpoint entries). In bfloat16 the product
+// is one matrix product over the kernel's taps laid side by side (B·T rows × k·C_in): on
+// CPU that avoids oneDNN's reorders between LibTorch's (B, C, T) and its blocked layout
+// around every convolution and its slow gemm path for the dilated backward passes (README
+// "Performance": tokenizer training step 2.6 -> 1.8 s); on CUDA it is one GEMM. In float32
+// LibTorch's convolution is faster on CPU than OpenBLAS's sgemm and is used instead.
+//
+// Output frame t is computed from the input
 // window that ENDS at input frame stride·t + stride − 1: nothing later is ever read, and
 // a strided conv emits an output as soon as the last frame of its stride block arrives.
 // The left padding is therefore (k−1)·dilation + 1 − stride, which is (k−1)·dilation for
@@ -29,7 +37,7 @@ struct CausalConv1dOptions {
 // Default-constructed = start of a stream, where the context is zeros exactly as the
 // padding of a whole-sequence pass.
 struct CausalConv1dState {
-  torch::Tensor pending;  // (B, C_in, n), n in [left_padding, left_padding + stride)
+  torch::Tensor pending;  // (B, n, C_in), n in [left_padding, left_padding + stride)
 };
 
 class CausalConv1dImpl : public torch::nn::Cloneable<CausalConv1dImpl> {
@@ -37,7 +45,7 @@ class CausalConv1dImpl : public torch::nn::Cloneable<CausalConv1dImpl> {
   explicit CausalConv1dImpl(CausalConv1dOptions options);
   void reset() override;
 
-  // Whole sequence (B, C_in, T) -> (B, C_out, floor(T / stride)).
+  // Whole sequence (B, T, C_in) -> (B, floor(T / stride), C_out).
   torch::Tensor forward(const torch::Tensor& input);
   // One chunk of a stream (any length, 0 included) -> every output that the frames seen
   // so far complete. Concatenated chunk outputs equal forward() on the concatenated input.
@@ -48,6 +56,10 @@ class CausalConv1dImpl : public torch::nn::Cloneable<CausalConv1dImpl> {
 
   CausalConv1dOptions options;
   torch::nn::Conv1d conv{nullptr};
+
+ private:
+  // The `outputs` frames of a buffered window (B, L, C_in) that starts with the left context.
+  torch::Tensor convolve(const torch::Tensor& buffered, int64_t outputs);
 };
 TORCH_MODULE(CausalConv1d);
 

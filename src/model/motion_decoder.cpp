@@ -17,7 +17,7 @@ torch::Tensor UpsampleBlockImpl::forward(const torch::Tensor& input) {
 }
 
 torch::Tensor UpsampleBlockImpl::stream(const torch::Tensor& chunk, UpsampleBlockState& state) {
-  const torch::Tensor upsampled = resnet->stream(chunk, state.resnet).repeat_interleave(options.stride(), 2);
+  const torch::Tensor upsampled = resnet->stream(chunk, state.resnet).repeat_interleave(options.stride(), 1);
   return conv->stream(upsampled, state.conv);
 }
 
@@ -52,11 +52,11 @@ torch::Tensor MotionDecoderImpl::forward(const torch::Tensor& latents) {
 torch::Tensor MotionDecoderImpl::stream(const torch::Tensor& chunk, DecoderState& state) {
   TORCH_CHECK(chunk.dim() == 3 && chunk.size(2) == options.code_dim(), "MotionDecoder: expected (B, T', ",
               options.code_dim(), ") latents, got ", chunk.sizes());
-  torch::Tensor hidden = torch::relu(input_conv->stream(projection->forward(chunk.transpose(1, 2)), state.input));
+  torch::Tensor hidden = torch::relu(input_conv->stream(projection->forward(chunk), state.input));
   state.blocks.resize(blocks.size());
   for (size_t i = 0; i < blocks.size(); ++i) hidden = blocks[i]->stream(hidden, state.blocks[i]);
   hidden = torch::relu(output_conv->stream(hidden, state.output));
-  return final_conv->stream(hidden, state.final).transpose(1, 2);
+  return final_conv->stream(hidden, state.final);
 }
 
 }  // namespace ms::model

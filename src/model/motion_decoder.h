@@ -24,7 +24,7 @@ class UpsampleBlockImpl : public torch::nn::Cloneable<UpsampleBlockImpl> {
  public:
   explicit UpsampleBlockImpl(MotionConvOptions options);
   void reset() override;
-  torch::Tensor forward(const torch::Tensor& input);  // (B, W, T) -> (B, W, T · stride)
+  torch::Tensor forward(const torch::Tensor& input);  // (B, T, W) -> (B, T · stride, W)
   // Nearest upsampling maps each input frame to `stride` output frames on its own, so it
   // needs no state; the conv after it carries its left context.
   torch::Tensor stream(const torch::Tensor& chunk, UpsampleBlockState& state);

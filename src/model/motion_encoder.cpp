@@ -43,11 +43,10 @@ torch::Tensor MotionEncoderImpl::forward(const torch::Tensor& features) {
 torch::Tensor MotionEncoderImpl::stream(const torch::Tensor& chunk, EncoderState& state) {
   TORCH_CHECK(chunk.dim() == 3 && chunk.size(2) == options.input_dim(), "MotionEncoder: expected (B, T, ",
               options.input_dim(), ") features, got ", chunk.sizes());
-  torch::Tensor hidden = torch::relu(input_conv->stream(chunk.transpose(1, 2), state.input));
+  torch::Tensor hidden = torch::relu(input_conv->stream(chunk, state.input));
   state.blocks.resize(blocks.size());
   for (size_t i = 0; i < blocks.size(); ++i) hidden = blocks[i]->stream(hidden, state.blocks[i]);
-  hidden = projection->forward(output_conv->stream(hidden, state.output));
-  return hidden.transpose(1, 2);
+  return projection->forward(output_conv->stream(hidden, state.output));
 }
 
 }  // namespace ms::model

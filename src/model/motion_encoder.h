@@ -22,7 +22,7 @@ class DownsampleBlockImpl : public torch::nn::Cloneable<DownsampleBlockImpl> {
  public:
   explicit DownsampleBlockImpl(MotionConvOptions options);
   void reset() override;
-  torch::Tensor forward(const torch::Tensor& input);  // (B, W, T) -> (B, W, T / stride)
+  torch::Tensor forward(const torch::Tensor& input);  // (B, T, W) -> (B, T / stride, W)
   torch::Tensor stream(const torch::Tensor& chunk, DownsampleBlockState& state);
 
   MotionConvOptions options;

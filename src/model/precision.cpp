@@ -16,6 +16,12 @@ at::Tensor at_least_float32(const at::Tensor& x) {
   return reduced ? x.to(at::kFloat) : x;
 }
 
+bool products_in_bfloat16(const at::Tensor& input) {
+  if (input.scalar_type() == at::kBFloat16) return true;
+  if (input.is_cuda()) return at::autocast::is_enabled() && at::autocast::get_autocast_gpu_dtype() == at::kBFloat16;
+  return at::autocast::is_cpu_enabled() && at::autocast::get_autocast_cpu_dtype() == at::kBFloat16;
+}
+
 std::string precision_name(Precision precision) {
   for (const auto& [name, value] : kPrecisions)
     if (value == precision) return name;

@@ -26,6 +26,10 @@ at::Tensor at_least_float32(const at::Tensor& x);
 
 std::string precision_name(Precision precision);
 
+// Whether a product of `input` (with float32 or bfloat16 weights) runs in bfloat16 here:
+// `input` is bfloat16, or autocast to bfloat16 is on for its device type.
+bool products_in_bfloat16(const at::Tensor& input);
+
 // Whether `device` multiplies bfloat16 faster than float32: a CPU with AVX-512 BF16 or
 // AMX (flags of /proc/cpuinfo), a CUDA device of compute capability 8.0 or later.
 bool has_fast_bfloat16(const c10::Device& device);

@@ -24,7 +24,7 @@ class ResidualConvBlockImpl : public torch::nn::Cloneable<ResidualConvBlockImpl>
   explicit ResidualConvBlockImpl(ResidualConvBlockOptions options);
   void reset() override;
 
-  torch::Tensor forward(const torch::Tensor& input);  // (B, C, T) -> (B, C, T)
+  torch::Tensor forward(const torch::Tensor& input);  // (B, T, C) -> (B, T, C)
   // Only the dilated conv looks back in time; the 1x1 conv needs no state.
   torch::Tensor stream(const torch::Tensor& chunk, CausalConv1dState& state);
 
@@ -55,7 +55,7 @@ class ResNet1DImpl : public torch::nn::Cloneable<ResNet1DImpl> {
   explicit ResNet1DImpl(ResNet1DOptions options);
   void reset() override;
 
-  torch::Tensor forward(const torch::Tensor& input);  // (B, C, T) -> (B, C, T)
+  torch::Tensor forward(const torch::Tensor& input);  // (B, T, C) -> (B, T, C)
   torch::Tensor stream(const torch::Tensor& chunk, ResNet1DState& state);
 
   ResNet1DOptions options;
