@@ -20,6 +20,7 @@
 #include "src/data/random_humanml3d.h"
 #include "src/model/precision.h"
 #include "src/pipeline/text_to_motion.h"
+#include "src/runtime/compute_throughput.h"
 #include "src/stream/compute_bound.h"
 #include "src/util/error.h"
 #include "src/util/files.h"
@@ -98,8 +99,8 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args,
   const double flop_per_motion =
       2.0 * stream::first_frame_macs(c, std::llround(text_tokens / n), motion_tokens, 0, *generator, motion_tokens);
   const model::TransformerOptions& mask = c.mask.backbone();
-  const double gflops = stream::matmul_gflops(2 * c.eval.batch_size * motion_tokens / mask.compression(), mask.width(),
-                                              mask.ffn_width(), c.precision);
+  const double gflops = runtime::matmul_gflops(2 * c.eval.batch_size * motion_tokens / mask.compression(), mask.width(),
+                                              mask.ffn_width(), c.precision, device);
   const double bound_s = flop_per_motion * static_cast<double>(generated) / (gflops * 1e9);
 
   const nlohmann::json result = {{"config", resolved.source},

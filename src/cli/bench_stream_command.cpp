@@ -11,6 +11,7 @@
 #include "src/cli/bench_output.h"
 #include "src/cli/command_context.h"
 #include "src/cli/process_policy.h"
+#include "src/runtime/compute_throughput.h"
 #include "src/stream/compute_bound.h"
 #include "src/stream/motion_stream.h"
 #include "src/util/error.h"
@@ -64,7 +65,7 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args)
       stream::first_frame_macs(c, std::llround(text_tokens), tokens, c.generate.memory_tokens, *generator, 2);
   const model::TransformerOptions& mask = c.mask.backbone();
   const int64_t rows = 2 * (c.generate.memory_tokens + tokens) / mask.compression();
-  const double gflops = stream::matmul_gflops(rows, mask.width(), mask.ffn_width(), c.precision);
+  const double gflops = runtime::matmul_gflops(rows, mask.width(), mask.ffn_width(), c.precision, device);
   const double bound = 2.0 * macs / (gflops * 1e9);
 
   nlohmann::json by_instruction;

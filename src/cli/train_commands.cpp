@@ -14,6 +14,8 @@
 #include "src/cli/bench_output.h"
 #include "src/cli/command_context.h"
 #include "src/model/precision.h"
+#include "src/runtime/compute_throughput.h"
+#include "src/util/flop_counter.h"
 #include "src/util/error.h"
 #include "src/util/files.h"
 #include "train/distributed.h"
@@ -111,6 +113,25 @@ const std::vector<CommandRegistration> training_commands = [] {
   return registrations;
 }();
 
+// The matrix products of one training step of a whole batch (forward and backward),
+// counted in a step of its own after the timed ones: counting hooks every operator and
+// would slow them down.
+double step_flops(train::Stage& stage, const train::TrainerOptions& o) {
+  train::Batch batch;
+  for (int64_t i = 0; i < o.batch_size; ++i) batch.items.push_back(i % stage.num_train_items());
+  batch.step = o.steps + 1;
+  const auto alone = train::single_process();
+  batch.collective = alone.get();
+  for (auto& named : stage.modules()) named.second->train();
+  const FlopCounter counter;
+  train::StepResult result = [&] {
+    const model::PrecisionScope precision(o.precision, o.device);
+    return stage.train_step(batch);
+  }();
+  result.loss.backward();
+  return counter.flops();
+}
+
 // `bench train --stage S`: the stage's own training steps through the trainer (its data
 // path, loss, optimiser and, for several processes, its collectives), in a scratch run
 // directory; the first --warmup steps are not timed.
@@ -142,6 +163,11 @@ int run_bench_train(int argc, char** argv) {
   const ScratchDirectory scratch("ms_bench_train_" + name);
   train::Trainer trainer(*stage, o, scratch.path());
   trainer.train();
+  // The bound: the step's products at the throughput of one large product in the run's
+  // precision, measured now on the run's device and threads.
+  const double flop_per_step = step_flops(*stage, o);
+  const double gflops = runtime::matmul_gflops(4096, 1024, 1024, c.precision, context.device());
+  const double bound_s = flop_per_step / (gflops * 1e9);
 
   // Per-step lines of the timed steps: seconds = 1 / steps_per_s, frames = frames_per_s · seconds.
   std::vector<double> seconds;
@@ -165,6 +191,10 @@ int run_bench_train(int argc, char** argv) {
                            {"seconds_per_step", total / static_cast<double>(seconds.size())},
                            {"seconds_per_step_p50", seconds[seconds.size() / 2]},
                            {"frames_per_s", frames / total},
+                           {"gflop_per_step", flop_per_step / 1e9},
+                           {"matmul_gflops_per_s", gflops},
+                           {"compute_bound_s", bound_s},
+                           {"p50_over_bound", seconds[seconds.size() / 2] / bound_s},
                            {"peak_resident_mb", peak_resident_mb()}};
   print_and_save_json(report, args);
   return 0;

@@ -1,7 +1,5 @@
 #include "src/stream/compute_bound.h"
 
-#include <chrono>
-
 namespace ms::stream {
 
 double first_frame_macs(const config::Config& c, int64_t text_tokens, int64_t tokens, int64_t memory,
@@ -29,22 +27,6 @@ double first_frame_macs(const config::Config& c, int64_t text_tokens, int64_t to
   for (const auto& p : g.tokenizer()->decoder->named_parameters())
     if (p.value().dim() == 3) decoder += static_cast<double>(p.value().numel()) * static_cast<double>(chunk_tokens * per_token);
   return text + mask + residual + decoder;
-}
-
-double matmul_gflops(int64_t rows, int64_t width, int64_t ffn, model::Precision precision) {
-  torch::InferenceMode inference;
-  const auto type = precision == model::Precision::kBFloat16 ? torch::kBFloat16 : torch::kFloat32;
-  const torch::Tensor a = torch::randn({rows, width}).to(type), b = torch::randn({width, ffn}).to(type);
-  torch::Tensor c = torch::matmul(a, b);
-  int64_t n = 0;
-  const auto start = std::chrono::steady_clock::now();
-  double seconds = 0;
-  while (seconds < 0.5) {
-    c = torch::matmul(a, b);
-    ++n;
-    seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  }
-  return 2.0 * static_cast<double>(rows * width * ffn * n) / seconds / 1e9;
 }
 
 }  // namespace ms::stream

@@ -1,6 +1,6 @@
 // The compute bound of streaming: the floating-point work from an instruction to its
-// first frame, counted from the model sizes, and the matrix-product throughput it is
-// divided by (`motionstream bench stream` reports latency against it).
+// first frame, counted from the model sizes (`motionstream bench stream` reports latency
+// against it divided by runtime::matmul_gflops).
 #pragma once
 #include <cstdint>
 
@@ -15,9 +15,5 @@ namespace ms::stream {
 // chunk of `chunk_tokens` tokens.
 double first_frame_macs(const config::Config& config, int64_t text_tokens, int64_t tokens, int64_t memory,
                         pipeline::TextToMotion& generator, int64_t chunk_tokens);
-
-// Sustained GFLOP/s of matrix products (rows × width) · (width × ffn) on the CPU, in
-// `precision`'s type (bfloat16 products for bfloat16 autocast).
-double matmul_gflops(int64_t rows, int64_t width, int64_t ffn, model::Precision precision);
 
 }  // namespace ms::stream
