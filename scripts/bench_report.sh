@@ -40,8 +40,8 @@ paper="--config configs/humanml3d/paper.yaml"
   echo
   echo "## Training steps (\`bench train\`)"
   echo
-  echo "| config | stage | batch | s/step (mean) | s/step (p50) | frames/s | peak memory (MB) |"
-  echo "|---|---|---|---|---|---|---|"
+  echo "| config | stage | batch | s/step (mean) | s/step (p50) | compute bound (s) | p50 / bound | frames/s | peak memory (MB) |"
+  echo "|---|---|---|---|---|---|---|---|---|"
 } > "$out"
 
 for size in tiny paper; do
@@ -59,7 +59,7 @@ for size in tiny paper; do
     "$ms" bench train --stage $stage $config --run-dir "$run" --set data.root="$work/synthetic" \
       --set threads="$threads" --set precision="$precision" "${batch[@]}" --steps $steps --warmup 1 --json "$work/$size-$stage.json" > /dev/null 2>&1
     j="$work/$size-$stage.json"
-    echo "| $size | $stage | $(field "$j" batch_size) | $(field "$j" seconds_per_step) | $(field "$j" seconds_per_step_p50) | $(field "$j" frames_per_s) | $(field "$j" peak_resident_mb) |" >> "$out"
+    echo "| $size | $stage | $(field "$j" batch_size) | $(field "$j" seconds_per_step) | $(field "$j" seconds_per_step_p50) | $(field "$j" compute_bound_s) | $(field "$j" p50_over_bound) | $(field "$j" frames_per_s) | $(field "$j" peak_resident_mb) |" >> "$out"
   done
 done
 

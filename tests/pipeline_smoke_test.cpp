@@ -131,6 +131,13 @@ TEST_F(PipelineSmoke, Reconstruction) {
   EXPECT_NEAR(timed["frames_per_s"].get<double>() * timed["seconds_per_step"].get<double>(), 2 * 64, 1e-6)
       << "2 windows of 64 frames per step";
   EXPECT_GT(timed["peak_resident_mb"].get<double>(), 10.0);
+  // The bound: the step's products (counted as tests/flop_counter_test.cpp checks) at the
+  // measured throughput.
+  EXPECT_GT(timed["gflop_per_step"].get<double>(), 0.0);
+  EXPECT_NEAR(timed["compute_bound_s"].get<double>(),
+              timed["gflop_per_step"].get<double>() / timed["matmul_gflops_per_s"].get<double>(), 1e-9);
+  EXPECT_NEAR(timed["p50_over_bound"].get<double>(),
+              timed["seconds_per_step_p50"].get<double>() / timed["compute_bound_s"].get<double>(), 1e-6);
   EXPECT_NE(test::run_cli("bench train --stage nothing").exit_code, 0);
 
   auto missing = test::run_cli("eval reconstruction --run-dir " + (dir() / "nothing").string() + " --set data.root=" + packed());
