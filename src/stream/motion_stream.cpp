@@ -1,5 +1,4 @@
 #include "src/stream/motion_stream.h"
-#include <torch/csrc/autograd/profiler_legacy.h>
 
 #include <cmath>
 #include <istream>
@@ -77,8 +76,6 @@ void MotionStream::run() {
 }
 
 SegmentTiming MotionStream::generate(const Instruction& instruction) {
-  std::unique_ptr<torch::autograd::profiler::RecordProfile> trace;
-  if (getenv("MS_TRACE") && segments_ == 6) trace = std::make_unique<torch::autograd::profiler::RecordProfile>(std::string(getenv("MS_TRACE")));
   const auto start = std::chrono::steady_clock::now();
   torch::InferenceMode inference;
   const model::PrecisionScope precision = generator_.precision_scope();
@@ -104,7 +101,7 @@ SegmentTiming MotionStream::generate(const Instruction& instruction) {
     chunk.segment_end = first + n >= tokens;
     frames_emitted_ += chunk.features.rows();
     timing.frames += chunk.features.rows();
-    if (first == 0) { timing.to_first_frame_s = seconds_since(start); trace.reset(); }
+    if (first == 0) timing.to_first_frame_s = seconds_since(start);
     on_frames_(chunk);
   }
   timing.to_last_frame_s = seconds_since(start);
