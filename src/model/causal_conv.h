@@ -5,7 +5,7 @@
 // is one matrix product over the kernel's taps laid side by side (B·T rows × k·C_in): on
 // CPU that avoids oneDNN's reorders between LibTorch's (B, C, T) and its blocked layout
 // around every convolution and its slow gemm path for the dilated backward passes (README
-// "Performance": tokenizer training step 2.6 -> 1.8 s); on CUDA it is one GEMM. In float32
+// "Precision": tokenizer training step 2.6 -> 1.8-2.0 s); on CUDA it is one GEMM. In float32
 // LibTorch's convolution is faster on CPU than OpenBLAS's sgemm and is used instead.
 //
 // Output frame t is computed from the input

@@ -12,7 +12,7 @@ double matmul_gflops(int64_t rows, int64_t width, int64_t ffn, model::Precision 
   const auto options = torch::TensorOptions().dtype(type).device(device);
   const torch::Tensor a = torch::randn({rows, width}, options), b = torch::randn({width, ffn}, options);
   // A tensor's values on the host wait for the device to finish the products before it.
-  const auto finish = [&](const torch::Tensor& t) { t.select(0, 0).select(0, 0).item<float>(); };
+  const auto finish = [](const torch::Tensor& t) { t.select(0, 0).select(0, 0).item<float>(); };
   torch::Tensor c = torch::matmul(a, b);
   finish(c);
   int64_t n = 0;
