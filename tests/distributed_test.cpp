@@ -17,6 +17,7 @@
 #include <thread>
 
 #include "src/util/error.h"
+#include "src/util/ports.h"
 #include "tests/expect_error.h"
 #include "tests/humanml3d_fixture.h"
 
@@ -313,7 +314,7 @@ pid_t start_cli_rank(const std::string& args, int rank, int port, const fs::path
 TEST_F(DataParallel, AKilledRankStopsTheOtherAndTheRunResumesOnOneRank) {
   const fs::path run = dir() / "killed", reference = dir() / "uninterrupted";
   const std::string command = train("tokenizer", run, 30);
-  const int port = 29000 + static_cast<int>(::getpid() % 2000);
+  const int port = free_local_port();
   const pid_t rank0 = start_cli_rank(command, 0, port, dir() / "rank0.log");
   const pid_t rank1 = start_cli_rank(command, 1, port, dir() / "rank1.log");
   // Once the first checkpoint exists, rank 1 is killed without warning.

@@ -1,9 +1,7 @@
 // `motionstream launch --nproc N -- COMMAND ...`: N local processes of one
 // data-parallel job (single-node runs and tests), with the variables torchrun sets.
-#include <netinet/in.h>
 #include <signal.h>
 #include <spawn.h>
-#include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -15,25 +13,12 @@
 
 #include "src/cli/command.h"
 #include "src/util/error.h"
+#include "src/util/ports.h"
 
 extern char** environ;
 
 namespace ms::cli {
 namespace {
-
-// A TCP port no one listens on now (the kernel's choice for port 0).
-int free_port() {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in address{};
-  address.sin_family = AF_INET;
-  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  socklen_t length = sizeof address;
-  if (fd < 0 || ::bind(fd, reinterpret_cast<sockaddr*>(&address), sizeof address) != 0 ||
-      ::getsockname(fd, reinterpret_cast<sockaddr*>(&address), &length) != 0)
-    throw DataError("launch: cannot find a free port on 127.0.0.1");
-  ::close(fd);
-  return ntohs(address.sin_port);
-}
 
 int run_launch(int argc, char** argv) {
   int split = 1;
@@ -47,7 +32,7 @@ int run_launch(int argc, char** argv) {
   if (split + 1 >= argc) throw UsageError("launch: give the command after --, e.g. launch --nproc 2 -- motionstream train mask");
   const int nproc = args["nproc"].as<int>();
   if (nproc < 1) throw UsageError("--nproc must be at least 1");
-  const int port = args.count("master-port") ? args["master-port"].as<int>() : free_port();
+  const int port = args.count("master-port") ? args["master-port"].as<int>() : free_local_port();
 
   std::vector<char*> command(argv + split + 1, argv + argc);
   command.push_back(nullptr);
