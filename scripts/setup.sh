@@ -19,6 +19,7 @@ done
 packages=(
   cmake ninja-build g++ ccache pkg-config
   libtorch-dev libgloo-dev libopenblas0-pthread   # LibTorch 1.13 (CPU), c10d headers, fast BLAS
+  libdnnl-dev                                     # oneDNN, LibTorch's own: inference products on weights packed once
   libeigen3-dev libyaml-cpp-dev libcxxopts-dev libhdf5-dev nlohmann-json3-dev
   libspdlog-dev libfmt-dev zlib1g-dev libgtest-dev
   libre2-dev libutf8proc-dev                      # CLIP tokenizer: Unicode regex classes, case and NFC

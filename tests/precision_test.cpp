@@ -9,6 +9,7 @@
 #include "src/model/decoding.h"
 #include "src/model/inference_weights.h"
 #include "src/model/mask_transformer.h"
+#include "src/model/packed_matmul.h"
 #include "src/model/precision.h"
 #include "src/model/residual_transformer.h"
 #include "src/model/tokenizer.h"
@@ -177,15 +178,22 @@ TEST_P(EveryInjection, TransformerLogitsInBfloat16StayCloseToFloat32) {
   // Guidance and sampling read bfloat16 logits as float32.
   EXPECT_EQ(guided(mask_bfloat16, residual_bfloat16, 2.0).scalar_type(), torch::kFloat);
 
-  // The matrix-product weights stored in bfloat16 once (inference): bit for bit what
-  // autocast computes casting them on every call; biases, embeddings and layer norms stay
-  // float32.
+  // The matrix-product weights stored in bfloat16 once (inference): what autocast computes
+  // casting them on every call, bit for bit, or within bfloat16 rounding of it where the
+  // CPU products run on packed weights (their biases are added in float32); biases,
+  // embeddings and layer norms stay float32.
   store_matmul_weights_for_inference(*mask, Precision::kBFloat16);
   store_matmul_weights_for_inference(*residual, Precision::kBFloat16);
   store_matmul_weights_for_inference(*residual, Precision::kBFloat16);  // idempotent
   const auto [mask_stored, residual_stored] = logits();
-  EXPECT_TRUE(torch::equal(mask_stored, mask_bfloat16));
-  EXPECT_TRUE(torch::equal(residual_stored, residual_bfloat16));
+  for (const auto& [stored, autocast] : {std::pair{mask_stored, mask_bfloat16}, std::pair{residual_stored, residual_bfloat16}}) {
+    if (!PackedMatmul::available()) {
+      EXPECT_TRUE(torch::equal(stored, autocast));
+      continue;
+    }
+    const torch::Tensor x = stored.to(torch::kFloat), y = autocast.to(torch::kFloat);
+    EXPECT_LT(((x - y).norm() / y.norm()).item<double>(), 0.01);
+  }
   const auto parameters = mask->named_parameters();
   for (const char* name : {"head.weight", "backbone.blocks.0.self_attention.in_proj_weight",
                            "backbone.blocks.0.self_attention.out_proj.weight", "backbone.blocks.0.ffn.0.weight"})

@@ -76,6 +76,8 @@ TEST(Attention, CachedKeyValuesGiveTheSameOutput) {
   const torch::Tensor x = torch::randn({2, 4, 16}), context = torch::randn({2, 9, 16});
   const model::KeyValue kv = attention->project_key_value(context);
   EXPECT_EQ(max_abs_diff(attention->attend(x, kv), attention(x, context)), 0.0);
+  // Self-attention's one product for queries, keys and values is the two products'.
+  EXPECT_LT(max_abs_diff(attention(x, x), attention->attend(x, attention->project_key_value(x.clone()))), 1e-6);
 }
 
 // ---------------------------------------------------------------------- text tower

@@ -119,6 +119,20 @@ TEST(Decoding, TopKSamplingOnlyDrawsKeptCodes) {
   EXPECT_TRUE(sample_codes(logits, {1e-12, 0.0, true}).equal(logits.argmax(-1)));  // temperature -> 0: greedy
 }
 
+TEST(Decoding, TopKSamplingDrawsEachKeptCodeWithItsSoftmaxProbability) {
+  // 6 codes, the top half kept: codes 4, 1 and 2 with probabilities softmax(2, 1, 0.5).
+  const torch::Tensor row = torch::tensor({-1.0f, 1.0f, 0.5f, -3.0f, 2.0f, 0.0f});
+  const torch::Tensor logits = row.view({1, 1, 6}).expand({20000, 1, 6});
+  const torch::Tensor kept = torch::tensor({2.0f, 1.0f, 0.5f}).softmax(0);
+  for (bool gumbel : {true, false}) {
+    const torch::Tensor codes = sample_codes(logits, {1.0, 0.5, gumbel});
+    const std::vector<int64_t> code = {4, 1, 2};
+    for (size_t i = 0; i < code.size(); ++i)
+      EXPECT_NEAR(codes.eq(code[i]).to(torch::kDouble).mean().item<double>(), kept[i].item<double>(), 0.015)
+          << "code " << code[i] << (gumbel ? " (Gumbel)" : " (multinomial)");
+  }
+}
+
 TEST(Decoding, MemoryTokensAreNeverChangedAndDecodingIsDeterministic) {
   MaskTransformer mask(MaskTransformerOptions().codebook_size(kCodes).backbone(backbone(ConditionMode::kCrossAttention, 2)));
   ResidualTransformer residual(ResidualTransformerOptions().codebook_size(kCodes).num_quantizers(3).backbone(backbone(ConditionMode::kCrossAttention, 2)));

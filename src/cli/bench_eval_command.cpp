@@ -100,7 +100,7 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args,
       2.0 * stream::first_frame_macs(c, std::llround(text_tokens / n), motion_tokens, 0, *generator, motion_tokens);
   const model::TransformerOptions& mask = c.mask.backbone();
   const double gflops = runtime::matmul_gflops(2 * c.eval.batch_size * motion_tokens / mask.compression(), mask.width(),
-                                              mask.ffn_width(), c.precision, device);
+                                              mask.ffn_width(), c.precision, device, runtime::Products::kInference);
   const double bound_s = flop_per_motion * static_cast<double>(generated) / (gflops * 1e9);
 
   const nlohmann::json result = {{"config", resolved.source},

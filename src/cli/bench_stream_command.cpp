@@ -65,7 +65,8 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args)
       stream::first_frame_macs(c, std::llround(text_tokens), tokens, c.generate.memory_tokens, *generator, 2);
   const model::TransformerOptions& mask = c.mask.backbone();
   const int64_t rows = 2 * (c.generate.memory_tokens + tokens) / mask.compression();
-  const double gflops = runtime::matmul_gflops(rows, mask.width(), mask.ffn_width(), c.precision, device);
+  const double gflops = runtime::matmul_gflops(rows, mask.width(), mask.ffn_width(), c.precision, device,
+                                                runtime::Products::kInference);
   const double bound = 2.0 * macs / (gflops * 1e9);
 
   nlohmann::json by_instruction;

@@ -166,7 +166,8 @@ int run_bench_train(int argc, char** argv) {
   // The bound: the step's products at the throughput of one large product in the run's
   // precision, measured now on the run's device and threads.
   const double flop_per_step = step_flops(*stage, o);
-  const double gflops = runtime::matmul_gflops(4096, 1024, 1024, c.precision, context.device());
+  const double gflops = runtime::matmul_gflops(4096, 1024, 1024, c.precision, context.device(),
+                                                runtime::Products::kTraining);
   const double bound_s = flop_per_step / (gflops * 1e9);
 
   // Per-step lines of the timed steps: seconds = 1 / steps_per_s, frames = frames_per_s · seconds.

@@ -8,8 +8,6 @@
 
 namespace ms::model {
 
-namespace F = torch::nn::functional;
-
 MultiheadAttentionImpl::MultiheadAttentionImpl(AttentionOptions options_) : options(std::move(options_)) {
   reset();
 }
@@ -22,37 +20,64 @@ void MultiheadAttentionImpl::reset() {
   in_proj_weight = register_parameter("in_proj_weight", torch::empty({3 * w, w}));
   torch::nn::init::xavier_uniform_(in_proj_weight);
   in_proj_bias = register_parameter("in_proj_bias", torch::zeros({3 * w}));
-  out_proj = register_module("out_proj", torch::nn::Linear(w, w));
+  out_proj = register_module("out_proj", Linear(w, w));
   torch::nn::init::zeros_(out_proj->bias);
+  packed_ = {};
 }
 
-torch::Tensor MultiheadAttentionImpl::split_heads(const torch::Tensor& x) const {
-  const int64_t heads = options.heads();
-  return x.view({x.size(0), x.size(1), heads, x.size(2) / heads}).transpose(1, 2);
+torch::Tensor MultiheadAttentionImpl::project(const torch::Tensor& x, Rows rows) {
+  if (packed_[rows] && uses_packed_weights(x, in_proj_weight)) return (*packed_[rows])(x);
+  if (rows == kAll) return linear_on_rows(x, in_proj_weight, in_proj_bias);
+  const int64_t w = options.width(), first = rows == kQueries ? 0 : w, count = rows == kQueries ? w : 2 * w;
+  return linear_on_rows(x, in_proj_weight.narrow(0, first, count), in_proj_bias.narrow(0, first, count));
+}
+
+void MultiheadAttentionImpl::pack_for_inference() {
+  if (!PackedMatmul::available() || !in_proj_weight.is_cpu()) return;
+  const int64_t w = options.width();
+  packed_[kQueries] = std::make_shared<const PackedMatmul>(in_proj_weight.narrow(0, 0, w), in_proj_bias.narrow(0, 0, w));
+  packed_[kKeysValues] =
+      std::make_shared<const PackedMatmul>(in_proj_weight.narrow(0, w, 2 * w), in_proj_bias.narrow(0, w, 2 * w));
+  packed_[kAll] = std::make_shared<const PackedMatmul>(in_proj_weight, in_proj_bias);
+}
+
+torch::Tensor MultiheadAttentionImpl::split_heads(const torch::Tensor& projected, int64_t parts) const {
+  const int64_t b = projected.size(0), t = projected.size(1), heads = options.heads();
+  const int64_t head_width = options.width() / heads;
+  return projected.view({b, t, parts, heads, head_width}).permute({2, 0, 3, 1, 4}).reshape({parts, b * heads, t, head_width});
 }
 
 KeyValue MultiheadAttentionImpl::project_key_value(const torch::Tensor& context) {
-  const int64_t w = options.width();
-  auto kv = F::linear(context, in_proj_weight.narrow(0, w, 2 * w), in_proj_bias.narrow(0, w, 2 * w)).chunk(2, -1);
-  return {split_heads(kv[0]), split_heads(kv[1])};
+  const torch::Tensor kv = split_heads(project(context, kKeysValues), 2);
+  return {kv[0], kv[1]};
 }
 
-torch::Tensor MultiheadAttentionImpl::attend(const torch::Tensor& x, const KeyValue& kv, const torch::Tensor& bias) {
-  const int64_t w = options.width();
-  const int64_t head_dim = w / options.heads();
-  torch::Tensor q = split_heads(F::linear(x, in_proj_weight.narrow(0, 0, w), in_proj_bias.narrow(0, 0, w)));
-  torch::Tensor scores = torch::matmul(q, kv.keys.transpose(-2, -1)) / std::sqrt(static_cast<double>(head_dim));
-  if (bias.defined()) scores = scores + bias;
+torch::Tensor MultiheadAttentionImpl::combine(const torch::Tensor& q, const KeyValue& kv, const torch::Tensor& bias,
+                                              int64_t b, int64_t t) {
+  const int64_t w = options.width(), heads = options.heads(), s = kv.keys.size(1);
+  const double scale = 1.0 / std::sqrt(static_cast<double>(w / heads));
+  const torch::Tensor keys_t = kv.keys.transpose(1, 2);
+  // One product adds the mask while it scales: (B · heads, T or 1, S).
+  const torch::Tensor scores =
+      bias.defined() ? torch::baddbmm(bias.expand({b, heads, bias.size(-2), s}).reshape({b * heads, bias.size(-2), s}), q,
+                                      keys_t, /*beta=*/1.0, /*alpha=*/scale)
+                     : torch::bmm(q, keys_t) * scale;
   // Softmax statistics in float32 under bfloat16 autocast (model/precision.h).
   torch::Tensor weights = torch::softmax(at_least_float32(scores), -1);
   weights = fast_dropout(weights, options.dropout(), is_training());
-  torch::Tensor out = torch::matmul(weights, kv.values).transpose(1, 2).reshape({x.size(0), x.size(1), w});
+  const torch::Tensor out = torch::bmm(weights, kv.values).view({b, heads, t, w / heads}).transpose(1, 2).reshape({b, t, w});
   return out_proj(out);
+}
+
+torch::Tensor MultiheadAttentionImpl::attend(const torch::Tensor& x, const KeyValue& kv, const torch::Tensor& bias) {
+  return combine(split_heads(project(x, kQueries), 1)[0], kv, bias, x.size(0), x.size(1));
 }
 
 torch::Tensor MultiheadAttentionImpl::forward(const torch::Tensor& x, const torch::Tensor& context,
                                               const torch::Tensor& bias) {
-  return attend(x, project_key_value(context), bias);
+  if (!context.is_same(x)) return attend(x, project_key_value(context), bias);
+  const torch::Tensor qkv = split_heads(project(x, kAll), 3);
+  return combine(qkv[0], {qkv[1], qkv[2]}, bias, x.size(0), x.size(1));
 }
 
 torch::Tensor causal_bias(int64_t length, const torch::TensorOptions& options) {

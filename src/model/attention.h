@@ -1,14 +1,19 @@
 // Multi-head attention with torch.nn.MultiheadAttention's parameter layout (one packed
 // in_proj_weight (3W, W) + in_proj_bias, then out_proj), so CLIP's text tower loads by
 // name, and with the key/value projection split out so that a fixed context (the text
-// during iterative decoding) is projected once and reused.
+// during iterative decoding) is projected once and reused. Self-attention projects
+// queries, keys and values in one product.
 //
 // Layout is batch-first (B, T, W). Masks are additive biases broadcastable to
 // (B, heads, T_query, T_key): 0 where attending is allowed, -inf where not.
 #pragma once
 #include <torch/torch.h>
 
+#include <array>
 #include <cstdint>
+#include <memory>
+
+#include "src/model/linear.h"
 
 namespace ms::model {
 
@@ -19,7 +24,7 @@ struct AttentionOptions {
   TORCH_ARG(double, dropout) = 0.0;  // on the attention weights, training only
 };
 
-// Projected keys and values of a context, (B, heads, T_key, W / heads) each.
+// Projected keys and values of a context, (B · heads, T_key, W / heads) each.
 struct KeyValue {
   torch::Tensor keys, values;
 };
@@ -29,18 +34,28 @@ class MultiheadAttentionImpl : public torch::nn::Cloneable<MultiheadAttentionImp
   explicit MultiheadAttentionImpl(AttentionOptions options);
   void reset() override;
 
-  // Queries from `x`, keys and values from `context` (pass `x` for self-attention).
-  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& context,
-                        const torch::Tensor& bias = {});
+  // Queries from `x`, keys and values from `context` (pass `x` itself for self-attention).
+  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& context, const torch::Tensor& bias = {});
   KeyValue project_key_value(const torch::Tensor& context);
   torch::Tensor attend(const torch::Tensor& x, const KeyValue& key_value, const torch::Tensor& bias = {});
+  // Packs the input projections for bfloat16 CPU inference (model/linear.h); out_proj is
+  // a Linear of its own.
+  void pack_for_inference();
 
   AttentionOptions options;
   torch::Tensor in_proj_weight, in_proj_bias;
-  torch::nn::Linear out_proj{nullptr};
+  Linear out_proj{nullptr};
 
  private:
-  torch::Tensor split_heads(const torch::Tensor& x) const;  // (B, T, W) -> (B, H, T, W/H)
+  // The rows of in_proj a product uses: queries, keys and values, or all three.
+  enum Rows { kQueries, kKeysValues, kAll };
+  torch::Tensor project(const torch::Tensor& x, Rows rows);
+  // (B, T, parts · W) -> (parts, B · heads, T, W / heads), contiguous.
+  torch::Tensor split_heads(const torch::Tensor& projected, int64_t parts) const;
+  torch::Tensor combine(const torch::Tensor& queries, const KeyValue& key_value, const torch::Tensor& bias,
+                        int64_t batch, int64_t length);
+
+  std::array<std::shared_ptr<const PackedMatmul>, 3> packed_;  // by Rows
 };
 TORCH_MODULE(MultiheadAttention);
 

@@ -21,11 +21,11 @@ void TransformerBlockImpl::reset() {
     cross_attention = register_module("cross_attention", MultiheadAttention(attention));
   }
   norm_ffn = register_module("norm_ffn", norm());
-  ffn = register_module("ffn", torch::nn::Sequential(torch::nn::Linear(w, options.ffn_width()), torch::nn::GELU(),
+  ffn = register_module("ffn", torch::nn::Sequential(Linear(w, options.ffn_width()), torch::nn::GELU(),
                                                      Dropout(options.dropout()),
-                                                     torch::nn::Linear(options.ffn_width(), w)));
+                                                     Linear(options.ffn_width(), w)));
   if (adaln) {
-    modulation = register_module("modulation", torch::nn::Linear(w, 6 * w));
+    modulation = register_module("modulation", Linear(w, 6 * w));
     torch::NoGradGuard no_grad;
     modulation->weight.zero_();  // "-Zero": every block starts as the identity
     modulation->bias.zero_();
@@ -57,15 +57,15 @@ void ConditionedTransformerImpl::reset() {
   TORCH_CHECK(r >= 1 && options.max_tokens() % r == 0, "max_tokens ", options.max_tokens(),
               " must be a multiple of the compression ", r);
   if (options.condition() == ConditionMode::kCrossAttention) {
-    text_token_projection = register_module("text_token_projection", torch::nn::Linear(options.text_width(), w));
+    text_token_projection = register_module("text_token_projection", Linear(options.text_width(), w));
     null_token = register_parameter("null_token", torch::randn({options.text_width()}) * 0.02);
   } else {
-    text_pooled_projection = register_module("text_pooled_projection", torch::nn::Linear(options.text_pooled_dim(), w));
+    text_pooled_projection = register_module("text_pooled_projection", Linear(options.text_pooled_dim(), w));
     null_pooled = register_parameter("null_pooled", torch::randn({options.text_pooled_dim()}) * 0.02);
   }
   if (r > 1) {
-    compress = register_module("compress", torch::nn::Linear(r * w, w));
-    expand = register_module("expand", torch::nn::Linear(w, r * w));
+    compress = register_module("compress", Linear(r * w, w));
+    expand = register_module("expand", Linear(w, r * w));
   }
   // One extra position for the in-context text token.
   position_embedding = register_module("position_embedding", torch::nn::Embedding(options.max_tokens() / r + 1, w));

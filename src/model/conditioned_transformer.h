@@ -25,6 +25,7 @@
 #include "src/model/attention.h"
 #include "src/model/dropout.h"
 #include "src/model/layer_norm.h"
+#include "src/model/linear.h"
 #include "src/model/text_features.h"
 #include "src/model/transformer_options.h"
 
@@ -50,7 +51,7 @@ class TransformerBlockImpl : public torch::nn::Cloneable<TransformerBlockImpl> {
   LayerNorm norm_self{nullptr}, norm_cross{nullptr}, norm_ffn{nullptr};
   MultiheadAttention self_attention{nullptr}, cross_attention{nullptr};
   torch::nn::Sequential ffn{nullptr};
-  torch::nn::Linear modulation{nullptr};  // adaln_zero: pooled -> 6 x width
+  Linear modulation{nullptr};  // adaln_zero: pooled -> 6 x width
   Dropout dropout{nullptr};
 };
 TORCH_MODULE(TransformerBlock);
@@ -70,9 +71,9 @@ class ConditionedTransformerImpl : public torch::nn::Cloneable<ConditionedTransf
                         const torch::Tensor& padding, const TextContext& text);
 
   TransformerOptions options;
-  torch::nn::Linear text_token_projection{nullptr}, text_pooled_projection{nullptr};
+  Linear text_token_projection{nullptr}, text_pooled_projection{nullptr};
   torch::Tensor null_pooled, null_token;  // the dropped condition
-  torch::nn::Linear compress{nullptr}, expand{nullptr};  // R > 1 only
+  Linear compress{nullptr}, expand{nullptr};  // R > 1 only
   torch::nn::Embedding position_embedding{nullptr}, segment_embedding{nullptr};
   torch::nn::ModuleList blocks{nullptr};
   LayerNorm final_norm{nullptr};

@@ -3,6 +3,7 @@
 #include <torch/torch.h>
 
 #include "src/model/attention.h"
+#include "src/model/linear.h"
 
 namespace ms::model {
 
@@ -16,10 +17,12 @@ void store_matmul_weights_for_inference(torch::nn::Module& module, Precision pre
   for (const auto& child : module.modules(/*include_self=*/true)) {
     if (auto* linear = dynamic_cast<torch::nn::LinearImpl*>(child.get())) {
       store(linear->weight);
+      if (auto* packable = dynamic_cast<LinearImpl*>(linear)) packable->pack_for_inference();
     } else if (auto* conv = dynamic_cast<torch::nn::Conv1dImpl*>(child.get())) {
       store(conv->weight);
     } else if (auto* attention = dynamic_cast<MultiheadAttentionImpl*>(child.get())) {
       store(attention->in_proj_weight);
+      attention->pack_for_inference();
     }
   }
 }

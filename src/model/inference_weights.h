@@ -16,10 +16,12 @@ namespace ms::model {
 
 // With `precision` bfloat16, stores the weights that autocast hands to matrix products in
 // bfloat16 (of every Linear, Conv1d and MultiheadAttention in `module`): the same rounding
-// autocast applies, so the same results, once. Biases stay float32: the products add them
-// in float32 (a bfloat16 bias would round them first and change results), and so does
-// everything else (embeddings, layer norms, codebooks). For models that only run forward passes inside
-// a bfloat16 PrecisionScope; nothing for float32. Idempotent.
+// autocast applies, once. On the CPU it also packs the transformers' and text encoder's
+// Linear and attention weights for oneDNN (model/linear.h, model/packed_matmul.h), which
+// adds their biases in float32: results within bfloat16 rounding of autocast's. Biases,
+// embeddings, layer norms and codebooks stay float32. For models that only run forward
+// passes inside a bfloat16 PrecisionScope, with weights that no longer change; nothing for
+// float32. Idempotent.
 void store_matmul_weights_for_inference(torch::nn::Module& module, Precision precision);
 
 }  // namespace ms::model

@@ -14,7 +14,7 @@ void MaskTransformerImpl::reset() {
     token_embedding->weight.normal_(0.0, 0.02);
   }
   backbone = register_module("backbone", ConditionedTransformer(options.backbone()));
-  head = register_module("head", torch::nn::Linear(w, options.codebook_size()));
+  head = register_module("head", Linear(w, options.codebook_size()));
 }
 
 torch::Tensor MaskTransformerImpl::forward(const torch::Tensor& ids, const torch::Tensor& memory_lengths,

@@ -5,6 +5,7 @@
 #include <torch/torch.h>
 
 #include "src/model/conditioned_transformer.h"
+#include "src/model/linear.h"
 
 namespace ms::model {
 
@@ -20,7 +21,7 @@ class MaskTransformerImpl : public torch::nn::Cloneable<MaskTransformerImpl> {
   MaskTransformerOptions options;
   torch::nn::Embedding token_embedding{nullptr};
   ConditionedTransformer backbone{nullptr};
-  torch::nn::Linear head{nullptr};
+  Linear head{nullptr};
 };
 TORCH_MODULE(MaskTransformer);
 

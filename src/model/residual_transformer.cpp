@@ -18,7 +18,7 @@ void ResidualTransformerImpl::reset() {
     layer_embedding->weight.normal_(0.0, 0.02);
   }
   backbone = register_module("backbone", ConditionedTransformer(options.backbone()));
-  head = register_module("head", torch::nn::Linear(w, w));
+  head = register_module("head", Linear(w, w));
 }
 
 torch::Tensor ResidualTransformerImpl::forward(const torch::Tensor& codes, const torch::Tensor& layers,

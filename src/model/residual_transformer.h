@@ -9,6 +9,7 @@
 #include <torch/torch.h>
 
 #include "src/model/conditioned_transformer.h"
+#include "src/model/linear.h"
 
 namespace ms::model {
 
@@ -31,7 +32,7 @@ class ResidualTransformerImpl : public torch::nn::Cloneable<ResidualTransformerI
   torch::Tensor code_embeddings;                 // (Q, K, width)
   torch::nn::Embedding layer_embedding{nullptr};  // (Q, width), rows 1..Q-1 used
   ConditionedTransformer backbone{nullptr};
-  torch::nn::Linear head{nullptr};               // states -> the code-embedding space
+  Linear head{nullptr};               // states -> the code-embedding space
 };
 TORCH_MODULE(ResidualTransformer);
 

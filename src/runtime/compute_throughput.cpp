@@ -4,23 +4,31 @@
 
 #include <chrono>
 
+#include "src/model/inference_weights.h"
+#include "src/model/linear.h"
+#include "src/model/precision.h"
+
 namespace ms::runtime {
 
-double matmul_gflops(int64_t rows, int64_t width, int64_t ffn, model::Precision precision, const c10::Device& device) {
+double matmul_gflops(int64_t rows, int64_t width, int64_t ffn, model::Precision precision, const c10::Device& device,
+                     Products products) {
   torch::InferenceMode inference;
   const auto type = precision == model::Precision::kBFloat16 ? torch::kBFloat16 : torch::kFloat32;
   const auto options = torch::TensorOptions().dtype(type).device(device);
   const torch::Tensor a = torch::randn({rows, width}, options), b = torch::randn({width, ffn}, options);
+  model::Linear linear(torch::nn::LinearOptions(width, ffn).bias(false));
+  linear->to(device);
+  model::store_matmul_weights_for_inference(*linear, precision);
+  const model::PrecisionScope scope(precision, device);
+  const auto product = [&] { return products == Products::kInference ? linear(a) : torch::matmul(a, b); };
   // A tensor's values on the host wait for the device to finish the products before it.
   const auto finish = [](const torch::Tensor& t) { t.select(0, 0).select(0, 0).item<float>(); };
-  torch::Tensor c = torch::matmul(a, b);
-  finish(c);
+  finish(product());
   int64_t n = 0;
   const auto start = std::chrono::steady_clock::now();
   double seconds = 0;
   while (seconds < 0.5) {
-    c = torch::matmul(a, b);
-    finish(c);
+    finish(product());
     ++n;
     seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   }

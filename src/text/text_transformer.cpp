@@ -7,8 +7,8 @@ namespace ms::text {
 ClipMlpImpl::ClipMlpImpl(int64_t width_) : width(width_) { reset(); }
 
 void ClipMlpImpl::reset() {
-  c_fc = register_module("c_fc", torch::nn::Linear(width, 4 * width));
-  c_proj = register_module("c_proj", torch::nn::Linear(4 * width, width));
+  c_fc = register_module("c_fc", model::Linear(width, 4 * width));
+  c_proj = register_module("c_proj", model::Linear(4 * width, width));
 }
 
 torch::Tensor ClipMlpImpl::forward(const torch::Tensor& x) {

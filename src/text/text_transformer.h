@@ -13,6 +13,7 @@
 
 #include "src/model/attention.h"
 #include "src/model/layer_norm.h"
+#include "src/model/linear.h"
 #include "src/model/text_features.h"
 
 namespace ms::text {
@@ -36,7 +37,7 @@ class ClipMlpImpl : public torch::nn::Cloneable<ClipMlpImpl> {
   torch::Tensor forward(const torch::Tensor& x);  // c_proj(QuickGELU(c_fc(x)))
 
   int64_t width;
-  torch::nn::Linear c_fc{nullptr}, c_proj{nullptr};
+  model::Linear c_fc{nullptr}, c_proj{nullptr};
 };
 TORCH_MODULE(ClipMlp);
 

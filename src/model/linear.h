@@ -1,0 +1,34 @@
+// torch::nn::Linear whose forward pass can run on its weight packed once for bfloat16 CPU
+// inference (model/packed_matmul.h; model/inference_weights.h packs it). The same
+// parameters and names, so checkpoints and CLIP weights load unchanged.
+#pragma once
+#include <torch/torch.h>
+
+#include <memory>
+
+#include "src/model/packed_matmul.h"
+
+namespace ms::model {
+
+// Whether `x` may be multiplied by a packed copy of `weight`: on the CPU, in bfloat16
+// (model/precision.h), and with no gradient to record.
+bool uses_packed_weights(const torch::Tensor& x, const torch::Tensor& weight);
+
+// F::linear on `x` seen as rows (..., K) -> (..., N): LibTorch 1.13 runs a 3-D input as
+// matmul and a separate bias add, a 2-D one as one addmm.
+torch::Tensor linear_on_rows(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias);
+
+class LinearImpl : public torch::nn::LinearImpl {
+ public:
+  using torch::nn::LinearImpl::LinearImpl;
+  torch::Tensor forward(const torch::Tensor& input);
+  // Packs the weight as it is now; a later change of the weight is not seen by inputs
+  // that use the packed copy. Nothing where PackedMatmul is not available.
+  void pack_for_inference();
+
+ private:
+  std::shared_ptr<const PackedMatmul> packed_;
+};
+TORCH_MODULE(Linear);
+
+}  // namespace ms::model

@@ -1,0 +1,38 @@
+// x · Wᵀ + b for inference on the CPU in bfloat16, with W reordered once into the layout
+// oneDNN's matrix kernels read. Streaming multiplies a few dozen rows by large weights,
+// and LibTorch's bfloat16 addmm reorders the whole weight on every call: at 24 rows that
+// is about 40 % of the product (24 × 384 · 384 × 1152 took 92-110 µs, 57 µs packed).
+// The packing is the same for any number of rows; one oneDNN primitive per row count is
+// kept. Only with oneDNN's C++ API at build time (CMakeLists.txt); `available()` says.
+#pragma once
+#include <cstdint>
+#include <memory>
+
+namespace at {
+class Tensor;
+}
+
+namespace ms::model {
+
+class PackedMatmul {
+ public:
+  // `weight` (N, K) (float32 or bfloat16: rounded to bfloat16), `bias` (N) or undefined
+  // (added in float32). Throws std::runtime_error where oneDNN has no such product.
+  PackedMatmul(const at::Tensor& weight, const at::Tensor& bias);
+  ~PackedMatmul();
+  PackedMatmul(const PackedMatmul&) = delete;
+  PackedMatmul& operator=(const PackedMatmul&) = delete;
+
+  // `x` (..., K) on the CPU, any floating type (read as bfloat16) -> (..., N) bfloat16,
+  // accumulated in float32. Not differentiable: for forward passes without gradients.
+  at::Tensor operator()(const at::Tensor& x) const;
+
+  // Whether this build has oneDNN's API, so that weights can be packed.
+  static bool available();
+
+ private:
+  struct State;
+  std::unique_ptr<State> state_;
+};
+
+}  // namespace ms::model

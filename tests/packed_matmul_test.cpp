@@ -1,0 +1,80 @@
+// Products on weights packed once for bfloat16 CPU inference (src/model/packed_matmul.h,
+// src/model/linear.h): x · Wᵀ + b of the bfloat16-rounded operands, accumulated in
+// float32, for any row count and input shape; Linear uses the packed copy only where no
+// gradient is recorded and the products run in bfloat16.
+#include "src/model/packed_matmul.h"
+
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include "src/model/linear.h"
+#include "src/model/precision.h"
+
+namespace ms::model {
+namespace {
+
+const c10::Device kCpu(c10::kCPU);
+
+torch::Tensor bfloat16_rounded(const torch::Tensor& x) { return x.to(torch::kBFloat16).to(torch::kDouble); }
+
+// The exact product of the bfloat16-rounded operands, with a float32 bias.
+torch::Tensor exact(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias) {
+  torch::Tensor y = torch::matmul(bfloat16_rounded(x), bfloat16_rounded(weight).t());
+  return bias.defined() ? y + bias.to(torch::kDouble) : y;
+}
+
+// Within the rounding of the result to bfloat16 (2^-8 relative) of the exact product.
+void expect_rounded_exact(const torch::Tensor& got, const torch::Tensor& expected) {
+  ASSERT_EQ(got.scalar_type(), torch::kBFloat16);
+  ASSERT_EQ(got.sizes(), expected.sizes());
+  const torch::Tensor error = (got.to(torch::kDouble) - expected).abs();
+  const torch::Tensor allowed = expected.abs() * std::ldexp(1.0, -8) + 1e-5;
+  EXPECT_TRUE(error.le(allowed).all().item<bool>()) << "worst excess " << (error - allowed).max().item<double>();
+}
+
+TEST(PackedMatmul, IsTheBfloat16ProductPlusAFloat32BiasForEveryRowCountAndShape) {
+  if (!PackedMatmul::available()) GTEST_SKIP() << "built without oneDNN's API (libdnnl-dev)";
+  torch::manual_seed(3);
+  const torch::Tensor weight = torch::randn({40, 24}), bias = torch::randn({40}) * 10;
+  const PackedMatmul with_bias(weight, bias), without_bias(weight, torch::Tensor());
+  // Row counts seen for the first time and again (one oneDNN primitive per count).
+  for (int64_t rows : {1, 3, 24, 3, 77}) {
+    const torch::Tensor x = torch::randn({rows, 24});
+    expect_rounded_exact(with_bias(x), exact(x, weight, bias));
+    expect_rounded_exact(without_bias(x), exact(x, weight, torch::Tensor()));
+  }
+  const torch::Tensor batch = torch::randn({2, 5, 24});
+  expect_rounded_exact(with_bias(batch), exact(batch, weight, bias));
+  // A bfloat16 input and a non-contiguous one read the same values.
+  const torch::Tensor x = torch::randn({24, 6}).t();
+  expect_rounded_exact(with_bias(x.to(torch::kBFloat16)), exact(x, weight, bias));
+  expect_rounded_exact(with_bias(x), exact(x, weight, bias));
+  EXPECT_EQ(with_bias(torch::randn({0, 24})).sizes(), (std::vector<int64_t>{0, 40}));
+  EXPECT_THROW(with_bias(torch::randn({3, 23})), c10::Error);
+}
+
+TEST(Linear, UsesItsPackedWeightOnlyForBfloat16ProductsWithoutGradients) {
+  torch::manual_seed(4);
+  Linear linear(24, 40);
+  const torch::Tensor x = torch::randn({2, 5, 24});
+  const torch::Tensor float32_before = linear(x);
+  linear->pack_for_inference();
+  // float32 products never use the packed copy.
+  EXPECT_TRUE(torch::equal(linear(x), float32_before));
+  const PrecisionScope bfloat16(Precision::kBFloat16, kCpu);
+  {
+    torch::NoGradGuard no_grad;
+    const torch::Tensor packed = linear(x);
+    if (PackedMatmul::available()) expect_rounded_exact(packed, exact(x, linear->weight, linear->bias));
+    EXPECT_EQ(packed.scalar_type(), torch::kBFloat16);
+  }
+  // With gradients recorded the product is autocast's, and the weight gets its gradient.
+  const torch::Tensor y = linear(x);
+  ASSERT_TRUE(y.requires_grad());
+  y.to(torch::kFloat).sum().backward();
+  ASSERT_TRUE(linear->weight.grad().defined());
+  EXPECT_GT(linear->weight.grad().abs().sum().item<double>(), 0.0);
+}
+
+}  // namespace
+}  // namespace ms::model
