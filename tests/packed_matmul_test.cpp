@@ -53,19 +53,44 @@ TEST(PackedMatmul, IsTheBfloat16ProductPlusAFloat32BiasForEveryRowCountAndShape)
   EXPECT_THROW(with_bias(torch::randn({3, 23})), c10::Error);
 }
 
+TEST(PackedMatmul, RunsTheActivationOrTheResidualAddOnTheFloat32Accumulator) {
+  if (!PackedMatmul::available()) GTEST_SKIP() << "built without oneDNN's API (libdnnl-dev)";
+  torch::manual_seed(5);
+  const torch::Tensor weight = torch::randn({40, 24}), bias = torch::randn({40});
+  const PackedMatmul packed(weight, bias);
+  const torch::Tensor x = torch::randn({2, 7, 24}), y = exact(x, weight, bias);
+  expect_rounded_exact(packed(x, Epilogue::kGelu), torch::gelu(y));
+  expect_rounded_exact(packed(x, Epilogue::kQuickGelu), y * torch::sigmoid(1.702 * y));
+  // The residual stream stays float32: no rounding of the product to bfloat16 before the add.
+  const torch::Tensor residual = torch::randn({2, 7, 40}) * 100;
+  const torch::Tensor sum = packed.plus(x, residual);
+  ASSERT_EQ(sum.scalar_type(), torch::kFloat);
+  ASSERT_EQ(sum.sizes(), residual.sizes());
+  EXPECT_LT((sum.to(torch::kDouble) - (y + residual.to(torch::kDouble))).abs().max().item<double>(), 1e-4);
+  EXPECT_THROW(packed.plus(x, torch::randn({2, 6, 40})), c10::Error);
+}
+
 TEST(Linear, UsesItsPackedWeightOnlyForBfloat16ProductsWithoutGradients) {
   torch::manual_seed(4);
   Linear linear(24, 40);
   const torch::Tensor x = torch::randn({2, 5, 24});
   const torch::Tensor float32_before = linear(x);
+  const torch::Tensor residual = torch::randn({2, 5, 40});
   linear->pack_for_inference();
-  // float32 products never use the packed copy.
+  // float32 products never use the packed copy; the fused forms are the compositions.
   EXPECT_TRUE(torch::equal(linear(x), float32_before));
+  EXPECT_TRUE(torch::equal(linear->forward_through(x, Epilogue::kGelu), torch::gelu(float32_before)));
+  EXPECT_TRUE(torch::equal(linear->forward_plus(x, residual), residual + float32_before));
   const PrecisionScope bfloat16(Precision::kBFloat16, kCpu);
   {
     torch::NoGradGuard no_grad;
     const torch::Tensor packed = linear(x);
-    if (PackedMatmul::available()) expect_rounded_exact(packed, exact(x, linear->weight, linear->bias));
+    const torch::Tensor y = exact(x, linear->weight, linear->bias);
+    if (PackedMatmul::available()) {
+      expect_rounded_exact(packed, y);
+      expect_rounded_exact(linear->forward_through(x, Epilogue::kQuickGelu), y * torch::sigmoid(1.702 * y));
+      EXPECT_LT((linear->forward_plus(x, residual).to(torch::kDouble) - (y + residual.to(torch::kDouble))).abs().max().item<double>(), 1e-4);
+    }
     EXPECT_EQ(packed.scalar_type(), torch::kBFloat16);
   }
   // With gradients recorded the product is autocast's, and the weight gets its gradient.

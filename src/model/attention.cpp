@@ -53,7 +53,7 @@ KeyValue MultiheadAttentionImpl::project_key_value(const torch::Tensor& context)
 }
 
 torch::Tensor MultiheadAttentionImpl::combine(const torch::Tensor& q, const KeyValue& kv, const torch::Tensor& bias,
-                                              int64_t b, int64_t t) {
+                                              const torch::Tensor& residual, int64_t b, int64_t t) {
   const int64_t w = options.width(), heads = options.heads(), s = kv.keys.size(1);
   const double scale = 1.0 / std::sqrt(static_cast<double>(w / heads));
   const torch::Tensor keys_t = kv.keys.transpose(1, 2);
@@ -66,18 +66,19 @@ torch::Tensor MultiheadAttentionImpl::combine(const torch::Tensor& q, const KeyV
   torch::Tensor weights = torch::softmax(at_least_float32(scores), -1);
   weights = fast_dropout(weights, options.dropout(), is_training());
   const torch::Tensor out = torch::bmm(weights, kv.values).view({b, heads, t, w / heads}).transpose(1, 2).reshape({b, t, w});
-  return out_proj(out);
+  return residual.defined() ? out_proj->forward_plus(out, residual) : out_proj(out);
 }
 
-torch::Tensor MultiheadAttentionImpl::attend(const torch::Tensor& x, const KeyValue& kv, const torch::Tensor& bias) {
-  return combine(split_heads(project(x, kQueries), 1)[0], kv, bias, x.size(0), x.size(1));
+torch::Tensor MultiheadAttentionImpl::attend(const torch::Tensor& x, const KeyValue& kv, const torch::Tensor& bias,
+                                             const torch::Tensor& residual) {
+  return combine(split_heads(project(x, kQueries), 1)[0], kv, bias, residual, x.size(0), x.size(1));
 }
 
 torch::Tensor MultiheadAttentionImpl::forward(const torch::Tensor& x, const torch::Tensor& context,
-                                              const torch::Tensor& bias) {
-  if (!context.is_same(x)) return attend(x, project_key_value(context), bias);
+                                              const torch::Tensor& bias, const torch::Tensor& residual) {
+  if (!context.is_same(x)) return attend(x, project_key_value(context), bias, residual);
   const torch::Tensor qkv = split_heads(project(x, kAll), 3);
-  return combine(qkv[0], {qkv[1], qkv[2]}, bias, x.size(0), x.size(1));
+  return combine(qkv[0], {qkv[1], qkv[2]}, bias, residual, x.size(0), x.size(1));
 }
 
 torch::Tensor causal_bias(int64_t length, const torch::TensorOptions& options) {

@@ -35,9 +35,13 @@ class MultiheadAttentionImpl : public torch::nn::Cloneable<MultiheadAttentionImp
   void reset() override;
 
   // Queries from `x`, keys and values from `context` (pass `x` itself for self-attention).
-  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& context, const torch::Tensor& bias = {});
+  // With `residual` (B, T, W), residual + the attention's output, added inside out_proj's
+  // product (Linear::forward_plus).
+  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& context, const torch::Tensor& bias = {},
+                        const torch::Tensor& residual = {});
   KeyValue project_key_value(const torch::Tensor& context);
-  torch::Tensor attend(const torch::Tensor& x, const KeyValue& key_value, const torch::Tensor& bias = {});
+  torch::Tensor attend(const torch::Tensor& x, const KeyValue& key_value, const torch::Tensor& bias = {},
+                       const torch::Tensor& residual = {});
   // Packs the input projections for bfloat16 CPU inference (model/linear.h); out_proj is
   // a Linear of its own.
   void pack_for_inference();
@@ -53,7 +57,7 @@ class MultiheadAttentionImpl : public torch::nn::Cloneable<MultiheadAttentionImp
   // (B, T, parts · W) -> (parts, B · heads, T, W / heads), contiguous.
   torch::Tensor split_heads(const torch::Tensor& projected, int64_t parts) const;
   torch::Tensor combine(const torch::Tensor& queries, const KeyValue& key_value, const torch::Tensor& bias,
-                        int64_t batch, int64_t length);
+                        const torch::Tensor& residual, int64_t batch, int64_t length);
 
   std::array<std::shared_ptr<const PackedMatmul>, 3> packed_;  // by Rows
 };

@@ -42,12 +42,22 @@ torch::Tensor TransformerBlockImpl::forward(const torch::Tensor& x_in, const tor
     torch::Tensor h = norm_self(x) * (1 + m[1]) + m[0];
     x = x + m[2] * dropout(self_attention(h, h, self_bias));
     h = norm_ffn(x) * (1 + m[4]) + m[3];
-    return x + m[5] * dropout(ffn->forward(h));
+    return x + m[5] * dropout(feed_forward(h, {}));
   }
+  // In evaluation dropout is the identity, and each residual add runs inside the product
+  // that ends its branch (Linear::forward_plus).
+  const bool fuse = !is_training();
+  const auto add_to_x = [&](const torch::Tensor& branch) { return fuse ? branch : x + dropout(branch); };
   torch::Tensor h = norm_self(x);
-  x = x + dropout(self_attention(h, h, self_bias));
-  if (cross) x = x + dropout(cross_attention->attend(norm_cross(x), *cross, cross_bias));
-  return x + dropout(ffn->forward(norm_ffn(x)));
+  x = add_to_x(self_attention->forward(h, h, self_bias, fuse ? x : torch::Tensor()));
+  if (cross) x = add_to_x(cross_attention->attend(norm_cross(x), *cross, cross_bias, fuse ? x : torch::Tensor()));
+  return add_to_x(feed_forward(norm_ffn(x), fuse ? x : torch::Tensor()));
+}
+
+torch::Tensor TransformerBlockImpl::feed_forward(const torch::Tensor& h, const torch::Tensor& residual) {
+  const torch::Tensor hidden = ffn[2]->as<Dropout>()->forward(ffn[0]->as<Linear>()->forward_through(h, Epilogue::kGelu));
+  LinearImpl& out = *ffn[3]->as<Linear>();
+  return residual.defined() ? out.forward_plus(hidden, residual) : out.forward(hidden);
 }
 
 ConditionedTransformerImpl::ConditionedTransformerImpl(TransformerOptions options_) : options(options_) { reset(); }

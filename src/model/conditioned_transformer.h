@@ -50,9 +50,15 @@ class TransformerBlockImpl : public torch::nn::Cloneable<TransformerBlockImpl> {
   TransformerOptions options;
   LayerNorm norm_self{nullptr}, norm_cross{nullptr}, norm_ffn{nullptr};
   MultiheadAttention self_attention{nullptr}, cross_attention{nullptr};
+  // Linear, GELU, Dropout, Linear (the names checkpoints use); run by feed_forward, which
+  // fuses the GELU into the first product.
   torch::nn::Sequential ffn{nullptr};
   Linear modulation{nullptr};  // adaln_zero: pooled -> 6 x width
   Dropout dropout{nullptr};
+
+ private:
+  // ffn(h), plus `residual` inside the last product when it is given.
+  torch::Tensor feed_forward(const torch::Tensor& h, const torch::Tensor& residual);
 };
 TORCH_MODULE(TransformerBlock);
 

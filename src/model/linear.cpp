@@ -21,6 +21,23 @@ torch::Tensor LinearImpl::forward(const torch::Tensor& input) {
   return linear_on_rows(input, weight, bias);
 }
 
+torch::Tensor LinearImpl::forward_through(const torch::Tensor& input, Epilogue epilogue) {
+  if (packed_ && uses_packed_weights(input, weight)) return (*packed_)(input, epilogue);
+  const torch::Tensor y = linear_on_rows(input, weight, bias);
+  switch (epilogue) {
+    case Epilogue::kGelu: return torch::gelu(y);
+    case Epilogue::kQuickGelu: return y * torch::sigmoid(1.702 * y);
+    case Epilogue::kNone: break;
+  }
+  return y;
+}
+
+torch::Tensor LinearImpl::forward_plus(const torch::Tensor& input, const torch::Tensor& residual) {
+  if (packed_ && uses_packed_weights(input, weight) && !(torch::GradMode::is_enabled() && residual.requires_grad()))
+    return packed_->plus(input, residual);
+  return residual + linear_on_rows(input, weight, bias);
+}
+
 void LinearImpl::pack_for_inference() {
   if (PackedMatmul::available() && weight.is_cpu()) packed_ = std::make_shared<const PackedMatmul>(weight, bias);
 }

@@ -22,6 +22,11 @@ class LinearImpl : public torch::nn::LinearImpl {
  public:
   using torch::nn::LinearImpl::LinearImpl;
   torch::Tensor forward(const torch::Tensor& input);
+  // epilogue(forward(input)): inside the product where the weight is packed.
+  torch::Tensor forward_through(const torch::Tensor& input, Epilogue epilogue);
+  // residual + forward(input), in float32 where the product ran in bfloat16: inside the
+  // product where the weight is packed.
+  torch::Tensor forward_plus(const torch::Tensor& input, const torch::Tensor& residual);
   // Packs the weight as it is now; a later change of the weight is not seen by inputs
   // that use the packed copy. Nothing where PackedMatmul is not available.
   void pack_for_inference();

@@ -2,8 +2,10 @@
 // oneDNN's matrix kernels read. Streaming multiplies a few dozen rows by large weights,
 // and LibTorch's bfloat16 addmm reorders the whole weight on every call: at 24 rows that
 // is about 40 % of the product (24 × 384 · 384 × 1152 took 92-110 µs, 57 µs packed).
-// The packing is the same for any number of rows; one oneDNN primitive per row count is
-// kept. Only with oneDNN's C++ API at build time (CMakeLists.txt); `available()` says.
+// The packing is the same for any number of rows; one oneDNN primitive per row count and
+// epilogue is kept. The activation or residual add that follows a product runs inside it
+// (oneDNN's post-ops) on the float32 accumulator. Only with oneDNN's C++ API at build
+// time (CMakeLists.txt); `available()` says.
 #pragma once
 #include <cstdint>
 #include <memory>
@@ -14,6 +16,13 @@ class Tensor;
 
 namespace ms::model {
 
+// What the product's result goes through before it is stored.
+enum class Epilogue {
+  kNone,
+  kGelu,       // GELU with erf, torch::gelu's default
+  kQuickGelu,  // x · sigmoid(1.702 x), CLIP's
+};
+
 class PackedMatmul {
  public:
   // `weight` (N, K) (float32 or bfloat16: rounded to bfloat16), `bias` (N) or undefined
@@ -23,9 +32,12 @@ class PackedMatmul {
   PackedMatmul(const PackedMatmul&) = delete;
   PackedMatmul& operator=(const PackedMatmul&) = delete;
 
-  // `x` (..., K) on the CPU, any floating type (read as bfloat16) -> (..., N) bfloat16,
-  // accumulated in float32. Not differentiable: for forward passes without gradients.
-  at::Tensor operator()(const at::Tensor& x) const;
+  // `x` (..., K) on the CPU, any floating type (read as bfloat16) -> epilogue(x · Wᵀ + b)
+  // (..., N) in bfloat16, accumulated in float32. Not differentiable: for forward passes
+  // without gradients.
+  at::Tensor operator()(const at::Tensor& x, Epilogue epilogue = Epilogue::kNone) const;
+  // residual + x · Wᵀ + b in float32, `residual` (..., N) (a transformer's residual stream).
+  at::Tensor plus(const at::Tensor& x, const at::Tensor& residual) const;
 
   // Whether this build has oneDNN's API, so that weights can be packed.
   static bool available();

@@ -12,8 +12,7 @@ void ClipMlpImpl::reset() {
 }
 
 torch::Tensor ClipMlpImpl::forward(const torch::Tensor& x) {
-  torch::Tensor h = c_fc(x);
-  return c_proj(h * torch::sigmoid(1.702 * h));  // QuickGELU, as CLIP was trained with
+  return c_proj(c_fc->forward_through(x, model::Epilogue::kQuickGelu));  // QuickGELU, as CLIP was trained with
 }
 
 ResidualAttentionBlockImpl::ResidualAttentionBlockImpl(int64_t width_, int64_t heads_)
