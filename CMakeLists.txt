@@ -89,16 +89,16 @@ ms_layer(ms_synth src/synth ms_data)
 ms_layer(ms_export src/export ms_motion)
 ms_layer(ms_model src/model ms_util)
 # oneDNN's C++ API (Debian's libdnnl-dev: the library Debian's LibTorch itself runs on)
-# packs inference weights once (src/model/packed_matmul.h). Only with the system LibTorch,
+# packs inference weights once (src/model/onednn_kernels.h). Only with the system LibTorch,
 # which links that same library: an official LibTorch carries its own oneDNN. Without
 # it, products go through LibTorch as before.
 find_path(MS_DNNL_INCLUDE_DIR oneapi/dnnl/dnnl.hpp)
 find_library(MS_DNNL_LIBRARY dnnl)
 if(MS_DNNL_INCLUDE_DIR AND MS_DNNL_LIBRARY AND Torch_DIR MATCHES "^/usr/lib/")
-  set_source_files_properties(${PROJECT_SOURCE_DIR}/src/model/packed_matmul.cpp PROPERTIES
+  set_source_files_properties(${PROJECT_SOURCE_DIR}/src/model/onednn_kernels.cpp PROPERTIES
     COMPILE_DEFINITIONS MS_HAVE_ONEDNN=1 SKIP_PRECOMPILE_HEADERS ON)
   if(NOT MS_DNNL_INCLUDE_DIR STREQUAL "/usr/include")
-    set_property(SOURCE ${PROJECT_SOURCE_DIR}/src/model/packed_matmul.cpp APPEND PROPERTY INCLUDE_DIRECTORIES ${MS_DNNL_INCLUDE_DIR})
+    set_property(SOURCE ${PROJECT_SOURCE_DIR}/src/model/onednn_kernels.cpp APPEND PROPERTY INCLUDE_DIRECTORIES ${MS_DNNL_INCLUDE_DIR})
   endif()
   target_link_libraries(ms_model PUBLIC ${MS_DNNL_LIBRARY})
   message(STATUS "oneDNN ${MS_DNNL_LIBRARY}: inference products on packed weights")

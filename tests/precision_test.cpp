@@ -9,7 +9,7 @@
 #include "src/model/decoding.h"
 #include "src/model/inference_weights.h"
 #include "src/model/mask_transformer.h"
-#include "src/model/packed_matmul.h"
+#include "src/model/onednn_kernels.h"
 #include "src/model/precision.h"
 #include "src/model/residual_transformer.h"
 #include "src/model/tokenizer.h"

@@ -56,17 +56,23 @@ torch::Tensor MultiheadAttentionImpl::combine(const torch::Tensor& q, const KeyV
                                               const torch::Tensor& residual, int64_t b, int64_t t) {
   const int64_t w = options.width(), heads = options.heads(), s = kv.keys.size(1);
   const double scale = 1.0 / std::sqrt(static_cast<double>(w / heads));
+  const torch::Tensor bias3 =
+      bias.defined() ? bias.expand({b, heads, bias.size(-2), s}).reshape({b * heads, bias.size(-2), s}) : torch::Tensor();
+  const auto merge_heads = [&](const torch::Tensor& y) {
+    const torch::Tensor merged = y.view({b, heads, t, w / heads}).transpose(1, 2).reshape({b, t, w});
+    return residual.defined() ? out_proj->forward_plus(merged, residual) : out_proj(merged);
+  };
+  const bool dropout_active = is_training() && options.dropout() > 0;
+  if (PackedMatmul::available() && !dropout_active && uses_packed_weights(q, in_proj_weight))
+    return merge_heads(attention_core(q, kv.keys, kv.values, bias3, scale));
   const torch::Tensor keys_t = kv.keys.transpose(1, 2);
   // One product adds the mask while it scales: (B · heads, T or 1, S).
-  const torch::Tensor scores =
-      bias.defined() ? torch::baddbmm(bias.expand({b, heads, bias.size(-2), s}).reshape({b * heads, bias.size(-2), s}), q,
-                                      keys_t, /*beta=*/1.0, /*alpha=*/scale)
-                     : torch::bmm(q, keys_t) * scale;
+  const torch::Tensor scores = bias3.defined() ? torch::baddbmm(bias3, q, keys_t, /*beta=*/1.0, /*alpha=*/scale)
+                                               : torch::bmm(q, keys_t) * scale;
   // Softmax statistics in float32 under bfloat16 autocast (model/precision.h).
   torch::Tensor weights = torch::softmax(at_least_float32(scores), -1);
   weights = fast_dropout(weights, options.dropout(), is_training());
-  const torch::Tensor out = torch::bmm(weights, kv.values).view({b, heads, t, w / heads}).transpose(1, 2).reshape({b, t, w});
-  return residual.defined() ? out_proj->forward_plus(out, residual) : out_proj(out);
+  return merge_heads(torch::bmm(weights, kv.values));
 }
 
 torch::Tensor MultiheadAttentionImpl::attend(const torch::Tensor& x, const KeyValue& kv, const torch::Tensor& bias,

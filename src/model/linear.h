@@ -1,12 +1,12 @@
 // torch::nn::Linear whose forward pass can run on its weight packed once for bfloat16 CPU
-// inference (model/packed_matmul.h; model/inference_weights.h packs it). The same
+// inference (model/onednn_kernels.h; model/inference_weights.h packs it). The same
 // parameters and names, so checkpoints and CLIP weights load unchanged.
 #pragma once
 #include <torch/torch.h>
 
 #include <memory>
 
-#include "src/model/packed_matmul.h"
+#include "src/model/onednn_kernels.h"
 
 namespace ms::model {
 

@@ -1,11 +1,18 @@
-// x · Wᵀ + b for inference on the CPU in bfloat16, with W reordered once into the layout
-// oneDNN's matrix kernels read. Streaming multiplies a few dozen rows by large weights,
+// oneDNN's CPU kernels for bfloat16 inference, where LibTorch's per-call overhead
+// dominates the small products of streaming generation. Only with oneDNN's C++ API at
+// build time (CMakeLists.txt); `PackedMatmul::available()` says.
+//
+// PackedMatmul: x · Wᵀ + b with W reordered once into the layout oneDNN's matrix kernels
+// read. Streaming multiplies a few dozen rows by large weights,
 // and LibTorch's bfloat16 addmm reorders the whole weight on every call: at 24 rows that
 // is about 40 % of the product (24 × 384 · 384 × 1152 took 92-110 µs, 57 µs packed).
 // The packing is the same for any number of rows; one oneDNN primitive per row count and
 // epilogue is kept. The activation or residual add that follows a product runs inside it
-// (oneDNN's post-ops) on the float32 accumulator. Only with oneDNN's C++ API at build
-// time (CMakeLists.txt); `available()` says.
+// (oneDNN's post-ops) on the float32 accumulator.
+//
+// attention_core: softmax(scale · q · kᵀ + bias) · v in three oneDNN primitives, 2-3.5x
+// faster than LibTorch's baddbmm, softmax and bmm at streaming sizes (12 heads × 12 queries
+// × 77 keys: 56 → 26 µs).
 #pragma once
 #include <cstdint>
 #include <memory>
@@ -46,5 +53,11 @@ class PackedMatmul {
   struct State;
   std::unique_ptr<State> state_;
 };
+
+// `q` (N, T, D), `k` and `v` (N, S, D) on the CPU (read as bfloat16), `bias` (N, T or 1, S)
+// (read as float32) or undefined -> (N, T, D) bfloat16, the softmax in float32. For forward
+// passes without gradients; needs PackedMatmul::available().
+at::Tensor attention_core(const at::Tensor& q, const at::Tensor& k, const at::Tensor& v, const at::Tensor& bias,
+                          double scale);
 
 }  // namespace ms::model

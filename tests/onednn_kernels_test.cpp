@@ -1,11 +1,13 @@
-// Products on weights packed once for bfloat16 CPU inference (src/model/packed_matmul.h,
+// Products on weights packed once for bfloat16 CPU inference (src/model/onednn_kernels.h,
 // src/model/linear.h): x · Wᵀ + b of the bfloat16-rounded operands, accumulated in
 // float32, for any row count and input shape; Linear uses the packed copy only where no
 // gradient is recorded and the products run in bfloat16.
-#include "src/model/packed_matmul.h"
+#include "src/model/onednn_kernels.h"
 
 #include <gtest/gtest.h>
 #include <torch/torch.h>
+
+#include <limits>
 
 #include "src/model/linear.h"
 #include "src/model/precision.h"
@@ -68,6 +70,31 @@ TEST(PackedMatmul, RunsTheActivationOrTheResidualAddOnTheFloat32Accumulator) {
   ASSERT_EQ(sum.sizes(), residual.sizes());
   EXPECT_LT((sum.to(torch::kDouble) - (y + residual.to(torch::kDouble))).abs().max().item<double>(), 1e-4);
   EXPECT_THROW(packed.plus(x, torch::randn({2, 6, 40})), c10::Error);
+}
+
+TEST(AttentionCore, IsTheMaskedSoftmaxOfTheScaledScoresTimesTheValues) {
+  if (!PackedMatmul::available()) GTEST_SKIP() << "built without oneDNN's API (libdnnl-dev)";
+  torch::manual_seed(6);
+  const int64_t n = 4, t = 5, s = 9, d = 16;
+  const torch::Tensor q = torch::randn({n, t, d}), k = torch::randn({n, s, d}), v = torch::randn({n, s, d});
+  // Keys 6.. hidden in every row, and a causal mask with one bias row per query.
+  const torch::Tensor padding = torch::zeros({n, 1, s}).index_put_({torch::indexing::Slice(), 0, torch::indexing::Slice(6)},
+                                                                   -std::numeric_limits<float>::infinity());
+  const torch::Tensor causal = torch::full({t, s}, -std::numeric_limits<float>::infinity()).triu(1).expand({n, t, s});
+  for (const torch::Tensor& bias : {padding, causal, torch::Tensor()}) {
+    const torch::Tensor scores = 0.25 * torch::matmul(bfloat16_rounded(q), bfloat16_rounded(k).transpose(1, 2));
+    const torch::Tensor expected =
+        torch::matmul(torch::softmax(bias.defined() ? scores + bias.to(torch::kDouble) : scores, -1), bfloat16_rounded(v));
+    const torch::Tensor got = attention_core(q, k, v, bias, 0.25);
+    ASSERT_EQ(got.scalar_type(), torch::kBFloat16);
+    // The softmax weights are rounded to bfloat16 before they mix the values.
+    EXPECT_LT(((got.to(torch::kDouble) - expected).norm() / expected.norm()).item<double>(), 1e-2);
+  }
+  // Hidden keys have no influence at all.
+  const torch::Tensor other_v = v.clone();
+  other_v.narrow(1, 6, s - 6).normal_();
+  EXPECT_TRUE(torch::equal(attention_core(q, k, v, padding, 0.25), attention_core(q, k, other_v, padding, 0.25)));
+  EXPECT_THROW(attention_core(q, k, v.narrow(1, 0, 8), padding, 0.25), c10::Error);
 }
 
 TEST(Linear, UsesItsPackedWeightOnlyForBfloat16ProductsWithoutGradients) {

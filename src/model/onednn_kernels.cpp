@@ -1,4 +1,4 @@
-#include "src/model/packed_matmul.h"
+#include "src/model/onednn_kernels.h"
 
 #include <ATen/ATen.h>
 
@@ -7,7 +7,9 @@
 #ifdef MS_HAVE_ONEDNN
 #include <oneapi/dnnl/dnnl.hpp>
 
+#include <map>
 #include <mutex>
+#include <tuple>
 #include <unordered_map>
 #endif
 
@@ -22,6 +24,12 @@ using dnnl::memory;
 const dnnl::engine& cpu_engine() {
   static const dnnl::engine engine(dnnl::engine::kind::cpu, 0);
   return engine;
+}
+
+// A CPU stream runs primitives in the calling thread, on LibTorch's OpenMP threads.
+dnnl::stream& this_thread_stream() {
+  thread_local dnnl::stream stream(cpu_engine());
+  return stream;
 }
 
 memory::desc rows_desc(int64_t rows, int64_t columns, memory::data_type type) {
@@ -88,8 +96,7 @@ struct PackedMatmul::State {
     if (tail == Tail::kPlusFloat32)
       arguments.emplace(DNNL_ARG_ATTR_MULTIPLE_POST_OP(0) | DNNL_ARG_SRC_1,
                         memory(rows_desc(m, n, memory::data_type::f32), engine, residual.data_ptr()));
-    // A CPU stream runs the primitive in the calling thread, on LibTorch's OpenMP threads.
-    thread_local dnnl::stream stream(engine);
+    dnnl::stream& stream = this_thread_stream();
     found->second.execute(stream, arguments);
     stream.wait();
   }
@@ -139,6 +146,85 @@ at::Tensor PackedMatmul::plus(const at::Tensor& x, const at::Tensor& residual) c
 
 bool PackedMatmul::available() { return true; }
 
+namespace {
+
+// The three primitives of one attention shape.
+struct AttentionPrimitives {
+  dnnl::matmul scores, mix;
+  dnnl::softmax_v2_forward softmax;
+};
+
+}  // namespace
+
+at::Tensor attention_core(const at::Tensor& q_in, const at::Tensor& k_in, const at::Tensor& v_in, const at::Tensor& bias_in,
+                          double scale) {
+  TORCH_CHECK(q_in.dim() == 3 && k_in.dim() == 3 && v_in.sizes() == k_in.sizes() && q_in.size(0) == k_in.size(0) &&
+                  q_in.size(2) == k_in.size(2) && q_in.is_cpu(),
+              "attention_core: q (N, T, D), k and v (N, S, D) on the CPU, got ", q_in.sizes(), ", ", k_in.sizes(), ", ",
+              v_in.sizes());
+  const int64_t n = q_in.size(0), t = q_in.size(1), s = k_in.size(1), d = q_in.size(2);
+  const int64_t bias_rows = bias_in.defined() ? bias_in.size(1) : 0;
+  TORCH_CHECK(!bias_in.defined() || (bias_in.dim() == 3 && bias_in.size(0) == n && (bias_rows == 1 || bias_rows == t) &&
+                                     bias_in.size(2) == s),
+              "attention_core: a bias (", n, ", 1 or ", t, ", ", s, "), got ", bias_in.sizes());
+  const at::Tensor q = q_in.to(at::kBFloat16).contiguous(), k = k_in.to(at::kBFloat16).contiguous(),
+                   v = v_in.to(at::kBFloat16).contiguous();
+  const at::Tensor bias = bias_in.defined() ? bias_in.to(at::kFloat).contiguous() : at::Tensor();
+  at::Tensor out = at::empty({n, t, d}, q.options());
+  if (out.numel() == 0) return out;
+
+  using dt = memory::data_type;
+  const memory::desc q_desc({n, t, d}, dt::bf16, memory::format_tag::abc);
+  const memory::desc k_t_desc({n, d, s}, dt::bf16, memory::dims{s * d, 1, d});  // kᵀ as a view of k
+  const memory::desc scores_desc({n, t, s}, dt::f32, memory::format_tag::abc);
+  const memory::desc weights_desc({n, t, s}, dt::bf16, memory::format_tag::abc);
+  const memory::desc v_desc({n, s, d}, dt::bf16, memory::format_tag::abc);
+  const memory::desc out_desc({n, t, d}, dt::bf16, memory::format_tag::abc);
+  const memory::desc bias_desc =
+      bias.defined() ? memory::desc({n, bias_rows, s}, dt::f32, memory::format_tag::abc) : memory::desc();
+
+  static std::mutex mutex;  // guards `cache` and execution (one scratchpad per primitive)
+  static std::map<std::tuple<int64_t, int64_t, int64_t, int64_t, int64_t, float>, AttentionPrimitives> cache;
+  std::lock_guard<std::mutex> lock(mutex);
+  const auto key = std::make_tuple(n, t, s, d, bias_rows, static_cast<float>(scale));
+  auto found = cache.find(key);
+  if (found == cache.end()) {
+    const dnnl::engine& engine = cpu_engine();
+    dnnl::primitive_attr scaled;
+    scaled.set_output_scales(0, {static_cast<float>(scale)});
+    if (bias.defined()) {
+      dnnl::post_ops ops;
+      ops.append_binary(dnnl::algorithm::binary_add, bias_desc);
+      scaled.set_post_ops(ops);
+    }
+    AttentionPrimitives p{
+        dnnl::matmul(dnnl::matmul::primitive_desc(dnnl::matmul::desc(q_desc, k_t_desc, scores_desc), scaled, engine)),
+        dnnl::matmul(dnnl::matmul::primitive_desc(dnnl::matmul::desc(weights_desc, v_desc, out_desc), engine)),
+        dnnl::softmax_v2_forward(dnnl::softmax_v2_forward::primitive_desc(
+            dnnl::softmax_v2_forward::desc(dnnl::prop_kind::forward_inference, dnnl::algorithm::softmax_accurate,
+                                           scores_desc, weights_desc, /*axis=*/2),
+            engine))};
+    found = cache.emplace(key, std::move(p)).first;
+  }
+  const dnnl::engine& engine = cpu_engine();
+  at::Tensor scores = at::empty({n, t, s}, q.options().dtype(at::kFloat));
+  at::Tensor weights = at::empty({n, t, s}, q.options());
+  const memory scores_memory(scores_desc, engine, scores.data_ptr()), weights_memory(weights_desc, engine, weights.data_ptr());
+  std::unordered_map<int, memory> score_arguments{{DNNL_ARG_SRC, memory(q_desc, engine, q.data_ptr())},
+                                                  {DNNL_ARG_WEIGHTS, memory(k_t_desc, engine, k.data_ptr())},
+                                                  {DNNL_ARG_DST, scores_memory}};
+  if (bias.defined())
+    score_arguments.emplace(DNNL_ARG_ATTR_MULTIPLE_POST_OP(0) | DNNL_ARG_SRC_1, memory(bias_desc, engine, bias.data_ptr()));
+  dnnl::stream& stream = this_thread_stream();
+  found->second.scores.execute(stream, score_arguments);
+  found->second.softmax.execute(stream, {{DNNL_ARG_SRC, scores_memory}, {DNNL_ARG_DST, weights_memory}});
+  found->second.mix.execute(stream, {{DNNL_ARG_SRC, weights_memory},
+                                     {DNNL_ARG_WEIGHTS, memory(v_desc, engine, v.data_ptr())},
+                                     {DNNL_ARG_DST, memory(out_desc, engine, out.data_ptr())}});
+  stream.wait();
+  return out;
+}
+
 #else
 
 struct PackedMatmul::State {};
@@ -156,6 +242,10 @@ at::Tensor PackedMatmul::plus(const at::Tensor&, const at::Tensor&) const {
 }
 
 bool PackedMatmul::available() { return false; }
+
+at::Tensor attention_core(const at::Tensor&, const at::Tensor&, const at::Tensor&, const at::Tensor&, double) {
+  throw std::runtime_error("attention_core: this build has no oneDNN (libdnnl-dev)");
+}
 
 #endif
 
