@@ -81,8 +81,12 @@ TEST(MotionStream, StateStaysTheSameSizeOverAHundredInstructions) {
   MotionStream stream(*p.generator, {}, [&](const FrameChunk& chunk) { frames += chunk.features.rows(); });
   std::vector<int64_t> sizes;
   for (int i = 0; i < 100; ++i) {
-    stream.generate({kCaptions[static_cast<size_t>(i) % kCaptions.size()], 0.4 + 0.1 * (i % 5)});
+    const SegmentTiming t = stream.generate({kCaptions[static_cast<size_t>(i) % kCaptions.size()], 0.4 + 0.1 * (i % 5)});
     sizes.push_back(stream.state_elements());
+    // The first frame's parts are each measured and lie within its time.
+    for (double part : {t.codes.text_s, t.codes.base_layer_s, t.codes.residual_layers_s, t.first_chunk_s})
+      EXPECT_GT(part, 0.0);
+    EXPECT_LE(t.codes.text_s + t.codes.base_layer_s + t.codes.residual_layers_s + t.first_chunk_s, t.to_first_frame_s);
   }
   EXPECT_GT(frames, 100 * 2 * p.generator->frames_per_token() - 1);
   // After the first instructions fill the memory, the state never grows.

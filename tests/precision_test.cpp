@@ -166,9 +166,13 @@ TEST_P(EveryInjection, TransformerLogitsInBfloat16StayCloseToFloat32) {
   const torch::Tensor ids = torch::randint(32, {2, 16}, torch::kInt64), memory = torch::tensor({int64_t{0}, int64_t{4}});
   const torch::Tensor codes = torch::randint(32, {2, 3, 16}, torch::kInt64);
   const torch::Tensor layers = torch::tensor({int64_t{1}, int64_t{2}}), padding = torch::zeros({2, 16}, torch::kBool);
+  // Decoding's passes predict one layer in every row: the packed projection's case.
+  const torch::Tensor one_layer = torch::tensor({int64_t{2}, int64_t{2}});
   const auto logits = [&] {
+    const TextContext residual_text = residual->backbone->encode_text(text);
     return std::pair{mask(ids, memory, mask->backbone->encode_text(text)),
-                     residual(codes, layers, memory, padding, residual->backbone->encode_text(text))};
+                     torch::cat({residual(codes, layers, memory, padding, residual_text),
+                                 residual(codes, one_layer, memory, padding, residual_text)})};
   };
   const auto [mask_float32, residual_float32] = logits();
   const PrecisionScope bfloat16(Precision::kBFloat16, kCpu);
@@ -176,7 +180,7 @@ TEST_P(EveryInjection, TransformerLogitsInBfloat16StayCloseToFloat32) {
   expect_bfloat16_close(mask_bfloat16, mask_float32);
   expect_bfloat16_close(residual_bfloat16, residual_float32);
   // Guidance and sampling read bfloat16 logits as float32.
-  EXPECT_EQ(guided(mask_bfloat16, residual_bfloat16, 2.0).scalar_type(), torch::kFloat);
+  EXPECT_EQ(guided(mask_bfloat16, residual_bfloat16.narrow(0, 0, 2), 2.0).scalar_type(), torch::kFloat);
 
   // The matrix-product weights stored in bfloat16 once (inference): what autocast computes
   // casting them on every call, bit for bit, or within bfloat16 rounding of it where the

@@ -49,11 +49,15 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args)
   stream::MotionStream motion_stream(*generator, {2}, [](const stream::FrameChunk&) {});
 
   const double warmup = motion_stream.generate({kPrompts[0], seconds}).to_first_frame_s;  // allocations, caches
-  std::vector<double> first;
+  std::vector<double> first, text_s, base_s, residual_s, chunk_s;
   double motion_s = 0, compute_s = 0;
   for (int64_t i = 0; i < count; ++i) {
     const stream::SegmentTiming t = motion_stream.generate({kPrompts[static_cast<size_t>(i) % kPrompts.size()], seconds});
     first.push_back(t.to_first_frame_s);
+    text_s.push_back(t.codes.text_s);
+    base_s.push_back(t.codes.base_layer_s);
+    residual_s.push_back(t.codes.residual_layers_s);
+    chunk_s.push_back(t.first_chunk_s);
     motion_s += static_cast<double>(t.frames) / c.data.fps;
     compute_s += t.to_last_frame_s;
   }
@@ -84,6 +88,12 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args)
                                  {"latency_p50_s", p50},
                                  {"latency_p95_s", percentile(first, 0.95)},
                                  {"latency_by_instruction_s", by_instruction},
+                                 // Where the first frame's time goes (p50 of each part).
+                                 {"parts_p50_s",
+                                  {{"text", percentile(text_s, 0.5)},
+                                   {"mask_transformer", percentile(base_s, 0.5)},
+                                   {"residual_transformer", percentile(residual_s, 0.5)},
+                                   {"first_chunk_decoded", percentile(chunk_s, 0.5)}}},
                                  {"realtime_factor", motion_s / compute_s},
                                  {"first_frame_gflop", 2.0 * macs / 1e9},
                                  {"matmul_gflops_per_s", gflops},

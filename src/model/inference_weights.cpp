@@ -4,6 +4,7 @@
 
 #include "src/model/attention.h"
 #include "src/model/linear.h"
+#include "src/model/residual_transformer.h"
 
 namespace ms::model {
 
@@ -23,6 +24,8 @@ void store_matmul_weights_for_inference(torch::nn::Module& module, Precision pre
     } else if (auto* attention = dynamic_cast<MultiheadAttentionImpl*>(child.get())) {
       store(attention->in_proj_weight);
       attention->pack_for_inference();
+    } else if (auto* residual = dynamic_cast<ResidualTransformerImpl*>(child.get())) {
+      residual->pack_for_inference();
     }
   }
 }

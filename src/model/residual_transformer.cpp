@@ -7,6 +7,7 @@ ResidualTransformerImpl::ResidualTransformerImpl(ResidualTransformerOptions opti
 }
 
 void ResidualTransformerImpl::reset() {
+  packed_projections_.clear();
   const int64_t w = options.backbone().width(), q = options.num_quantizers();
   TORCH_CHECK(q >= 2, "a residual transformer needs at least 2 RVQ layers, got ", q);
   TORCH_CHECK(options.codebook_size() >= 2, "a residual transformer needs the tokenizer's codebook size, got ",
@@ -34,7 +35,18 @@ torch::Tensor ResidualTransformerImpl::forward(const torch::Tensor& codes, const
   const torch::Tensor input = (embedded * keep).sum(1) + layer_embedding(layers).unsqueeze(1);
   const torch::Tensor states = head(backbone(input, memory_lengths, padding, text));
   // logits[b, i, c] = states[b, i] · E_{k_b}[c]
+  if (!packed_projections_.empty() && uses_packed_weights(states, code_embeddings)) {
+    const int64_t k = layers[0].item<int64_t>();  // on the CPU: no device to wait for
+    if (layers.eq(k).all().item<bool>()) return (*packed_projections_.at(k))(states);
+  }
   return torch::bmm(states, code_embeddings.index_select(0, layers).transpose(1, 2));
+}
+
+void ResidualTransformerImpl::pack_for_inference() {
+  packed_projections_.clear();
+  if (!PackedMatmul::available() || !code_embeddings.is_cpu()) return;
+  for (int64_t j = 0; j < code_embeddings.size(0); ++j)
+    packed_projections_.push_back(std::make_shared<const PackedMatmul>(output_projection(j), torch::Tensor()));
 }
 
 }  // namespace ms::model

@@ -8,6 +8,9 @@
 #pragma once
 #include <torch/torch.h>
 
+#include <memory>
+#include <vector>
+
 #include "src/model/conditioned_transformer.h"
 #include "src/model/linear.h"
 
@@ -28,11 +31,20 @@ class ResidualTransformerImpl : public torch::nn::Cloneable<ResidualTransformerI
   torch::Tensor input_embedding(int64_t layer) { return code_embeddings[layer]; }
   torch::Tensor output_projection(int64_t layer) { return code_embeddings[layer]; }
 
+  // Packs each layer's output projection for bfloat16 CPU inference (model/linear.h): a
+  // pass whose rows all predict one layer, as decoding's do, then multiplies by it
+  // instead of gathering and casting a copy of the embeddings (386 -> 101 µs a pass at
+  // 2 × 23 tokens and 1,024 codes).
+  void pack_for_inference();
+
   ResidualTransformerOptions options;
   torch::Tensor code_embeddings;                 // (Q, K, width)
   torch::nn::Embedding layer_embedding{nullptr};  // (Q, width), rows 1..Q-1 used
   ConditionedTransformer backbone{nullptr};
   Linear head{nullptr};               // states -> the code-embedding space
+
+ private:
+  std::vector<std::shared_ptr<const PackedMatmul>> packed_projections_;  // by layer
 };
 TORCH_MODULE(ResidualTransformer);
 

@@ -1,6 +1,7 @@
 #include "src/pipeline/text_to_motion.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 
 #include "src/model/inference_weights.h"
@@ -8,6 +9,7 @@
 #include "src/runtime/model_factory.h"
 #include "src/runtime/trained_run.h"
 #include "src/util/error.h"
+#include "src/util/stopwatch.h"
 
 namespace ms::pipeline {
 
@@ -88,7 +90,13 @@ torch::Tensor TextToMotion::estimate_tokens(const std::vector<std::string>& capt
 }
 
 torch::Tensor TextToMotion::generate_codes(const std::vector<std::string>& captions, const torch::Tensor& target_tokens,
-                                           const torch::Tensor& memory) {
+                                           const torch::Tensor& memory, CodeTiming* timing) {
+  auto lap = std::chrono::steady_clock::now();
+  const auto take_lap = [&](double CodeTiming::*part) {
+    if (!timing) return;
+    timing->*part += seconds_since(lap);
+    lap = std::chrono::steady_clock::now();
+  };
   torch::InferenceMode inference;
   const model::PrecisionScope precision = precision_scope();
   const int64_t b = static_cast<int64_t>(captions.size()), q = tokenizer_->options.quantizer().num_quantizers();
@@ -99,7 +107,9 @@ torch::Tensor TextToMotion::generate_codes(const std::vector<std::string>& capti
 
   const text::TextFeatures mask_text = mask_text_->encode(captions);
   const model::TextContext mask_context = model::guidance_context(mask_->backbone, mask_text);
+  take_lap(&CodeTiming::text_s);
   const torch::Tensor base = model::decode_base_layer(mask_, mask_context, memory_codes.select(1, 0), lengths, config_.generate);
+  take_lap(&CodeTiming::base_layer_s);
 
   // The residual transformer sees memory + target padded to its own R, not the mask
   // transformer's padding: its size depends on its own options only, so a variant with
@@ -116,9 +126,12 @@ torch::Tensor TextToMotion::generate_codes(const std::vector<std::string>& capti
   const torch::Tensor padding = positions.ge(m + lengths.unsqueeze(1));
   const text::TextFeatures residual_text = residual_text_.get() == mask_text_.get() ? mask_text : residual_text_->encode(captions);
   const model::TextContext residual_context = model::guidance_context(residual_->backbone, residual_text);
+  take_lap(&CodeTiming::text_s);
   codes = model::decode_residual_layers(residual_, residual_context, codes, torch::full({b}, m, lengths.options()),
                                         padding, target, config_.generate);
-  return codes.masked_fill(padding.unsqueeze(1), 0);
+  codes = codes.masked_fill(padding.unsqueeze(1), 0);
+  take_lap(&CodeTiming::residual_layers_s);
+  return codes;
 }
 
 std::vector<motion::FeatureMatrix> TextToMotion::generate(const std::vector<std::string>& captions,

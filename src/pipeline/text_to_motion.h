@@ -36,11 +36,20 @@ class TextToMotion {
   // Token counts the length estimator samples for each caption (at least 2).
   torch::Tensor estimate_tokens(const std::vector<std::string>& captions);
 
+  // Where generate_codes spent its time (wall clock; on CUDA each part ends at the host's
+  // next wait for the device, so read the parts together).
+  struct CodeTiming {
+    double text_s = 0;             // the text encoders and the cross-attention keys and values
+    double base_layer_s = 0;       // the mask transformer's decoding iterations
+    double residual_layers_s = 0;  // the residual transformer's passes
+  };
+
   // Codes of every RVQ layer for each caption: (B, Q, L) with the memory in front, the
   // new tokens after it, padding (zeros) beyond target_tokens[b]. `memory` (B, Q, M),
   // M a multiple of R, or undefined for none. Uses LibTorch's default generator.
+  // `timing`, when given, receives where the time went.
   torch::Tensor generate_codes(const std::vector<std::string>& captions, const torch::Tensor& target_tokens,
-                               const torch::Tensor& memory = {});
+                               const torch::Tensor& memory = {}, CodeTiming* timing = nullptr);
 
   // One motion per caption, of target_tokens[b] tokens: generate_codes, then each row
   // decoded on its own (de-normalised features, frames_per_token() per token).

@@ -81,13 +81,14 @@ SegmentTiming MotionStream::generate(const Instruction& instruction) {
   const model::PrecisionScope precision = generator_.precision_scope();
   const int64_t tokens =
       instruction.seconds > 0 ? generator_.tokens_for(instruction.seconds) : generator_.estimate_tokens({instruction.text})[0].item<int64_t>();
-  const torch::Tensor codes = generator_.generate_codes({instruction.text}, torch::full({1}, tokens, torch::kInt64),
-                                                        memory_.defined() ? memory_ : torch::Tensor());
-  const int64_t m = memory_.defined() ? memory_.size(2) : 0;
-  const torch::Tensor fresh = codes.narrow(2, m, tokens);  // (1, Q, tokens)
-
   SegmentTiming timing;
   timing.text = instruction.text;
+  const torch::Tensor codes = generator_.generate_codes({instruction.text}, torch::full({1}, tokens, torch::kInt64),
+                                                        memory_.defined() ? memory_ : torch::Tensor(), &timing.codes);
+  const int64_t m = memory_.defined() ? memory_.size(2) : 0;
+  const torch::Tensor fresh = codes.narrow(2, m, tokens);  // (1, Q, tokens)
+  const auto decoding = std::chrono::steady_clock::now();
+
   const int64_t segment = segments_++;
   for (int64_t first = 0; first < tokens; first += options_.chunk_tokens) {
     const int64_t n = std::min(options_.chunk_tokens, tokens - first);
@@ -101,7 +102,10 @@ SegmentTiming MotionStream::generate(const Instruction& instruction) {
     chunk.segment_end = first + n >= tokens;
     frames_emitted_ += chunk.features.rows();
     timing.frames += chunk.features.rows();
-    if (first == 0) timing.to_first_frame_s = seconds_since(start);
+    if (first == 0) {
+      timing.to_first_frame_s = seconds_since(start);
+      timing.first_chunk_s = seconds_since(decoding);
+    }
     on_frames_(chunk);
   }
   timing.to_last_frame_s = seconds_since(start);

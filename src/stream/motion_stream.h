@@ -46,6 +46,9 @@ struct SegmentTiming {
   int64_t frames = 0;
   double to_first_frame_s = 0;  // from the instruction being taken up to its first frame
   double to_last_frame_s = 0;
+  // The first frame's time in parts: the codes', then decoding the first chunk.
+  pipeline::TextToMotion::CodeTiming codes;
+  double first_chunk_s = 0;
 };
 
 struct StreamOptions {
