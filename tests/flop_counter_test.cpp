@@ -5,6 +5,8 @@
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
+#include "src/model/precision.h"
+
 namespace ms {
 namespace {
 
@@ -15,6 +17,22 @@ TEST(FlopCounter, CountsALinearLayersForwardAndBothGradientProducts) {
   linear(x).sum().backward();
   // Forward 8×64×32 (addmm); backward: input gradient 8×32×64, weight gradient 32×8×64.
   EXPECT_EQ(counter.flops(), 2.0 * 3 * 8 * 64 * 32);
+}
+
+TEST(FlopCounter, CountsEachProductOnceUnderBfloat16Autocast) {
+  // Autocast runs a product it casts for as a second call inside the first.
+  torch::nn::Linear linear(64, 32);
+  const torch::Tensor x = torch::randn({8, 64}, torch::requires_grad());
+  const torch::Tensor q = torch::randn({3, 5, 7}), k = torch::randn({3, 11, 7}), bias = torch::zeros({3, 1, 11});
+  FlopCounter counter;
+  {
+    const model::PrecisionScope bfloat16(model::Precision::kBFloat16, c10::Device(c10::kCPU));
+    torch::Tensor y = linear(x);
+    torch::baddbmm(bias, q, k.transpose(1, 2));
+    torch::bmm(q, k.transpose(1, 2));
+    y.to(torch::kFloat).sum().backward();
+  }
+  EXPECT_EQ(counter.flops(), 2.0 * (3 * 8 * 64 * 32 + 2 * 3 * 5 * 7 * 11));
 }
 
 TEST(FlopCounter, CountsBatchedProductsOfTimeMajorInputs) {

@@ -11,6 +11,16 @@ namespace {
 
 std::atomic<int64_t> multiply_adds{0};
 std::atomic<bool> counting{false};
+// Products open in this thread. Autocast runs a product it casts for as a second call of
+// the same operator inside the first: only the outermost is counted.
+thread_local int open_products = 0;
+
+bool is_counted(const char* name) {
+  for (const char* counted : {"aten::mm", "aten::bmm", "aten::addmm", "aten::baddbmm", "aten::convolution",
+                              "aten::convolution_backward"})
+    if (!std::strcmp(name, counted)) return true;
+  return false;
+}
 
 int64_t product_macs(const c10::IValue& a, const c10::IValue& b) {
   const auto& x = a.toTensor();
@@ -40,6 +50,7 @@ int64_t convolution_macs(c10::ArrayRef<const c10::IValue> args, size_t input, si
 // Counted as each operator starts, while its arguments are on the stack.
 std::unique_ptr<at::ObserverContext> count(const at::RecordFunction& fn) {
   const char* name = fn.name();
+  if (!is_counted(name) || open_products++ > 0) return nullptr;
   const auto inputs = fn.inputs();
   int64_t macs = 0;
   if (!std::strcmp(name, "aten::mm") || !std::strcmp(name, "aten::bmm")) {
@@ -58,13 +69,17 @@ std::unique_ptr<at::ObserverContext> count(const at::RecordFunction& fn) {
   return nullptr;
 }
 
+void close(const at::RecordFunction& fn, at::ObserverContext*) {
+  if (is_counted(fn.name())) --open_products;
+}
+
 }  // namespace
 
 FlopCounter::FlopCounter() {
   if (counting.exchange(true)) throw std::logic_error("FlopCounter: one is already counting");
   multiply_adds = 0;
   handle_ = at::addGlobalCallback(
-      at::RecordFunctionCallback(count).needsInputs(true).scopes({at::RecordScope::FUNCTION}));
+      at::RecordFunctionCallback(count, close).needsInputs(true).scopes({at::RecordScope::FUNCTION}));
 }
 
 FlopCounter::~FlopCounter() {
