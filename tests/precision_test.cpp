@@ -28,6 +28,17 @@ void expect_bfloat16_close(const torch::Tensor& bfloat16, const torch::Tensor& f
   EXPECT_GT(error, 1e-5);
 }
 
+// Weights stored in bfloat16 once give what autocast computed: bit for bit, or within
+// bfloat16 rounding of it (1 % relative L2) where the CPU products run on packed weights.
+void expect_stored_weights_match(const torch::Tensor& stored, const torch::Tensor& autocast) {
+  if (!PackedMatmul::available()) {
+    EXPECT_TRUE(torch::equal(stored, autocast));
+    return;
+  }
+  const torch::Tensor x = stored.to(torch::kFloat), y = autocast.to(torch::kFloat);
+  EXPECT_LT(((x - y).norm() / y.norm()).item<double>(), 0.01);
+}
+
 TEST(Precision, CpuinfoFlagsTellFastBfloat16) {
   EXPECT_TRUE(cpuinfo_has_fast_bfloat16("processor\t: 0\nflags\t\t: fpu avx512f avx512_bf16 avx512_vnni\n"));
   EXPECT_TRUE(cpuinfo_has_fast_bfloat16("flags\t\t: fpu amx_bf16 amx_tile\n"));
@@ -117,9 +128,8 @@ TEST(Precision, TokenizerTrainsWithFloat32MasterWeightsAndDecodesCloseToFloat32)
                                                    1);
   expect_bfloat16_close(bfloat16_motion, float32_motion);
   expect_bfloat16_close(bfloat16_stream, float32_stream);
-  // Convolution weights stored in bfloat16 once give exactly what autocast computed.
   store_matmul_weights_for_inference(*tokenizer, Precision::kBFloat16);
-  EXPECT_TRUE(torch::equal(tokenizer->detokenize(codes), bfloat16_motion));
+  expect_stored_weights_match(tokenizer->detokenize(codes), bfloat16_motion);
   EXPECT_EQ(tokenizer->quantizer->named_buffers()["codebooks"].scalar_type(), torch::kFloat);
 }
 
@@ -182,22 +192,14 @@ TEST_P(EveryInjection, TransformerLogitsInBfloat16StayCloseToFloat32) {
   // Guidance and sampling read bfloat16 logits as float32.
   EXPECT_EQ(guided(mask_bfloat16, residual_bfloat16.narrow(0, 0, 2), 2.0).scalar_type(), torch::kFloat);
 
-  // The matrix-product weights stored in bfloat16 once (inference): what autocast computes
-  // casting them on every call, bit for bit, or within bfloat16 rounding of it where the
-  // CPU products run on packed weights (their biases are added in float32); biases,
-  // embeddings and layer norms stay float32.
+  // The matrix-product weights stored in bfloat16 once (inference); biases, embeddings and
+  // layer norms stay float32.
   store_matmul_weights_for_inference(*mask, Precision::kBFloat16);
   store_matmul_weights_for_inference(*residual, Precision::kBFloat16);
   store_matmul_weights_for_inference(*residual, Precision::kBFloat16);  // idempotent
   const auto [mask_stored, residual_stored] = logits();
-  for (const auto& [stored, autocast] : {std::pair{mask_stored, mask_bfloat16}, std::pair{residual_stored, residual_bfloat16}}) {
-    if (!PackedMatmul::available()) {
-      EXPECT_TRUE(torch::equal(stored, autocast));
-      continue;
-    }
-    const torch::Tensor x = stored.to(torch::kFloat), y = autocast.to(torch::kFloat);
-    EXPECT_LT(((x - y).norm() / y.norm()).item<double>(), 0.01);
-  }
+  expect_stored_weights_match(mask_stored, mask_bfloat16);
+  expect_stored_weights_match(residual_stored, residual_bfloat16);
   const auto parameters = mask->named_parameters();
   for (const char* name : {"head.weight", "backbone.blocks.0.self_attention.in_proj_weight",
                            "backbone.blocks.0.self_attention.out_proj.weight", "backbone.blocks.0.ffn.0.weight"})

@@ -118,6 +118,11 @@ TEST(CausalConv1d, EqualsLibTorchsConvolutionOnTheLeftPaddedInputInBothPrecision
       EXPECT_LT(relative(grads[0], reference_grads[0]), tolerance) << precision_name(precision);
       EXPECT_LT(relative(grads[1], reference_grads[1]), tolerance) << precision_name(precision);
     }
+    // Packed for inference (src/model/onednn_kernels.h): the same window without gradients.
+    conv->pack_for_inference();
+    torch::NoGradGuard no_grad;
+    const PrecisionScope bfloat16(Precision::kBFloat16, torch::kCPU);
+    EXPECT_LT(relative(conv(input), reference), 3e-2) << "packed";
   }
 }
 

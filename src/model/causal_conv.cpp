@@ -1,5 +1,6 @@
 #include "src/model/causal_conv.h"
 
+#include "src/model/linear.h"
 #include "src/model/precision.h"
 
 namespace ms::model {
@@ -7,6 +8,7 @@ namespace ms::model {
 CausalConv1dImpl::CausalConv1dImpl(CausalConv1dOptions options_) : options(std::move(options_)) { reset(); }
 
 void CausalConv1dImpl::reset() {
+  packed_.reset();
   TORCH_CHECK(options.in_channels() > 0 && options.out_channels() > 0, "CausalConv1d: channels must be positive");
   TORCH_CHECK(options.kernel_size() > 0 && options.stride() > 0 && options.dilation() > 0,
               "CausalConv1d: kernel_size, stride and dilation must be positive");
@@ -48,16 +50,29 @@ torch::Tensor CausalConv1dImpl::convolve(const torch::Tensor& buffered, int64_t 
     return conv->forward(buffered.narrow(1, 0, (outputs - 1) * options.stride() + receptive_field()).transpose(1, 2))
         .transpose(1, 2);
   const int64_t kernel = options.kernel_size(), stride = options.stride(), dilation = options.dilation();
-  if (kernel == 1 && stride == 1)
-    return torch::linear(buffered.narrow(1, 0, outputs), conv->weight.squeeze(2), conv->bias);
   // Tap j of output t is input frame stride·t + j·dilation: the taps side by side, tap-major,
   // against the weight (C_out, C_in, k) reordered to (C_out, k·C_in).
-  std::vector<torch::Tensor> taps;
-  taps.reserve(static_cast<size_t>(kernel));
-  for (int64_t j = 0; j < kernel; ++j)
-    taps.push_back(buffered.slice(1, j * dilation, j * dilation + (outputs - 1) * stride + 1, stride));
-  const torch::Tensor weight = conv->weight.permute({0, 2, 1}).reshape({options.out_channels(), -1});
-  return torch::linear(torch::cat(taps, 2), weight, conv->bias);
+  torch::Tensor taps;
+  if (kernel == 1 && stride == 1) {
+    taps = buffered.narrow(1, 0, outputs);
+  } else {
+    std::vector<torch::Tensor> tap;
+    tap.reserve(static_cast<size_t>(kernel));
+    for (int64_t j = 0; j < kernel; ++j)
+      tap.push_back(buffered.slice(1, j * dilation, j * dilation + (outputs - 1) * stride + 1, stride));
+    taps = torch::cat(tap, 2);
+  }
+  if (packed_ && uses_packed_weights(taps, conv->weight)) return (*packed_)(taps);
+  return torch::linear(taps, tap_major_weight(), conv->bias);
+}
+
+torch::Tensor CausalConv1dImpl::tap_major_weight() const {
+  return conv->weight.permute({0, 2, 1}).reshape({options.out_channels(), -1});
+}
+
+void CausalConv1dImpl::pack_for_inference() {
+  if (PackedMatmul::available() && conv->weight.is_cpu())
+    packed_ = std::make_shared<const PackedMatmul>(tap_major_weight(), conv->bias);
 }
 
 }  // namespace ms::model

@@ -16,6 +16,9 @@
 // leave the last stride−1 frames of every block to the next output: a token of several
 // frames would then only see the first of them.)
 #pragma once
+#include <memory>
+
+#include "src/model/onednn_kernels.h"
 #include <torch/torch.h>
 
 #include <cstdint>
@@ -54,12 +57,20 @@ class CausalConv1dImpl : public torch::nn::Cloneable<CausalConv1dImpl> {
   int64_t receptive_field() const { return (options.kernel_size() - 1) * options.dilation() + 1; }
   int64_t left_padding() const { return receptive_field() - options.stride(); }
 
+  // Packs the weight, reordered to (C_out, k·C_in), for bfloat16 CPU inference
+  // (model/linear.h): otherwise the reorder, 1.5 MB at width 512 and k = 3, is a copy on
+  // every call, once per convolution and streamed chunk.
+  void pack_for_inference();
+
   CausalConv1dOptions options;
   torch::nn::Conv1d conv{nullptr};
 
  private:
   // The `outputs` frames of a buffered window (B, L, C_in) that starts with the left context.
   torch::Tensor convolve(const torch::Tensor& buffered, int64_t outputs);
+  torch::Tensor tap_major_weight() const;  // (C_out, k·C_in)
+
+  std::shared_ptr<const PackedMatmul> packed_;
 };
 TORCH_MODULE(CausalConv1d);
 

@@ -3,6 +3,7 @@
 #include <torch/torch.h>
 
 #include "src/model/attention.h"
+#include "src/model/causal_conv.h"
 #include "src/model/linear.h"
 #include "src/model/residual_transformer.h"
 
@@ -26,6 +27,8 @@ void store_matmul_weights_for_inference(torch::nn::Module& module, Precision pre
       attention->pack_for_inference();
     } else if (auto* residual = dynamic_cast<ResidualTransformerImpl*>(child.get())) {
       residual->pack_for_inference();
+    } else if (auto* causal = dynamic_cast<CausalConv1dImpl*>(child.get())) {
+      causal->pack_for_inference();
     }
   }
 }

@@ -17,8 +17,8 @@ namespace ms::model {
 // With `precision` bfloat16, stores the weights that autocast hands to matrix products in
 // bfloat16 (of every Linear, Conv1d and MultiheadAttention in `module`): the same rounding
 // autocast applies, once. On the CPU it also packs the transformers' and text encoder's
-// Linear and attention weights and the residual transformer's output projections for
-// oneDNN (model/linear.h, model/onednn_kernels.h), which
+// Linear and attention weights, the residual transformer's output projections and the
+// tokenizer's causal convolutions for oneDNN (model/linear.h, model/onednn_kernels.h), which
 // adds their biases in float32: results within bfloat16 rounding of autocast's. Biases,
 // embeddings, layer norms and codebooks stay float32. For models that only run forward
 // passes inside a bfloat16 PrecisionScope, with weights that no longer change; nothing for
