@@ -33,12 +33,10 @@ torch::Tensor MultiheadAttentionImpl::project(const torch::Tensor& x, Rows rows)
 }
 
 void MultiheadAttentionImpl::pack_for_inference() {
-  if (!PackedMatmul::available() || !in_proj_weight.is_cpu()) return;
   const int64_t w = options.width();
-  packed_[kQueries] = std::make_shared<const PackedMatmul>(in_proj_weight.narrow(0, 0, w), in_proj_bias.narrow(0, 0, w));
-  packed_[kKeysValues] =
-      std::make_shared<const PackedMatmul>(in_proj_weight.narrow(0, w, 2 * w), in_proj_bias.narrow(0, w, 2 * w));
-  packed_[kAll] = std::make_shared<const PackedMatmul>(in_proj_weight, in_proj_bias);
+  packed_[kQueries] = PackedMatmul::for_inference(in_proj_weight.narrow(0, 0, w), in_proj_bias.narrow(0, 0, w));
+  packed_[kKeysValues] = PackedMatmul::for_inference(in_proj_weight.narrow(0, w, 2 * w), in_proj_bias.narrow(0, w, 2 * w));
+  packed_[kAll] = PackedMatmul::for_inference(in_proj_weight, in_proj_bias);
 }
 
 torch::Tensor MultiheadAttentionImpl::split_heads(const torch::Tensor& projected, int64_t parts) const {

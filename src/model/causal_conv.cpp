@@ -71,8 +71,7 @@ torch::Tensor CausalConv1dImpl::tap_major_weight() const {
 }
 
 void CausalConv1dImpl::pack_for_inference() {
-  if (PackedMatmul::available() && conv->weight.is_cpu())
-    packed_ = std::make_shared<const PackedMatmul>(tap_major_weight(), conv->bias);
+  packed_ = PackedMatmul::for_inference(tap_major_weight(), conv->bias);
 }
 
 }  // namespace ms::model

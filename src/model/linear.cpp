@@ -39,7 +39,7 @@ torch::Tensor LinearImpl::forward_plus(const torch::Tensor& input, const torch::
 }
 
 void LinearImpl::pack_for_inference() {
-  if (PackedMatmul::available() && weight.is_cpu()) packed_ = std::make_shared<const PackedMatmul>(weight, bias);
+  packed_ = PackedMatmul::for_inference(weight, bias);
 }
 
 }  // namespace ms::model

@@ -251,4 +251,9 @@ at::Tensor attention_core(const at::Tensor&, const at::Tensor&, const at::Tensor
 
 PackedMatmul::~PackedMatmul() = default;
 
+std::shared_ptr<const PackedMatmul> PackedMatmul::for_inference(const at::Tensor& weight, const at::Tensor& bias) {
+  if (!available() || !weight.is_cpu()) return nullptr;
+  return std::make_shared<const PackedMatmul>(weight, bias);
+}
+
 }  // namespace ms::model

@@ -48,6 +48,9 @@ class PackedMatmul {
 
   // Whether this build has oneDNN's API, so that weights can be packed.
   static bool available();
+  // `weight` and `bias` packed, or null where this build has no oneDNN or the weight is
+  // not on the CPU (the callers then keep LibTorch's products).
+  static std::shared_ptr<const PackedMatmul> for_inference(const at::Tensor& weight, const at::Tensor& bias);
 
  private:
   struct State;

@@ -44,9 +44,9 @@ torch::Tensor ResidualTransformerImpl::forward(const torch::Tensor& codes, const
 
 void ResidualTransformerImpl::pack_for_inference() {
   packed_projections_.clear();
-  if (!PackedMatmul::available() || !code_embeddings.is_cpu()) return;
   for (int64_t j = 0; j < code_embeddings.size(0); ++j)
-    packed_projections_.push_back(std::make_shared<const PackedMatmul>(output_projection(j), torch::Tensor()));
+    if (auto packed = PackedMatmul::for_inference(output_projection(j), torch::Tensor()))
+      packed_projections_.push_back(std::move(packed));
 }
 
 }  // namespace ms::model
