@@ -113,6 +113,9 @@ ms_layer(ms_pipeline src/pipeline ms_runtime)
 ms_layer(ms_stream src/stream ms_pipeline ms_export)
 ms_layer(ms_eval eval ms_stream)
 ms_layer(ms_train train ms_eval)
+# The optimizer's one-pass update vectorises only where sqrt need not set errno.
+set_source_files_properties(${PROJECT_SOURCE_DIR}/train/fused_adamw.cpp PROPERTIES COMPILE_OPTIONS -fno-math-errno
+  SKIP_PRECOMPILE_HEADERS ON)  # the header was compiled with errno-setting maths
 target_link_libraries(ms_train PUBLIC protobuf::libprotobuf)
 ms_layer(ms_experiment src/experiment ms_eval)
 ms_layer(ms_serve src/serve ms_stream)

@@ -11,6 +11,7 @@
 
 #include "src/model/precision.h"
 #include "src/util/error.h"
+#include "train/fused_adamw.h"
 #include "train/interrupt.h"
 #include "train/metrics_log.h"
 
@@ -94,7 +95,7 @@ Trainer::Trainer(Stage& stage, TrainerOptions options, fs::path run_dir, std::sh
   for (auto& named : modules_) named.second->to(options_.device);
   parameters_ = trainable_parameters(modules_);
   if (parameters_.empty()) throw std::logic_error("stage has no trainable parameters");
-  optimizer_ = std::make_unique<torch::optim::AdamW>(parameters_, adamw_options(options_));
+  optimizer_ = std::make_unique<FusedAdamW>(parameters_, adamw_options(options_));
 }
 
 TrainResult Trainer::train() {

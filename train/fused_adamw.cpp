@@ -1,0 +1,91 @@
+#include "train/fused_adamw.h"
+
+#include <ATen/Parallel.h>
+
+#include <cmath>
+
+namespace ms::train {
+
+namespace {
+
+using torch::optim::AdamWOptions;
+using torch::optim::AdamWParamState;
+
+bool plain_float32_like(const torch::Tensor& t, const torch::Tensor& p) {
+  return t.is_cpu() && t.layout() == torch::kStrided && t.scalar_type() == torch::kFloat && t.is_contiguous() &&
+         t.sizes() == p.sizes();
+}
+
+// Whether `p`'s update can run here: float32 CPU values, gradient and moments (a state
+// loaded from an archive included), and no AMSGrad.
+bool fusable(const torch::Tensor& p, const AdamWOptions& options, const AdamWParamState* state) {
+  return !options.amsgrad() && plain_float32_like(p, p) && plain_float32_like(p.grad(), p) &&
+         (!state || (plain_float32_like(state->exp_avg(), p) && plain_float32_like(state->exp_avg_sq(), p)));
+}
+
+// AdamW's update of one parameter (torch/csrc/api/src/optim/adamw.cpp, LibTorch 1.13), in
+// the same order of operations, in float32 as LibTorch's tensor operations compute it.
+void update(torch::Tensor& p, AdamWParamState& state, const AdamWOptions& options) {
+  state.step(state.step() + 1);
+  const double beta1 = std::get<0>(options.betas()), beta2 = std::get<1>(options.betas());
+  const double correction1 = 1 - std::pow(beta1, state.step()), correction2 = 1 - std::pow(beta2, state.step());
+  const float decay = static_cast<float>(1 - options.lr() * options.weight_decay());  // 1 without decay: exact
+  const float b1 = static_cast<float>(beta1), one_minus_b1 = static_cast<float>(1 - beta1);
+  const float b2 = static_cast<float>(beta2), one_minus_b2 = static_cast<float>(1 - beta2);
+  const float sqrt_correction2 = static_cast<float>(std::sqrt(correction2)), eps = static_cast<float>(options.eps());
+  const float step_size = static_cast<float>(-options.lr() / correction1);
+  float* param = p.data_ptr<float>();
+  const float* grad = p.grad().data_ptr<float>();
+  float* m = state.exp_avg().data_ptr<float>();
+  float* v = state.exp_avg_sq().data_ptr<float>();
+  at::parallel_for(0, p.numel(), 1 << 14, [&](int64_t begin, int64_t end) {
+    for (int64_t i = begin; i < end; ++i) {
+      const float g = grad[i];
+      const float mi = m[i] * b1 + one_minus_b1 * g;
+      const float vi = v[i] * b2 + one_minus_b2 * g * g;
+      m[i] = mi;
+      v[i] = vi;
+      const float denominator = std::sqrt(vi) / sqrt_correction2 + eps;
+      param[i] = param[i] * decay + step_size * (mi / denominator);
+    }
+  });
+}
+
+}  // namespace
+
+torch::Tensor FusedAdamW::step(LossClosure closure) {
+  for (const auto& group : param_groups())
+    for (const auto& p : group.params()) {
+      if (!p.grad().defined()) continue;
+      const auto found = state_.find(c10::guts::to_string(p.unsafeGetTensorImpl()));
+      const auto* state = found == state_.end() ? nullptr : static_cast<const AdamWParamState*>(found->second.get());
+      if (!fusable(p, static_cast<const AdamWOptions&>(group.options()), state))
+        return torch::optim::AdamW::step(std::move(closure));
+    }
+  torch::NoGradGuard no_grad;
+  torch::Tensor loss;
+  if (closure) {
+    at::AutoGradMode enable_grad(true);
+    loss = closure();
+  }
+  for (auto& group : param_groups()) {
+    const auto& options = static_cast<const AdamWOptions&>(group.options());
+    for (auto& p : group.params()) {
+      if (!p.grad().defined()) continue;
+      // AdamW's key and initial state, so that its archives hold these moments.
+      const std::string key = c10::guts::to_string(p.unsafeGetTensorImpl());
+      auto found = state_.find(key);
+      if (found == state_.end()) {
+        auto state = std::make_unique<AdamWParamState>();
+        state->step(0);
+        state->exp_avg(torch::zeros_like(p, torch::MemoryFormat::Preserve));
+        state->exp_avg_sq(torch::zeros_like(p, torch::MemoryFormat::Preserve));
+        found = state_.emplace(key, std::move(state)).first;
+      }
+      update(p, static_cast<AdamWParamState&>(*found->second), options);
+    }
+  }
+  return loss;
+}
+
+}  // namespace ms::train
