@@ -72,6 +72,42 @@ TEST(PackedMatmul, RunsTheActivationOrTheResidualAddOnTheFloat32Accumulator) {
   EXPECT_THROW(packed.plus(x, torch::randn({2, 6, 40})), c10::Error);
 }
 
+TEST(PackedMatmul, KeepsABoundedNumberOfPrimitivesAndRemakesEvictedOnes) {
+  if (!PackedMatmul::available()) GTEST_SKIP() << "built without oneDNN's API (libdnnl-dev)";
+  torch::manual_seed(8);
+  const torch::Tensor weight = torch::randn({16, 8}), bias = torch::randn({16});
+  const PackedMatmul packed(weight, bias);
+  const auto check = [&](int64_t rows) {
+    const torch::Tensor x = torch::randn({rows, 8});
+    expect_rounded_exact(packed(x), exact(x, weight, bias));
+  };
+  check(5);
+  check(5);
+  EXPECT_EQ(packed.cached_primitives(), 1u);  // one per row count, made once
+  const int64_t counts = static_cast<int64_t>(PackedMatmul::kMaxCachedPrimitives) + 9;
+  for (int64_t rows = 1; rows <= counts; ++rows) check(rows);
+  EXPECT_EQ(packed.cached_primitives(), PackedMatmul::kMaxCachedPrimitives);
+  check(1);  // dropped as the least recently used, made again
+  check(counts);
+  EXPECT_EQ(packed.cached_primitives(), PackedMatmul::kMaxCachedPrimitives);
+}
+
+TEST(AttentionCore, KeepsABoundedNumberOfShapes) {
+  if (!PackedMatmul::available()) GTEST_SKIP() << "built without oneDNN's API (libdnnl-dev)";
+  torch::manual_seed(9);
+  const auto run = [](int64_t keys) {
+    const torch::Tensor q = torch::randn({2, 1, 4}), k = torch::randn({2, keys, 4}), v = torch::randn({2, keys, 4});
+    const torch::Tensor expected = torch::matmul(
+        torch::softmax(torch::matmul(bfloat16_rounded(q), bfloat16_rounded(k).transpose(1, 2)), -1), bfloat16_rounded(v));
+    const torch::Tensor got = attention_core(q, k, v, torch::Tensor(), 1.0);
+    EXPECT_LT(((got.to(torch::kDouble) - expected).norm() / expected.norm()).item<double>(), 1e-2) << keys;
+  };
+  const int64_t shapes = static_cast<int64_t>(kMaxCachedAttentionShapes) + 5;
+  for (int64_t keys = 1; keys <= shapes; ++keys) run(keys);
+  EXPECT_EQ(cached_attention_shapes(), kMaxCachedAttentionShapes);
+  run(1);  // evicted, made again
+}
+
 TEST(AttentionCore, IsTheMaskedSoftmaxOfTheScaledScoresTimesTheValues) {
   if (!PackedMatmul::available()) GTEST_SKIP() << "built without oneDNN's API (libdnnl-dev)";
   torch::manual_seed(6);

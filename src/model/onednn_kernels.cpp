@@ -7,10 +7,12 @@
 #ifdef MS_HAVE_ONEDNN
 #include <oneapi/dnnl/dnnl.hpp>
 
+#include <list>
 #include <map>
 #include <mutex>
 #include <tuple>
 #include <unordered_map>
+#include <utility>
 #endif
 
 namespace ms::model {
@@ -35,6 +37,38 @@ dnnl::stream& this_thread_stream() {
 memory::desc rows_desc(int64_t rows, int64_t columns, memory::data_type type) {
   return memory::desc({rows, columns}, type, memory::format_tag::ab);
 }
+
+// The `capacity` most recently used values by key: a value made for a key not held
+// replaces the least recently used. Bounds the JIT-compiled primitives of a long-running
+// process that sees many row counts (evaluation batches of every length); streaming
+// reuses a few dozen.
+template <typename Key, typename Value>
+class RecentlyUsed {
+ public:
+  explicit RecentlyUsed(size_t capacity) : capacity_(capacity) {}
+
+  template <typename Make>
+  Value& get(const Key& key, Make make) {
+    const auto found = index_.find(key);
+    if (found != index_.end()) {
+      order_.splice(order_.begin(), order_, found->second);
+      return found->second->second;
+    }
+    order_.emplace_front(key, make());
+    index_.emplace(key, order_.begin());
+    if (order_.size() > capacity_) {
+      index_.erase(order_.back().first);
+      order_.pop_back();
+    }
+    return order_.front().second;
+  }
+  size_t size() const { return order_.size(); }
+
+ private:
+  size_t capacity_;
+  std::list<std::pair<Key, Value>> order_;  // most recent first
+  std::map<Key, typename std::list<std::pair<Key, Value>>::iterator> index_;
+};
 
 // The primitives of one weight differ in the row count and in what follows the product.
 enum class Tail { kNone, kGelu, kQuickGelu, kPlusFloat32 };
@@ -61,8 +95,8 @@ struct PackedMatmul::State {
   int64_t n = 0, k = 0;
   memory weights;      // (K, N) in the kernels' layout
   at::Tensor bias;     // (1, N) float32, or undefined
-  std::mutex mutex;    // guards `primitives` and execution (one scratchpad per primitive)
-  std::unordered_map<int64_t, dnnl::matmul> primitives;  // by rows · 4 + Tail
+  std::mutex mutex;  // guards `primitives` and execution (one scratchpad per primitive)
+  RecentlyUsed<int64_t, dnnl::matmul> primitives{kMaxCachedPrimitives};  // by rows · 4 + Tail
 
   dnnl::matmul::primitive_desc describe(int64_t rows, const memory::desc& weights_desc, Tail tail) const {
     const memory::desc bias_desc = bias.defined() ? rows_desc(1, n, memory::data_type::f32) : memory::desc();
@@ -83,9 +117,8 @@ struct PackedMatmul::State {
     const int64_t m = rows.size(0);
     if (m == 0) return;
     std::lock_guard<std::mutex> lock(mutex);
-    const int64_t key = m * 4 + static_cast<int64_t>(tail);
-    auto found = primitives.find(key);
-    if (found == primitives.end()) found = primitives.emplace(key, dnnl::matmul(describe(m, weights.get_desc(), tail))).first;
+    const dnnl::matmul& primitive = primitives.get(m * 4 + static_cast<int64_t>(tail),
+                                                   [&] { return dnnl::matmul(describe(m, weights.get_desc(), tail)); });
     const dnnl::engine& engine = cpu_engine();
     const memory::data_type out_type = tail == Tail::kPlusFloat32 ? memory::data_type::f32 : memory::data_type::bf16;
     std::unordered_map<int, memory> arguments{
@@ -97,7 +130,7 @@ struct PackedMatmul::State {
       arguments.emplace(DNNL_ARG_ATTR_MULTIPLE_POST_OP(0) | DNNL_ARG_SRC_1,
                         memory(rows_desc(m, n, memory::data_type::f32), engine, residual.data_ptr()));
     dnnl::stream& stream = this_thread_stream();
-    found->second.execute(stream, arguments);
+    primitive.execute(stream, arguments);
     stream.wait();
   }
 };
@@ -144,6 +177,11 @@ at::Tensor PackedMatmul::plus(const at::Tensor& x, const at::Tensor& residual) c
   return out.view(residual.sizes());
 }
 
+size_t PackedMatmul::cached_primitives() const {
+  std::lock_guard<std::mutex> lock(state_->mutex);
+  return state_->primitives.size();
+}
+
 bool PackedMatmul::available() { return true; }
 
 namespace {
@@ -153,6 +191,15 @@ struct AttentionPrimitives {
   dnnl::matmul scores, mix;
   dnnl::softmax_v2_forward softmax;
 };
+
+std::mutex attention_mutex;  // guards attention_cache() and execution (one scratchpad per primitive)
+
+// By (heads · batch, queries, keys, head width, bias rows, scale).
+RecentlyUsed<std::tuple<int64_t, int64_t, int64_t, int64_t, int64_t, float>, AttentionPrimitives>& attention_cache() {
+  static RecentlyUsed<std::tuple<int64_t, int64_t, int64_t, int64_t, int64_t, float>, AttentionPrimitives> cache(
+      kMaxCachedAttentionShapes);
+  return cache;
+}
 
 }  // namespace
 
@@ -183,12 +230,8 @@ at::Tensor attention_core(const at::Tensor& q_in, const at::Tensor& k_in, const 
   const memory::desc bias_desc =
       bias.defined() ? memory::desc({n, bias_rows, s}, dt::f32, memory::format_tag::abc) : memory::desc();
 
-  static std::mutex mutex;  // guards `cache` and execution (one scratchpad per primitive)
-  static std::map<std::tuple<int64_t, int64_t, int64_t, int64_t, int64_t, float>, AttentionPrimitives> cache;
-  std::lock_guard<std::mutex> lock(mutex);
-  const auto key = std::make_tuple(n, t, s, d, bias_rows, static_cast<float>(scale));
-  auto found = cache.find(key);
-  if (found == cache.end()) {
+  std::lock_guard<std::mutex> lock(attention_mutex);
+  const AttentionPrimitives& primitives = attention_cache().get(std::make_tuple(n, t, s, d, bias_rows, static_cast<float>(scale)), [&] {
     const dnnl::engine& engine = cpu_engine();
     dnnl::primitive_attr scaled;
     scaled.set_output_scales(0, {static_cast<float>(scale)});
@@ -197,15 +240,14 @@ at::Tensor attention_core(const at::Tensor& q_in, const at::Tensor& k_in, const 
       ops.append_binary(dnnl::algorithm::binary_add, bias_desc);
       scaled.set_post_ops(ops);
     }
-    AttentionPrimitives p{
+    return AttentionPrimitives{
         dnnl::matmul(dnnl::matmul::primitive_desc(dnnl::matmul::desc(q_desc, k_t_desc, scores_desc), scaled, engine)),
         dnnl::matmul(dnnl::matmul::primitive_desc(dnnl::matmul::desc(weights_desc, v_desc, out_desc), engine)),
         dnnl::softmax_v2_forward(dnnl::softmax_v2_forward::primitive_desc(
             dnnl::softmax_v2_forward::desc(dnnl::prop_kind::forward_inference, dnnl::algorithm::softmax_accurate,
                                            scores_desc, weights_desc, /*axis=*/2),
             engine))};
-    found = cache.emplace(key, std::move(p)).first;
-  }
+  });
   const dnnl::engine& engine = cpu_engine();
   at::Tensor scores = at::empty({n, t, s}, q.options().dtype(at::kFloat));
   at::Tensor weights = at::empty({n, t, s}, q.options());
@@ -216,13 +258,18 @@ at::Tensor attention_core(const at::Tensor& q_in, const at::Tensor& k_in, const 
   if (bias.defined())
     score_arguments.emplace(DNNL_ARG_ATTR_MULTIPLE_POST_OP(0) | DNNL_ARG_SRC_1, memory(bias_desc, engine, bias.data_ptr()));
   dnnl::stream& stream = this_thread_stream();
-  found->second.scores.execute(stream, score_arguments);
-  found->second.softmax.execute(stream, {{DNNL_ARG_SRC, scores_memory}, {DNNL_ARG_DST, weights_memory}});
-  found->second.mix.execute(stream, {{DNNL_ARG_SRC, weights_memory},
+  primitives.scores.execute(stream, score_arguments);
+  primitives.softmax.execute(stream, {{DNNL_ARG_SRC, scores_memory}, {DNNL_ARG_DST, weights_memory}});
+  primitives.mix.execute(stream, {{DNNL_ARG_SRC, weights_memory},
                                      {DNNL_ARG_WEIGHTS, memory(v_desc, engine, v.data_ptr())},
                                      {DNNL_ARG_DST, memory(out_desc, engine, out.data_ptr())}});
   stream.wait();
   return out;
+}
+
+size_t cached_attention_shapes() {
+  std::lock_guard<std::mutex> lock(attention_mutex);
+  return attention_cache().size();
 }
 
 #else
@@ -241,11 +288,15 @@ at::Tensor PackedMatmul::plus(const at::Tensor&, const at::Tensor&) const {
   throw std::runtime_error("PackedMatmul: this build has no oneDNN (libdnnl-dev)");
 }
 
+size_t PackedMatmul::cached_primitives() const { return 0; }
+
 bool PackedMatmul::available() { return false; }
 
 at::Tensor attention_core(const at::Tensor&, const at::Tensor&, const at::Tensor&, const at::Tensor&, double) {
   throw std::runtime_error("attention_core: this build has no oneDNN (libdnnl-dev)");
 }
+
+size_t cached_attention_shapes() { return 0; }
 
 #endif
 

@@ -14,6 +14,7 @@
 // faster than LibTorch's baddbmm, softmax and bmm at streaming sizes (12 heads × 12 queries
 // × 77 keys: 56 → 26 µs).
 #pragma once
+#include <cstddef>
 #include <cstdint>
 #include <memory>
 
@@ -46,6 +47,11 @@ class PackedMatmul {
   // residual + x · Wᵀ + b in float32, `residual` (..., N) (a transformer's residual stream).
   at::Tensor plus(const at::Tensor& x, const at::Tensor& residual) const;
 
+  // The primitives (one per row count and epilogue) a weight keeps at most, the least
+  // recently used dropped first, and how many it keeps now.
+  static constexpr size_t kMaxCachedPrimitives = 64;
+  size_t cached_primitives() const;
+
   // Whether this build has oneDNN's API, so that weights can be packed.
   static bool available();
   // `weight` and `bias` packed, or null where this build has no oneDNN or the weight is
@@ -62,5 +68,9 @@ class PackedMatmul {
 // passes without gradients; needs PackedMatmul::available().
 at::Tensor attention_core(const at::Tensor& q, const at::Tensor& k, const at::Tensor& v, const at::Tensor& bias,
                           double scale);
+// The attention shapes whose primitives are kept at most (least recently used dropped
+// first), and how many are kept now.
+constexpr size_t kMaxCachedAttentionShapes = 256;
+size_t cached_attention_shapes();
 
 }  // namespace ms::model
