@@ -117,7 +117,10 @@ TEST_F(PipelineSmoke, Reconstruction) {
   const auto report = nlohmann::json::parse(report_file);
   EXPECT_EQ(report["split"], "test");
   EXPECT_GT(report["clips"].get<double>(), 5);
-  EXPECT_LT(report["mpjpe_mm"].get<double>(), 0.6 * untrained["mpjpe_mm"].get<double>());
+  // The test split after 120 steps: 0.38-0.64 of the untrained error over 12 runs (6
+  // seeds, with LibTorch's AdamW and with FusedAdamW, whose roundings differ by one ulp and
+  // so send the codebooks' assignments elsewhere); an untrained tokenizer stays near 1.
+  EXPECT_LT(report["mpjpe_mm"].get<double>(), 0.75 * untrained["mpjpe_mm"].get<double>());
   EXPECT_LT(report["root_relative_mpjpe_mm"].get<double>(), report["mpjpe_mm"].get<double>());
   EXPECT_GT(report["join_root_relative_mpjpe_mm"].get<double>(), 0.0);
 
