@@ -74,8 +74,10 @@ TEST(FusedAdamW, MatchesLibTorchsAdamWStepByStep) {
       for (auto* o : std::vector<torch::optim::Optimizer*>{&stock, &fused})
         static_cast<AdamWOptions&>(o->param_groups()[0].options()).lr(1e-3);
     t.give_gradients(100 + step);
+    const uint32_t version = t.b[0]._version();
     stock.step();
     fused.step();
+    EXPECT_GT(t.b[0]._version(), version);  // changed in place, as AdamW's operations say
   }
   // One float32 rounding apart at most, elementwise: a wrong bias correction, decay or
   // order of moments is off by far more.

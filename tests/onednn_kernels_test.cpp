@@ -108,6 +108,26 @@ TEST(AttentionCore, KeepsABoundedNumberOfShapes) {
   run(1);  // evicted, made again
 }
 
+TEST(PackedMatmul, IsNoLongerCurrentOnceItsParametersChangeInPlace) {
+  if (!PackedMatmul::available()) GTEST_SKIP() << "built without oneDNN's API (libdnnl-dev)";
+  torch::manual_seed(10);
+  const torch::Tensor weight = torch::randn({6, 4}), bias = torch::randn({6}), source = torch::randn({4, 6});
+  const PackedMatmul plain(weight, bias), derived(source.t().contiguous(), bias, /*made_from=*/source);
+  const PackedMatmul view(weight.narrow(0, 0, 3), bias.narrow(0, 0, 3));
+  EXPECT_TRUE(plain.is_current() && derived.is_current() && view.is_current());
+  torch::NoGradGuard no_grad;
+  weight.mul_(2);
+  EXPECT_FALSE(plain.is_current());
+  EXPECT_FALSE(view.is_current());  // a view shares its base's version counter
+  EXPECT_TRUE(derived.is_current());
+  source.add_(1);
+  EXPECT_FALSE(derived.is_current());
+  const PackedMatmul again(weight, bias);
+  EXPECT_TRUE(again.is_current());
+  bias.zero_();
+  EXPECT_FALSE(again.is_current());
+}
+
 TEST(AttentionCore, IsTheMaskedSoftmaxOfTheScaledScoresTimesTheValues) {
   if (!PackedMatmul::available()) GTEST_SKIP() << "built without oneDNN's API (libdnnl-dev)";
   torch::manual_seed(6);
@@ -155,6 +175,16 @@ TEST(Linear, UsesItsPackedWeightOnlyForBfloat16ProductsWithoutGradients) {
       EXPECT_LT((linear->forward_plus(x, residual).to(torch::kDouble) - (y + residual.to(torch::kDouble))).abs().max().item<double>(), 1e-4);
     }
     EXPECT_EQ(packed.scalar_type(), torch::kBFloat16);
+    // A weight changed in place after packing (a loaded checkpoint, a training step) is
+    // the one multiplied, not the stale packed copy.
+    linear->weight.mul_(-1);
+    const auto relative_error = [](const torch::Tensor& got, const torch::Tensor& expected) {
+      return ((got.to(torch::kDouble) - expected).norm() / expected.norm()).item<double>();
+    };
+    const torch::Tensor changed = exact(x, linear->weight, linear->bias);
+    EXPECT_LT(relative_error(linear(x), changed), 1e-2);  // the stale copy would be off by ~1
+    EXPECT_LT(relative_error(linear->forward_through(x, Epilogue::kGelu), torch::gelu(changed)), 1e-2);
+    linear->weight.mul_(-1);
   }
   // With gradients recorded the product is autocast's, and the weight gets its gradient.
   const torch::Tensor y = linear(x);

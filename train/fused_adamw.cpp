@@ -49,6 +49,9 @@ void update(torch::Tensor& p, AdamWParamState& state, const AdamWOptions& option
       param[i] = param[i] * decay + step_size * (mi / denominator);
     }
   });
+  // As an in-place operation would: autograd's checks and packed inference copies
+  // (model/onednn_kernels.h) see that the parameter changed.
+  p.unsafeGetTensorImpl()->bump_version();
 }
 
 }  // namespace

@@ -26,7 +26,7 @@ void MultiheadAttentionImpl::reset() {
 }
 
 torch::Tensor MultiheadAttentionImpl::project(const torch::Tensor& x, Rows rows) {
-  if (packed_[rows] && uses_packed_weights(x, in_proj_weight)) return (*packed_[rows])(x);
+  if (const PackedMatmul* packed = packed_for(packed_[rows], x, in_proj_weight)) return (*packed)(x);
   if (rows == kAll) return linear_on_rows(x, in_proj_weight, in_proj_bias);
   const int64_t w = options.width(), first = rows == kQueries ? 0 : w, count = rows == kQueries ? w : 2 * w;
   return linear_on_rows(x, in_proj_weight.narrow(0, first, count), in_proj_bias.narrow(0, first, count));

@@ -62,7 +62,7 @@ torch::Tensor CausalConv1dImpl::convolve(const torch::Tensor& buffered, int64_t 
       tap.push_back(buffered.slice(1, j * dilation, j * dilation + (outputs - 1) * stride + 1, stride));
     taps = torch::cat(tap, 2);
   }
-  if (packed_ && uses_packed_weights(taps, conv->weight)) return (*packed_)(taps);
+  if (const PackedMatmul* packed = packed_for(packed_, taps, conv->weight)) return (*packed)(taps);
   return torch::linear(taps, tap_major_weight(), conv->bias);
 }
 
@@ -71,7 +71,7 @@ torch::Tensor CausalConv1dImpl::tap_major_weight() const {
 }
 
 void CausalConv1dImpl::pack_for_inference() {
-  packed_ = PackedMatmul::for_inference(tap_major_weight(), conv->bias);
+  packed_ = PackedMatmul::for_inference(tap_major_weight(), conv->bias, /*made_from=*/conv->weight);
 }
 
 }  // namespace ms::model

@@ -21,7 +21,8 @@ namespace ms::model {
 // tokenizer's causal convolutions for oneDNN (model/linear.h, model/onednn_kernels.h), which
 // adds their biases in float32: results within bfloat16 rounding of autocast's. Biases,
 // embeddings, layer norms and codebooks stay float32. For models that only run forward
-// passes inside a bfloat16 PrecisionScope, with weights that no longer change; nothing for
+// passes inside a bfloat16 PrecisionScope; a packed weight changed in place afterwards is
+// multiplied unpacked (correct, slower, with a warning) until this runs again. Nothing for
 // float32. Idempotent.
 void store_matmul_weights_for_inference(torch::nn::Module& module, Precision precision);
 

@@ -1,5 +1,9 @@
 #include "src/model/linear.h"
 
+#include <spdlog/spdlog.h>
+
+#include <mutex>
+
 #include "src/model/precision.h"
 
 namespace ms::model {
@@ -7,6 +11,18 @@ namespace ms::model {
 bool uses_packed_weights(const torch::Tensor& x, const torch::Tensor& weight) {
   const bool records_gradient = torch::GradMode::is_enabled() && (x.requires_grad() || weight.requires_grad());
   return x.is_cpu() && products_in_bfloat16(x) && !records_gradient;
+}
+
+const PackedMatmul* packed_for(const std::shared_ptr<const PackedMatmul>& packed, const torch::Tensor& x,
+                               const torch::Tensor& weight) {
+  if (!packed || !uses_packed_weights(x, weight)) return nullptr;
+  if (packed->is_current()) return packed.get();
+  static std::once_flag warned;
+  std::call_once(warned, [] {
+    spdlog::warn("a weight changed after it was packed for inference: its products run on the parameters (slower) "
+                 "until store_matmul_weights_for_inference packs them again");
+  });
+  return nullptr;
 }
 
 torch::Tensor linear_on_rows(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias) {
@@ -17,12 +33,12 @@ torch::Tensor linear_on_rows(const torch::Tensor& x, const torch::Tensor& weight
 }
 
 torch::Tensor LinearImpl::forward(const torch::Tensor& input) {
-  if (packed_ && uses_packed_weights(input, weight)) return (*packed_)(input);
+  if (const PackedMatmul* packed = packed_for(packed_, input, weight)) return (*packed)(input);
   return linear_on_rows(input, weight, bias);
 }
 
 torch::Tensor LinearImpl::forward_through(const torch::Tensor& input, Epilogue epilogue) {
-  if (packed_ && uses_packed_weights(input, weight)) return (*packed_)(input, epilogue);
+  if (const PackedMatmul* packed = packed_for(packed_, input, weight)) return (*packed)(input, epilogue);
   const torch::Tensor y = linear_on_rows(input, weight, bias);
   switch (epilogue) {
     case Epilogue::kGelu: return torch::gelu(y);
@@ -33,8 +49,8 @@ torch::Tensor LinearImpl::forward_through(const torch::Tensor& input, Epilogue e
 }
 
 torch::Tensor LinearImpl::forward_plus(const torch::Tensor& input, const torch::Tensor& residual) {
-  if (packed_ && uses_packed_weights(input, weight) && !(torch::GradMode::is_enabled() && residual.requires_grad()))
-    return packed_->plus(input, residual);
+  if (!(torch::GradMode::is_enabled() && residual.requires_grad()))
+    if (const PackedMatmul* packed = packed_for(packed_, input, weight)) return packed->plus(input, residual);
   return residual + linear_on_rows(input, weight, bias);
 }
 

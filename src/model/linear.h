@@ -14,6 +14,12 @@ namespace ms::model {
 // (model/precision.h), and with no gradient to record.
 bool uses_packed_weights(const torch::Tensor& x, const torch::Tensor& weight);
 
+// `packed` where `x` may be multiplied by it: uses_packed_weights(x, weight), and its
+// parameters unchanged since packing (else a warning, once a process). Null otherwise:
+// multiply by the parameters.
+const PackedMatmul* packed_for(const std::shared_ptr<const PackedMatmul>& packed, const torch::Tensor& x,
+                               const torch::Tensor& weight);
+
 // F::linear on `x` seen as rows (..., K) -> (..., N): LibTorch 1.13 runs a 3-D input as
 // matmul and a separate bias add, a 2-D one as one addmm.
 torch::Tensor linear_on_rows(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias);
@@ -27,8 +33,8 @@ class LinearImpl : public torch::nn::LinearImpl {
   // residual + forward(input), in float32 where the product ran in bfloat16: inside the
   // product where the weight is packed.
   torch::Tensor forward_plus(const torch::Tensor& input, const torch::Tensor& residual);
-  // Packs the weight as it is now; a later change of the weight is not seen by inputs
-  // that use the packed copy. Nothing where PackedMatmul is not available.
+  // Packs the weight as it is now (a later change in place turns the packed copy off).
+  // Nothing where PackedMatmul is not available.
   void pack_for_inference();
 
  private:

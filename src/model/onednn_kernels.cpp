@@ -13,6 +13,7 @@
 #include <tuple>
 #include <unordered_map>
 #include <utility>
+#include <vector>
 #endif
 
 namespace ms::model {
@@ -93,6 +94,7 @@ at::Tensor bfloat16_rows(const at::Tensor& x, int64_t k) {
 
 struct PackedMatmul::State {
   int64_t n = 0, k = 0;
+  std::vector<std::pair<c10::VariableVersion, uint32_t>> watched;  // version counters at packing
   memory weights;      // (K, N) in the kernels' layout
   at::Tensor bias;     // (1, N) float32, or undefined
   std::mutex mutex;  // guards `primitives` and execution (one scratchpad per primitive)
@@ -135,9 +137,15 @@ struct PackedMatmul::State {
   }
 };
 
-PackedMatmul::PackedMatmul(const at::Tensor& weight, const at::Tensor& bias) : state_(std::make_unique<State>()) {
+PackedMatmul::PackedMatmul(const at::Tensor& weight, const at::Tensor& bias, const at::Tensor& made_from)
+    : state_(std::make_unique<State>()) {
   TORCH_CHECK(weight.dim() == 2 && weight.is_cpu(), "PackedMatmul: a (N, K) CPU weight, got ", weight.sizes());
   State& s = *state_;
+  for (const at::Tensor* source : {&made_from, &bias})
+    if (source->defined() && !source->is_inference()) {
+      const c10::VariableVersion& counter = source->unsafeGetTensorImpl()->version_counter();
+      s.watched.emplace_back(counter, counter.current_version());
+    }
   s.n = weight.size(0);
   s.k = weight.size(1);
   if (bias.defined()) s.bias = bias.detach().to(at::kFloat).contiguous().view({1, s.n});
@@ -180,6 +188,12 @@ at::Tensor PackedMatmul::plus(const at::Tensor& x, const at::Tensor& residual) c
 size_t PackedMatmul::cached_primitives() const {
   std::lock_guard<std::mutex> lock(state_->mutex);
   return state_->primitives.size();
+}
+
+bool PackedMatmul::is_current() const {
+  for (const auto& [counter, version] : state_->watched)
+    if (counter.current_version() != version) return false;
+  return true;
 }
 
 bool PackedMatmul::available() { return true; }
@@ -276,7 +290,7 @@ size_t cached_attention_shapes() {
 
 struct PackedMatmul::State {};
 
-PackedMatmul::PackedMatmul(const at::Tensor&, const at::Tensor&) {
+PackedMatmul::PackedMatmul(const at::Tensor&, const at::Tensor&, const at::Tensor&) {
   throw std::runtime_error("PackedMatmul: this build has no oneDNN (libdnnl-dev)");
 }
 
@@ -290,6 +304,8 @@ at::Tensor PackedMatmul::plus(const at::Tensor&, const at::Tensor&) const {
 
 size_t PackedMatmul::cached_primitives() const { return 0; }
 
+bool PackedMatmul::is_current() const { return false; }
+
 bool PackedMatmul::available() { return false; }
 
 at::Tensor attention_core(const at::Tensor&, const at::Tensor&, const at::Tensor&, const at::Tensor&, double) {
@@ -300,11 +316,18 @@ size_t cached_attention_shapes() { return 0; }
 
 #endif
 
+PackedMatmul::PackedMatmul(const at::Tensor& weight, const at::Tensor& bias) : PackedMatmul(weight, bias, weight) {}
+
 PackedMatmul::~PackedMatmul() = default;
 
 std::shared_ptr<const PackedMatmul> PackedMatmul::for_inference(const at::Tensor& weight, const at::Tensor& bias) {
+  return for_inference(weight, bias, weight);
+}
+
+std::shared_ptr<const PackedMatmul> PackedMatmul::for_inference(const at::Tensor& weight, const at::Tensor& bias,
+                                                                const at::Tensor& made_from) {
   if (!available() || !weight.is_cpu()) return nullptr;
-  return std::make_shared<const PackedMatmul>(weight, bias);
+  return std::make_shared<const PackedMatmul>(weight, bias, made_from);
 }
 
 }  // namespace ms::model

@@ -35,7 +35,10 @@ class PackedMatmul {
  public:
   // `weight` (N, K) (float32 or bfloat16: rounded to bfloat16), `bias` (N) or undefined
   // (added in float32). Throws std::runtime_error where oneDNN has no such product.
+  // `made_from`: the parameter `weight` was computed from, where it is not the parameter
+  // itself or a view of it (which share its version counter).
   PackedMatmul(const at::Tensor& weight, const at::Tensor& bias);
+  PackedMatmul(const at::Tensor& weight, const at::Tensor& bias, const at::Tensor& made_from);
   ~PackedMatmul();
   PackedMatmul(const PackedMatmul&) = delete;
   PackedMatmul& operator=(const PackedMatmul&) = delete;
@@ -52,11 +55,18 @@ class PackedMatmul {
   static constexpr size_t kMaxCachedPrimitives = 64;
   size_t cached_primitives() const;
 
+  // False once the weight's parameter or the bias has changed in place since packing (a
+  // checkpoint loaded into the model, a training step): callers then multiply by the
+  // parameters themselves. Tensors made in inference mode have no version to watch.
+  bool is_current() const;
+
   // Whether this build has oneDNN's API, so that weights can be packed.
   static bool available();
   // `weight` and `bias` packed, or null where this build has no oneDNN or the weight is
   // not on the CPU (the callers then keep LibTorch's products).
   static std::shared_ptr<const PackedMatmul> for_inference(const at::Tensor& weight, const at::Tensor& bias);
+  static std::shared_ptr<const PackedMatmul> for_inference(const at::Tensor& weight, const at::Tensor& bias,
+                                                           const at::Tensor& made_from);
 
  private:
   struct State;

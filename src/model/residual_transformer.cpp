@@ -37,7 +37,9 @@ torch::Tensor ResidualTransformerImpl::forward(const torch::Tensor& codes, const
   // logits[b, i, c] = states[b, i] · E_{k_b}[c]
   if (!packed_projections_.empty() && uses_packed_weights(states, code_embeddings)) {
     const int64_t k = layers[0].item<int64_t>();  // on the CPU: no device to wait for
-    if (layers.eq(k).all().item<bool>()) return (*packed_projections_.at(k))(states);
+    if (layers.eq(k).all().item<bool>())
+      if (const PackedMatmul* packed = packed_for(packed_projections_.at(k), states, code_embeddings))
+        return (*packed)(states);
   }
   return torch::bmm(states, code_embeddings.index_select(0, layers).transpose(1, 2));
 }
