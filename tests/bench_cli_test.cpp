@@ -2,6 +2,10 @@
 // directory of their own and remove it. `bench eval` runs the whole protocol and counts
 // what it generated.
 #include <fstream>
+#include <limits>
+#include <sstream>
+#include <string>
+#include <vector>
 #include <nlohmann/json.hpp>
 
 #include "src/config/config.h"
@@ -39,6 +43,41 @@ TEST_F(BenchCli, StreamNeverTouchesTheRunDirectory) {
   ASSERT_EQ(bench.exit_code, 0) << bench.output;
   expect_run_directory_untouched();
   EXPECT_NE(read_file(dir / "bench.json").find("latency_p50_s"), std::string::npos);
+}
+
+// --profile: LibTorch's operators of the timed instructions, ranked by calls × median self time.
+TEST_F(BenchCli, StreamProfileListsEachOperatorRankedByItsTypicalTime) {
+  const fs::path table = dir / "profile.tsv";
+  auto bench = test::run_cli("bench stream --config " + tiny_config() + " --run-dir " + run.string() +
+                             " --instructions 2 --seconds 1 --profile " + table.string());
+  ASSERT_EQ(bench.exit_code, 0) << bench.output;
+  expect_run_directory_untouched();
+  std::istringstream lines(read_file(table));
+  std::string line;
+  std::getline(lines, line);
+  EXPECT_EQ(line, "operator\tinput shapes\tcalls per instruction\tmedian self us\ttypical self ms per instruction\t"
+                  "summed self ms per instruction");
+  double previous = std::numeric_limits<double>::infinity();
+  bool layer_norm = false;
+  size_t rows = 0;
+  for (; std::getline(lines, line); ++rows) {
+    std::vector<std::string> cells;
+    std::istringstream row(line);
+    for (std::string cell; std::getline(row, cell, '\t');) cells.push_back(cell);
+    ASSERT_EQ(cells.size(), 6u) << line;
+    const double calls = std::stod(cells[2]), median_us = std::stod(cells[3]), typical_ms = std::stod(cells[4]);
+    EXPECT_GT(calls, 0.0) << line;
+    EXPECT_NEAR(typical_ms, calls * median_us / 1e3, 1e-3 + 1e-2 * typical_ms) << line;
+    EXPECT_LE(typical_ms, previous) << line;
+    previous = typical_ms;
+    layer_norm = layer_norm || cells[0] == "aten::native_layer_norm";
+  }
+  EXPECT_GT(rows, 10u);
+  EXPECT_TRUE(layer_norm) << "the transformers' layer norms";
+  const auto nowhere = test::run_cli("bench stream --config " + tiny_config() + " --instructions 1 --profile " +
+                                     (dir / "missing" / "profile.tsv").string());
+  EXPECT_EQ(nowhere.exit_code, 2);
+  EXPECT_NE(nowhere.output.find((dir / "missing").string()), std::string::npos) << nowhere.output;
 }
 
 TEST_F(BenchCli, EvalRunsTheWholeProtocolOnTheAskedTestSize) {

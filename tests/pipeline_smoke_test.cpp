@@ -22,6 +22,7 @@
 #include <thread>
 #include <tuple>
 
+#include "src/util/files.h"
 #include "src/util/npy.h"
 
 #include "tests/browser_check.h"
@@ -125,8 +126,13 @@ TEST_F(PipelineSmoke, Reconstruction) {
   EXPECT_GT(report["join_root_relative_mpjpe_mm"].get<double>(), 0.0);
 
   auto bench = test::run_cli("bench train --stage tokenizer --steps 2 --warmup 1 --set data.root=" + packed() +
-                             " --set train.tokenizer.batch_size=2 --json " + (dir() / "bench.json").string());
+                             " --set train.tokenizer.batch_size=2 --json " + (dir() / "bench.json").string() +
+                             " --profile " + (dir() / "profile.tsv").string());
   ASSERT_EQ(bench.exit_code, 0) << bench.output;
+  // The operator profile of the 3 steps: the tokenizer's products among its rows.
+  const std::string profile = read_file(dir() / "profile.tsv");
+  EXPECT_EQ(profile.rfind("operator\tinput shapes\tcalls per step\t", 0), 0u) << profile.substr(0, 200);
+  EXPECT_TRUE(profile.find("\naten::addmm\t") != std::string::npos || profile.find("\naten::mm\t") != std::string::npos);
   std::ifstream bench_file(dir() / "bench.json");
   const nlohmann::json timed = nlohmann::json::parse(bench_file);
   EXPECT_EQ(timed["steps"], 2);

@@ -10,6 +10,7 @@
 
 #include "src/cli/bench_output.h"
 #include "src/cli/command_context.h"
+#include "src/cli/operator_profile.h"
 #include "src/cli/process_policy.h"
 #include "src/runtime/compute_throughput.h"
 #include "src/stream/compute_bound.h"
@@ -51,6 +52,7 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args)
   const double warmup = motion_stream.generate({kPrompts[0], seconds}).to_first_frame_s;  // allocations, caches
   std::vector<double> first, text_s, base_s, residual_s, chunk_s;
   double motion_s = 0, compute_s = 0;
+  OperatorProfile profile(args["profile"].as<std::string>());
   for (int64_t i = 0; i < count; ++i) {
     const stream::SegmentTiming t = motion_stream.generate({kPrompts[static_cast<size_t>(i) % kPrompts.size()], seconds});
     first.push_back(t.to_first_frame_s);
@@ -61,6 +63,7 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args)
     motion_s += static_cast<double>(t.frames) / c.data.fps;
     compute_s += t.to_last_frame_s;
   }
+  profile.write("instruction", static_cast<double>(count));
   double text_tokens = 0;
   for (const auto& p : kPrompts) text_tokens += static_cast<double>(generator->mask_text().token_ids(p).size());
   text_tokens /= static_cast<double>(kPrompts.size());
@@ -111,7 +114,9 @@ int run_bench_stream(int argc, char** argv) {
   options.add_options()("instructions", "Instructions streamed", cxxopts::value<int64_t>()->default_value("50"))(
       "seconds", "Motion per instruction", cxxopts::value<double>()->default_value("3"))(
       "blas-threads", "OpenBLAS threads (default: the config's threads)", cxxopts::value<int64_t>())(
-      "json", "Also write the result as JSON to this file", cxxopts::value<std::string>());
+      "json", "Also write the result as JSON to this file", cxxopts::value<std::string>())(
+      "profile", "Also write LibTorch's operator profile of the timed instructions to this file",
+      cxxopts::value<std::string>()->default_value(""));
   auto args = parse_or_throw(options, argc, argv);
   // A benchmark never writes into a run directory of the user's: its text artifacts (a
   // vocabulary of its prompts) go to a scratch directory, removed afterwards.

@@ -13,6 +13,7 @@
 
 #include "src/cli/bench_output.h"
 #include "src/cli/command_context.h"
+#include "src/cli/operator_profile.h"
 #include "src/model/precision.h"
 #include "src/runtime/compute_throughput.h"
 #include "src/util/error.h"
@@ -141,7 +142,9 @@ int run_bench_train(int argc, char** argv) {
   options.add_options()("stage", "tokenizer, mask, residual, length or evaluator", cxxopts::value<std::string>())(
       "steps", "Timed steps", cxxopts::value<int64_t>()->default_value("5"))(
       "warmup", "Steps before the timed ones", cxxopts::value<int64_t>()->default_value("2"))(
-      "json", "Also write the result as JSON to this file", cxxopts::value<std::string>());
+      "json", "Also write the result as JSON to this file", cxxopts::value<std::string>())(
+      "profile", "Also write LibTorch's operator profile of every step (warm-up included) to this file",
+      cxxopts::value<std::string>()->default_value(""));
   auto args = parse_or_throw(options, argc, argv);
   if (!args.count("stage")) throw UsageError("--stage is required: tokenizer, mask, residual, length or evaluator");
   const std::string name = args["stage"].as<std::string>();
@@ -162,7 +165,9 @@ int run_bench_train(int argc, char** argv) {
   o.tensorboard = false;
   const ScratchDirectory scratch("ms_bench_train_" + name);
   train::Trainer trainer(*stage, o, scratch.path());
+  OperatorProfile profile(args["profile"].as<std::string>());
   trainer.train();
+  profile.write("step", static_cast<double>(o.steps));
   // The bound: the step's products at the throughput of one large product in the run's
   // precision, measured now on the run's device and threads.
   const double flop_per_step = step_flops(*stage, o);
