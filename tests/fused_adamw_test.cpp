@@ -37,8 +37,10 @@ struct Twins {
 
 std::vector<torch::optim::OptimizerParamGroup> two_groups(const std::vector<torch::Tensor>& p) {
   std::vector<torch::optim::OptimizerParamGroup> groups;
-  groups.emplace_back(std::vector<torch::Tensor>{p[0], p[1]}, std::make_unique<AdamWOptions>(AdamWOptions(3e-3).weight_decay(0.1)));
-  groups.emplace_back(std::vector<torch::Tensor>{p[2], p[3]}, std::make_unique<AdamWOptions>(AdamWOptions(1e-2).betas({0.8, 0.99})));
+  groups.emplace_back(std::vector<torch::Tensor>{p[0], p[1]},
+                      std::make_unique<AdamWOptions>(AdamWOptions(3e-3).weight_decay(0.1)));
+  groups.emplace_back(std::vector<torch::Tensor>{p[2], p[3]},
+                      std::make_unique<AdamWOptions>(AdamWOptions(1e-2).betas({0.8, 0.99})));
   return groups;
 }
 
@@ -79,8 +81,8 @@ TEST(FusedAdamW, MatchesLibTorchsAdamWStepByStep) {
     fused.step();
     EXPECT_GT(t.b[0]._version(), version);  // changed in place, as AdamW's operations say
   }
-  // One float32 rounding apart at most, elementwise: a wrong bias correction, decay or
-  // order of moments is off by far more.
+  // Within 1e-6 of each tensor's largest value (float32 roundings apart): a wrong bias
+  // correction, decay or order of moments is off by far more.
   expect_same_optimizers(stock, t, fused, 1e-6);
   EXPECT_GT((t.b[0] - start[0]).abs().max().item<double>(), 1e-3);  // it did move
   EXPECT_TRUE(torch::equal(t.b[3], start[1]));                      // no gradient: untouched

@@ -132,7 +132,8 @@ TEST_F(PipelineSmoke, Reconstruction) {
   // The operator profile of the 3 steps: the tokenizer's products among its rows.
   const std::string profile = read_file(dir() / "profile.tsv");
   EXPECT_EQ(profile.rfind("operator\tinput shapes\tcalls per step\t", 0), 0u) << profile.substr(0, 200);
-  EXPECT_TRUE(profile.find("\naten::addmm\t") != std::string::npos || profile.find("\naten::mm\t") != std::string::npos);
+  EXPECT_TRUE(profile.find("\naten::addmm\t") != std::string::npos ||
+              profile.find("\naten::mm\t") != std::string::npos);
   std::ifstream bench_file(dir() / "bench.json");
   const nlohmann::json timed = nlohmann::json::parse(bench_file);
   EXPECT_EQ(timed["steps"], 2);

@@ -28,14 +28,13 @@ std::string shapes_text(const std::vector<std::vector<int64_t>>& shapes) {
   return text;
 }
 
-struct Calls {
-  std::vector<double> self_us;
-};
+using Key = std::pair<std::string, std::string>;  // operator, input shapes
 
 // Pairs each thread's push and pop events into calls; a call's self time is its duration
 // less its direct children's.
-std::map<std::pair<std::string, std::string>, Calls> calls_by_operator(const profiler::thread_event_lists& lists) {
-  std::map<std::pair<std::string, std::string>, Calls> calls;
+// Self times of each operator's calls, in microseconds.
+std::map<Key, std::vector<double>> calls_by_operator(const profiler::thread_event_lists& lists) {
+  std::map<Key, std::vector<double>> calls;
   for (const auto& events : lists) {
     struct Open {
       const profiler::LegacyEvent* push;
@@ -50,7 +49,7 @@ std::map<std::pair<std::string, std::string>, Calls> calls_by_operator(const pro
         open.pop_back();
         const double us = call.push->cpuElapsedUs(event);
         if (!open.empty()) open.back().children_us += us;
-        calls[{call.push->name(), shapes_text(call.push->shapes())}].self_us.push_back(us - call.children_us);
+        calls[{call.push->name(), shapes_text(call.push->shapes())}].push_back(us - call.children_us);
       }
     }
   }
@@ -83,21 +82,23 @@ void OperatorProfile::write(const std::string& per, double units) {
   active_ = false;
   const auto calls = calls_by_operator(profiler::disableProfilerLegacy());
   struct Row {
-    const std::pair<std::string, std::string>* key;
+    const Key* key;
     size_t count;
     double median_us, total_us;
   };
   std::vector<Row> rows;
-  for (const auto& [key, c] : calls) {
+  for (const auto& [key, self_us] : calls) {
     double total = 0;
-    for (double us : c.self_us) total += us;
-    rows.push_back({&key, c.self_us.size(), median(c.self_us), total});
+    for (double us : self_us) total += us;
+    rows.push_back({&key, self_us.size(), median(self_us), total});
   }
   std::sort(rows.begin(), rows.end(), [](const Row& a, const Row& b) {
     return a.median_us * static_cast<double>(a.count) > b.median_us * static_cast<double>(b.count);
   });
   write_file_atomic(path_, [&](std::ostream& out) {
-    out << fmt::format("operator\tinput shapes\tcalls per {0}\tmedian self us\ttypical self ms per {0}\tsummed self ms per {0}\n", per);
+    out << fmt::format("operator\tinput shapes\tcalls per {0}\tmedian self us\ttypical self ms per {0}\t"
+                       "summed self ms per {0}\n",
+                       per);
     for (const Row& r : rows)
       out << fmt::format("{}\t{}\t{:.1f}\t{:.2f}\t{:.3f}\t{:.3f}\n", r.key->first, r.key->second,
                          static_cast<double>(r.count) / units, r.median_us,

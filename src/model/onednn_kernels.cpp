@@ -208,10 +208,11 @@ struct AttentionPrimitives {
 
 std::mutex attention_mutex;  // guards attention_cache() and execution (one scratchpad per primitive)
 
-// By (heads · batch, queries, keys, head width, bias rows, scale).
-RecentlyUsed<std::tuple<int64_t, int64_t, int64_t, int64_t, int64_t, float>, AttentionPrimitives>& attention_cache() {
-  static RecentlyUsed<std::tuple<int64_t, int64_t, int64_t, int64_t, int64_t, float>, AttentionPrimitives> cache(
-      kMaxCachedAttentionShapes);
+// (heads · batch, queries, keys, head width, bias rows, scale)
+using AttentionShape = std::tuple<int64_t, int64_t, int64_t, int64_t, int64_t, float>;
+
+RecentlyUsed<AttentionShape, AttentionPrimitives>& attention_cache() {
+  static RecentlyUsed<AttentionShape, AttentionPrimitives> cache(kMaxCachedAttentionShapes);
   return cache;
 }
 
@@ -245,7 +246,8 @@ at::Tensor attention_core(const at::Tensor& q_in, const at::Tensor& k_in, const 
       bias.defined() ? memory::desc({n, bias_rows, s}, dt::f32, memory::format_tag::abc) : memory::desc();
 
   std::lock_guard<std::mutex> lock(attention_mutex);
-  const AttentionPrimitives& primitives = attention_cache().get(std::make_tuple(n, t, s, d, bias_rows, static_cast<float>(scale)), [&] {
+  const AttentionShape shape(n, t, s, d, bias_rows, static_cast<float>(scale));
+  const AttentionPrimitives& primitives = attention_cache().get(shape, [&] {
     const dnnl::engine& engine = cpu_engine();
     dnnl::primitive_attr scaled;
     scaled.set_output_scales(0, {static_cast<float>(scale)});
@@ -275,8 +277,8 @@ at::Tensor attention_core(const at::Tensor& q_in, const at::Tensor& k_in, const 
   primitives.scores.execute(stream, score_arguments);
   primitives.softmax.execute(stream, {{DNNL_ARG_SRC, scores_memory}, {DNNL_ARG_DST, weights_memory}});
   primitives.mix.execute(stream, {{DNNL_ARG_SRC, weights_memory},
-                                     {DNNL_ARG_WEIGHTS, memory(v_desc, engine, v.data_ptr())},
-                                     {DNNL_ARG_DST, memory(out_desc, engine, out.data_ptr())}});
+                                  {DNNL_ARG_WEIGHTS, memory(v_desc, engine, v.data_ptr())},
+                                  {DNNL_ARG_DST, memory(out_desc, engine, out.data_ptr())}});
   stream.wait();
   return out;
 }
