@@ -119,6 +119,27 @@ TEST(Decoding, TopKSamplingOnlyDrawsKeptCodes) {
   EXPECT_TRUE(sample_codes(logits, {1e-12, 0.0, true}).equal(logits.argmax(-1)));  // temperature -> 0: greedy
 }
 
+TEST(Decoding, TopKSamplingKeepsTheLargestKOfAThousandCodesAndExactlyKAmongTies) {
+  // The decoders' size: 1,024 codes, the top 10 % (103) kept; a very high temperature
+  // draws almost uniformly among the kept ones.
+  torch::manual_seed(12);
+  const torch::Tensor rows = torch::randn({1, 24, 1024}).to(torch::kBFloat16).to(torch::kFloat);  // ties too
+  const torch::Tensor top = std::get<0>(rows.topk(103, -1)).select(-1, 102).unsqueeze(-1);  // the 103rd largest
+  for (bool gumbel : {true, false}) {
+    const torch::Tensor codes = sample_codes(rows.expand({300, 24, 1024}).contiguous(), {1e6, 0.1, gumbel});
+    const torch::Tensor drawn = rows.expand({300, 24, 1024}).gather(-1, codes.unsqueeze(-1)).squeeze(-1);
+    EXPECT_TRUE(drawn.ge(top.squeeze(-1)).all().item<bool>()) << (gumbel ? "Gumbel" : "multinomial");
+    // 300 draws among 103 equally likely codes reach about 97 of them.
+    for (int64_t r = 0; r < 24; ++r)
+      EXPECT_GT(std::get<0>(at::_unique(codes.select(1, r))).numel(), 85) << r;
+  }
+  // Four codes tie at the largest value and k = 3: three of them are kept, never a fourth.
+  const torch::Tensor tied = torch::tensor({3.0f, 1.0f, 3.0f, 3.0f, 0.0f, 3.0f}).view({1, 1, 6}).expand({3000, 1, 6});
+  const torch::Tensor codes = sample_codes(tied.contiguous(), {1e6, 0.5, true});
+  EXPECT_TRUE(codes.ne(1).logical_and(codes.ne(4)).all().item<bool>());
+  EXPECT_EQ(std::get<0>(at::_unique(codes)).numel(), 3);
+}
+
 TEST(Decoding, TopKSamplingDrawsEachKeptCodeWithItsSoftmaxProbability) {
   // 6 codes, the top half kept: codes 4, 1 and 2 with probabilities softmax(2, 1, 0.5).
   const torch::Tensor row = torch::tensor({-1.0f, 1.0f, 0.5f, -3.0f, 2.0f, 0.0f});

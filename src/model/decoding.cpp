@@ -1,6 +1,10 @@
 #include "src/model/decoding.h"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <functional>
 #include <tuple>
 #include <vector>
 
@@ -13,6 +17,64 @@ namespace {
 
 // Rank of each entry of `scores` within its row, 0 = lowest.
 torch::Tensor ranks(const torch::Tensor& scores) { return scores.argsort(/*dim=*/1, /*descending=*/false).argsort(1, false); }
+
+// Float32 values as unsigned keys in the same order: the sign bit set on non-negative
+// values, every bit inverted on negative ones.
+uint32_t order_key(float value) {
+  uint32_t bits;
+  std::memcpy(&bits, &value, sizeof bits);
+  return bits ^ (static_cast<uint32_t>(-static_cast<int32_t>(bits >> 31)) | 0x80000000u);
+}
+
+// The k largest entries of each row of a CPU float32 (rows, n), as (values, indices)
+// (rows, k) in index order; among entries tied at the k-th largest value, the first.
+// LibTorch's CPU topk is an nth_element whose comparisons mispredict on fresh logits
+// (240 µs at 24 × 1,024, k = 103, against 145 µs on the same logits again and again: a
+// loop benchmark flatters it). Here the k-th largest key is found by a histogram of each
+// key's top 11 bits, then an nth_element among the few keys of its bucket, and the kept
+// entries are gathered without data-dependent branches.
+std::tuple<torch::Tensor, torch::Tensor> top_k_rows(const torch::Tensor& logits, int64_t k) {
+  const int64_t rows = logits.size(0), n = logits.size(1);
+  const torch::Tensor values = torch::empty({rows, k}, logits.options());
+  const torch::Tensor indices = torch::empty({rows, k}, logits.options().dtype(torch::kInt64));
+  std::vector<uint32_t> keys(static_cast<size_t>(n)), bucket(static_cast<size_t>(n));
+  std::vector<int64_t> kept(static_cast<size_t>(n) + 1);
+  std::vector<int64_t> count(2048);
+  for (int64_t r = 0; r < rows; ++r) {
+    const float* row = logits.data_ptr<float>() + r * n;
+    for (int64_t i = 0; i < n; ++i) keys[i] = order_key(row[i]);
+    std::fill(count.begin(), count.end(), 0);
+    for (int64_t i = 0; i < n; ++i) ++count[keys[i] >> 21];
+    uint32_t digit = 2047;
+    int64_t rank = k;  // the wanted key's rank, from the top, within the keys of `digit`
+    while (count[digit] < rank) rank -= count[digit--];
+    int64_t in_bucket = 0;
+    for (int64_t i = 0; i < n; ++i) {
+      bucket[in_bucket] = keys[i];
+      in_bucket += (keys[i] >> 21) == digit;
+    }
+    const auto first = bucket.begin(), last = first + in_bucket;
+    std::nth_element(first, first + (rank - 1), last, std::greater<uint32_t>());
+    const uint32_t threshold = first[rank - 1];
+    // Above the threshold: k - rank in higher buckets, and those before it in this one.
+    int64_t above = k - rank;
+    for (auto it = first; it != last; ++it) above += *it > threshold;
+    int64_t ties_left = k - above, taken = 0;
+    for (int64_t i = 0; i < n; ++i) {
+      const bool tie = keys[i] == threshold;
+      kept[taken] = i;
+      taken += (keys[i] > threshold) | (tie & (ties_left > 0));
+      ties_left -= tie;
+    }
+    float* out_values = values.data_ptr<float>() + r * k;
+    int64_t* out_indices = indices.data_ptr<int64_t>() + r * k;
+    for (int64_t j = 0; j < k; ++j) {
+      out_indices[j] = kept[j];
+      out_values[j] = row[kept[j]];
+    }
+  }
+  return {values, indices};
+}
 
 TextFeatures repeat_twice(const TextFeatures& f) {
   return {torch::cat({f.pooled, f.pooled}), torch::cat({f.tokens, f.tokens}),
@@ -54,10 +116,19 @@ torch::Tensor sample_codes(const torch::Tensor& logits_in, const SamplingOptions
                         : codes;
   // Draw among the k largest logits only (unsorted: the order does not matter), then map
   // back to codes: the same distribution as masking the others to -inf, with the noise
-  // and the softmax over k entries instead of all of them (7.8x faster at 24 x 1,024, k = 103).
+  // and the softmax over k entries instead of all of them (7.8x faster at 24 x 1,024, k = 103);
+  // on the CPU the k are found by top_k_rows.
   // Where logits tie at the k-th value, exactly k of them are kept.
   torch::Tensor kept = logits, index;
-  if (k < codes) std::tie(kept, index) = logits.topk(k, -1, /*largest=*/true, /*sorted=*/false);
+  if (k < codes && logits.is_cpu() && logits.scalar_type() == torch::kFloat) {
+    std::vector<int64_t> sizes = logits.sizes().vec();
+    sizes.back() = k;
+    std::tie(kept, index) = top_k_rows(logits.reshape({-1, codes}).contiguous(), k);
+    kept = kept.view(sizes);
+    index = index.view(sizes);
+  } else if (k < codes) {
+    std::tie(kept, index) = logits.topk(k, -1, /*largest=*/true, /*sorted=*/false);
+  }
   const double temperature = std::max(options.temperature, 1e-10);
   torch::Tensor drawn;
   if (options.gumbel) {
