@@ -29,10 +29,10 @@ uint32_t order_key(float value) {
 // The k largest entries of each row of a CPU float32 (rows, n), as (values, indices)
 // (rows, k) in index order; among entries tied at the k-th largest value, the first.
 // LibTorch's CPU topk is an nth_element whose comparisons mispredict on fresh logits
-// (240 µs at 24 × 1,024, k = 103, against 145 µs on the same logits again and again: a
-// loop benchmark flatters it). Here the k-th largest key is found by a histogram of each
-// key's top 11 bits, then an nth_element among the few keys of its bucket, and the kept
-// entries are gathered without data-dependent branches.
+// (233 µs at 24 × 1,024, k = 103, against 40-60 µs on one tensor again and again: a loop
+// benchmark flatters it). Here the k-th largest key is found by a histogram of each key's
+// top 11 bits, then an nth_element among the few keys of its bucket, and the kept entries
+// are gathered without data-dependent branches: 86 µs on the same fresh logits.
 std::tuple<torch::Tensor, torch::Tensor> top_k_rows(const torch::Tensor& logits, int64_t k) {
   const int64_t rows = logits.size(0), n = logits.size(1);
   const torch::Tensor values = torch::empty({rows, k}, logits.options());
@@ -56,7 +56,7 @@ std::tuple<torch::Tensor, torch::Tensor> top_k_rows(const torch::Tensor& logits,
     const auto first = bucket.begin(), last = first + in_bucket;
     std::nth_element(first, first + (rank - 1), last, std::greater<uint32_t>());
     const uint32_t threshold = first[rank - 1];
-    // Above the threshold: k - rank in higher buckets, and those before it in this one.
+    // Above the threshold: k - rank in higher buckets, and the bucket's keys greater than it.
     int64_t above = k - rank;
     for (auto it = first; it != last; ++it) above += *it > threshold;
     int64_t ties_left = k - above, taken = 0;
