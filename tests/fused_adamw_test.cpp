@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
+#include <cmath>
 #include <sstream>
 
 #include "train/fused_adamw.h"
@@ -112,6 +113,30 @@ TEST(FusedAdamW, ArchivesMoveBetweenTheTwoOptimizers) {
   fused.step();
   expect_same_optimizers(stock, t, fused, 1e-6);
   EXPECT_EQ(state_of(stock, t.a[0]).step(), 4);
+}
+
+TEST(FusedAdamW, RunsTheClosureBeforeReadingTheGradients) {
+  Twins t;
+  torch::optim::AdamW stock(two_groups(t.a));
+  FusedAdamW fused(two_groups(t.b));
+  // The closure computes the gradients, as LBFGS-style callers do: none exist before it.
+  const auto closure_of = [](const std::vector<torch::Tensor>& p) {
+    return [&p] {
+      torch::Tensor loss = torch::zeros({});
+      for (size_t i = 0; i + 1 < p.size(); ++i) {
+        if (p[i].grad().defined()) p[i].mutable_grad().zero_();
+        loss = loss + (p[i] * p[i]).sum() * (1.0 + static_cast<double>(i));
+      }
+      loss.backward();
+      return loss;
+    };
+  };
+  for (int64_t step = 1; step <= 3; ++step) {
+    const torch::Tensor a = stock.step(closure_of(t.a)), b = fused.step(closure_of(t.b));
+    EXPECT_NEAR(b.item<double>(), a.item<double>(), 1e-6 * std::abs(a.item<double>())) << step;
+  }
+  expect_same_optimizers(stock, t, fused, 1e-6);
+  EXPECT_EQ(state_of(fused, t.b[0]).step(), 3);
 }
 
 TEST(FusedAdamW, AmsGradRunsAdamWsOwnStep) {

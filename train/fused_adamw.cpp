@@ -3,6 +3,9 @@
 #include <ATen/Parallel.h>
 
 #include <cmath>
+#include <memory>
+#include <string>
+#include <vector>
 
 namespace ms::train {
 
@@ -57,36 +60,45 @@ void update(torch::Tensor& p, AdamWParamState& state, const AdamWOptions& option
 }  // namespace
 
 torch::Tensor FusedAdamW::step(LossClosure closure) {
-  for (const auto& group : param_groups())
-    for (const auto& p : group.params()) {
-      if (!p.grad().defined()) continue;
-      const auto found = state_.find(c10::guts::to_string(p.unsafeGetTensorImpl()));
-      const auto* state = found == state_.end() ? nullptr : static_cast<const AdamWParamState*>(found->second.get());
-      if (!fusable(p, static_cast<const AdamWOptions&>(group.options()), state))
-        return torch::optim::AdamW::step(std::move(closure));
-    }
   torch::NoGradGuard no_grad;
   torch::Tensor loss;
-  if (closure) {
+  if (closure) {  // first, as AdamW does: it may be what computes the gradients
     at::AutoGradMode enable_grad(true);
     loss = closure();
   }
+  // Every parameter with a gradient, and its state where it has one yet; AdamW's own step
+  // for all of them where any cannot be fused.
+  struct Update {
+    torch::Tensor* p;
+    const AdamWOptions* options;
+    std::string key;  // AdamW's, so that its archives hold these moments
+    AdamWParamState* state;
+  };
+  std::vector<Update> updates;
   for (auto& group : param_groups()) {
     const auto& options = static_cast<const AdamWOptions&>(group.options());
     for (auto& p : group.params()) {
       if (!p.grad().defined()) continue;
-      // AdamW's key and initial state, so that its archives hold these moments.
-      const std::string key = c10::guts::to_string(p.unsafeGetTensorImpl());
-      auto found = state_.find(key);
-      if (found == state_.end()) {
-        auto state = std::make_unique<AdamWParamState>();
-        state->step(0);
-        state->exp_avg(torch::zeros_like(p, torch::MemoryFormat::Preserve));
-        state->exp_avg_sq(torch::zeros_like(p, torch::MemoryFormat::Preserve));
-        found = state_.emplace(key, std::move(state)).first;
+      std::string key = c10::guts::to_string(p.unsafeGetTensorImpl());
+      const auto found = state_.find(key);
+      auto* state = found == state_.end() ? nullptr : static_cast<AdamWParamState*>(found->second.get());
+      if (!fusable(p, options, state)) {
+        torch::optim::AdamW::step();
+        return loss;
       }
-      update(p, static_cast<AdamWParamState&>(*found->second), options);
+      updates.push_back({&p, &options, std::move(key), state});
     }
+  }
+  for (Update& u : updates) {
+    if (!u.state) {  // AdamW's initial state
+      auto state = std::make_unique<AdamWParamState>();
+      state->step(0);
+      state->exp_avg(torch::zeros_like(*u.p, torch::MemoryFormat::Preserve));
+      state->exp_avg_sq(torch::zeros_like(*u.p, torch::MemoryFormat::Preserve));
+      u.state = state.get();
+      state_.emplace(u.key, std::move(state));
+    }
+    update(*u.p, *u.state, *u.options);
   }
   return loss;
 }

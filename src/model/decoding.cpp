@@ -38,7 +38,7 @@ std::tuple<torch::Tensor, torch::Tensor> top_k_rows(const torch::Tensor& logits,
   const torch::Tensor values = torch::empty({rows, k}, logits.options());
   const torch::Tensor indices = torch::empty({rows, k}, logits.options().dtype(torch::kInt64));
   std::vector<uint32_t> keys(static_cast<size_t>(n)), bucket(static_cast<size_t>(n));
-  std::vector<int64_t> kept(static_cast<size_t>(n) + 1);
+  std::vector<int64_t> kept(static_cast<size_t>(n));  // written at taken <= k < n
   std::vector<int64_t> count(2048);
   for (int64_t r = 0; r < rows; ++r) {
     const float* row = logits.data_ptr<float>() + r * n;

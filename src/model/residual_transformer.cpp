@@ -35,11 +35,11 @@ torch::Tensor ResidualTransformerImpl::forward(const torch::Tensor& codes, const
   const torch::Tensor input = (embedded * keep).sum(1) + layer_embedding(layers).unsqueeze(1);
   const torch::Tensor states = head(backbone(input, memory_lengths, padding, text));
   // logits[b, i, c] = states[b, i] · E_{k_b}[c]
-  if (!packed_projections_.empty() && uses_packed_weights(states, code_embeddings)) {
+  // Every layer's packed projection is a view of code_embeddings, so the first one says
+  // whether all of them may be used.
+  if (!packed_projections_.empty() && packed_for(packed_projections_[0], states, code_embeddings)) {
     const int64_t k = layers[0].item<int64_t>();  // on the CPU: no device to wait for
-    if (layers.eq(k).all().item<bool>())
-      if (const PackedMatmul* packed = packed_for(packed_projections_.at(k), states, code_embeddings))
-        return (*packed)(states);
+    if (layers.eq(k).all().item<bool>()) return (*packed_projections_.at(k))(states);
   }
   return torch::bmm(states, code_embeddings.index_select(0, layers).transpose(1, 2));
 }
