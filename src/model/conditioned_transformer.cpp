@@ -45,13 +45,15 @@ torch::Tensor TransformerBlockImpl::forward(const torch::Tensor& x_in, const tor
     return x + m[5] * dropout(feed_forward(h, {}));
   }
   // In evaluation dropout is the identity, and each residual add runs inside the product
-  // that ends its branch (Linear::forward_plus).
+  // that ends its branch (Linear::forward_plus). Each norm feeds products only.
   const bool fuse = !is_training();
   const auto add_to_x = [&](const torch::Tensor& branch) { return fuse ? branch : x + dropout(branch); };
-  torch::Tensor h = norm_self(x);
+  torch::Tensor h = norm_self->forward_for_products(x);
   x = add_to_x(self_attention->forward(h, h, self_bias, fuse ? x : torch::Tensor()));
-  if (cross) x = add_to_x(cross_attention->attend(norm_cross(x), *cross, cross_bias, fuse ? x : torch::Tensor()));
-  return add_to_x(feed_forward(norm_ffn(x), fuse ? x : torch::Tensor()));
+  if (cross)
+    x = add_to_x(cross_attention->attend(norm_cross->forward_for_products(x), *cross, cross_bias,
+                                         fuse ? x : torch::Tensor()));
+  return add_to_x(feed_forward(norm_ffn->forward_for_products(x), fuse ? x : torch::Tensor()));
 }
 
 torch::Tensor TransformerBlockImpl::feed_forward(const torch::Tensor& h, const torch::Tensor& residual) {

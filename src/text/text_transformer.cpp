@@ -11,8 +11,9 @@ void ClipMlpImpl::reset() {
   c_proj = register_module("c_proj", model::Linear(4 * width, width));
 }
 
-torch::Tensor ClipMlpImpl::forward(const torch::Tensor& x) {
-  return c_proj(c_fc->forward_through(x, model::Epilogue::kQuickGelu));  // QuickGELU, as CLIP was trained with
+torch::Tensor ClipMlpImpl::forward(const torch::Tensor& x, const torch::Tensor& residual) {
+  const torch::Tensor hidden = c_fc->forward_through(x, model::Epilogue::kQuickGelu);  // as CLIP was trained
+  return residual.defined() ? c_proj->forward_plus(hidden, residual) : c_proj(hidden);
 }
 
 ResidualAttentionBlockImpl::ResidualAttentionBlockImpl(int64_t width_, int64_t heads_)
@@ -28,9 +29,11 @@ void ResidualAttentionBlockImpl::reset() {
 }
 
 torch::Tensor ResidualAttentionBlockImpl::forward(const torch::Tensor& x, const torch::Tensor& attention_bias) {
-  torch::Tensor h = ln_1(x);
-  torch::Tensor y = x + attn(h, h, attention_bias);
-  return y + mlp(ln_2(y));
+  // CLIP's blocks have no dropout: each residual add runs inside the product that ends its
+  // branch (Linear::forward_plus), and each norm feeds products only.
+  const torch::Tensor h = ln_1->forward_for_products(x);
+  const torch::Tensor y = attn(h, h, attention_bias, x);
+  return mlp(ln_2->forward_for_products(y), y);
 }
 
 ClipBlocksImpl::ClipBlocksImpl(int64_t width_, int64_t layers_, int64_t heads_)

@@ -34,7 +34,8 @@ class ClipMlpImpl : public torch::nn::Cloneable<ClipMlpImpl> {
  public:
   explicit ClipMlpImpl(int64_t width);
   void reset() override;
-  torch::Tensor forward(const torch::Tensor& x);  // c_proj(QuickGELU(c_fc(x)))
+  // c_proj(QuickGELU(c_fc(x))), plus `residual` where given (added inside c_proj).
+  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& residual = {});
 
   int64_t width;
   model::Linear c_fc{nullptr}, c_proj{nullptr};

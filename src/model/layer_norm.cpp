@@ -1,0 +1,110 @@
+#include "src/model/layer_norm.h"
+
+#include <ATen/Parallel.h>
+
+#include <cmath>
+#include <cstring>
+#include <vector>
+
+#include "src/model/linear.h"
+#include "src/model/precision.h"
+
+namespace ms::model {
+namespace {
+
+// float -> bfloat16 bits, rounded to nearest even as c10::BFloat16 rounds (NaN stays NaN),
+// without a branch the loop below could not vectorise.
+inline uint16_t bfloat16_bits(float value) {
+  uint32_t bits;
+  std::memcpy(&bits, &value, sizeof bits);
+  return value != value ? uint16_t{0x7FC0} : static_cast<uint16_t>((bits + 0x7FFFu + ((bits >> 16) & 1u)) >> 16);
+}
+
+inline float as_float(float value) { return value; }
+inline float as_float(uint16_t bfloat16) {  // a bfloat16 is a float32's upper half
+  const uint32_t bits = static_cast<uint32_t>(bfloat16) << 16;
+  float value;
+  std::memcpy(&value, &bits, sizeof value);
+  return value;
+}
+
+// Rows [begin, end) of `width` values normalised in float32 ((x - mean) / sqrt(var + eps),
+// then · gamma + beta where given) and written as bfloat16 bits. The sums run in 16
+// independent lanes so that they vectorise; one copy per instruction set, chosen when the
+// program loads (measured at 24 rows of 384 on this repository's AVX-512 machine: 6 µs
+// with SSE2 alone, 3.5 µs with AVX-512).
+constexpr int64_t kLanes = 16;
+
+template <typename In>
+__attribute__((target_clones("avx512f", "avx2", "default"))) void normalise_rows(
+    const In* x, const float* gamma, const float* beta, int64_t begin, int64_t end, int64_t width, float eps,
+    uint16_t* out) {
+  std::vector<float> row(static_cast<size_t>(width));
+  float* centred = row.data();
+  const int64_t whole = width / kLanes * kLanes;
+  for (int64_t r = begin; r < end; ++r) {
+    const In* in = x + r * width;
+    float lanes[kLanes] = {};
+    for (int64_t i = 0; i < whole; i += kLanes)
+      for (int64_t j = 0; j < kLanes; ++j) lanes[j] += centred[i + j] = as_float(in[i + j]);
+    float sum = 0;
+    for (int64_t i = whole; i < width; ++i) sum += centred[i] = as_float(in[i]);
+    for (float lane : lanes) sum += lane;
+    const float mean = sum / static_cast<float>(width);
+
+    float squares_lanes[kLanes] = {};
+    for (int64_t i = 0; i < whole; i += kLanes)
+      for (int64_t j = 0; j < kLanes; ++j) {
+        const float d = centred[i + j] -= mean;
+        squares_lanes[j] += d * d;
+      }
+    float squares = 0;
+    for (int64_t i = whole; i < width; ++i) {
+      const float d = centred[i] -= mean;
+      squares += d * d;
+    }
+    for (float lane : squares_lanes) squares += lane;
+    const float scale = 1.0f / std::sqrt(squares / static_cast<float>(width) + eps);
+
+    uint16_t* o = out + r * width;
+    if (gamma)
+      for (int64_t i = 0; i < width; ++i) o[i] = bfloat16_bits(centred[i] * scale * gamma[i] + beta[i]);
+    else
+      for (int64_t i = 0; i < width; ++i) o[i] = bfloat16_bits(centred[i] * scale);
+  }
+}
+
+}  // namespace
+
+torch::Tensor LayerNormImpl::forward(const torch::Tensor& input) {
+  return torch::nn::LayerNormImpl::forward(at_least_float32(input));
+}
+
+torch::Tensor LayerNormImpl::forward_for_products(const torch::Tensor& input) {
+  const bool affine = options.elementwise_affine();
+  const bool one_pass = options.normalized_shape().size() == 1 && input.dim() >= 1 &&
+                        (input.scalar_type() == at::kFloat || input.scalar_type() == at::kBFloat16) &&
+                        uses_packed_weights(input, affine ? weight : input) &&
+                        !(torch::GradMode::is_enabled() && affine && bias.requires_grad());
+  if (!one_pass) return forward(input);
+  const int64_t width = options.normalized_shape()[0];
+  TORCH_CHECK(input.size(-1) == width, "LayerNorm: inputs of ", width, " features, got ", input.sizes());
+  const torch::Tensor x = input.contiguous();
+  const torch::Tensor gamma = affine ? weight.to(at::kFloat).contiguous() : torch::Tensor();
+  const torch::Tensor beta = affine ? bias.to(at::kFloat).contiguous() : torch::Tensor();
+  torch::Tensor out = torch::empty(x.sizes(), x.options().dtype(at::kBFloat16));
+  const int64_t rows = width > 0 ? x.numel() / width : 0;
+  auto* bits = reinterpret_cast<uint16_t*>(out.data_ptr<at::BFloat16>());
+  const float* g = affine ? gamma.data_ptr<float>() : nullptr;
+  const float* b = affine ? beta.data_ptr<float>() : nullptr;
+  const auto eps = static_cast<float>(options.eps());
+  at::parallel_for(0, rows, 16, [&](int64_t begin, int64_t end) {
+    if (x.scalar_type() == at::kFloat)
+      normalise_rows(x.data_ptr<float>(), g, b, begin, end, width, eps, bits);
+    else
+      normalise_rows(reinterpret_cast<const uint16_t*>(x.data_ptr<at::BFloat16>()), g, b, begin, end, width, eps, bits);
+  });
+  return out;
+}
+
+}  // namespace ms::model
