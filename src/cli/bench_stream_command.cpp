@@ -12,6 +12,7 @@
 #include "src/cli/command_context.h"
 #include "src/cli/operator_profile.h"
 #include "src/cli/process_policy.h"
+#include "src/model/onednn_kernels.h"
 #include "src/runtime/compute_throughput.h"
 #include "src/stream/compute_bound.h"
 #include "src/stream/motion_stream.h"
@@ -44,18 +45,28 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args)
   const c10::Device device = resolve_device(c.device);
   c.precision = model::usable_precision(c.precision, device);
   const int64_t blas_threads = args.count("blas-threads") ? args["blas-threads"].as<int64_t>() : c.threads;
-  configure_command_threads(c.threads, blas_threads);
+  configure_command_threads(c.threads, blas_threads, c.precision);
   seed_everything(c.seed);
   auto generator = pipeline::TextToMotion::untrained(c, device, kPrompts);
-  stream::MotionStream motion_stream(*generator, {2}, [](const stream::FrameChunk&) {});
+  // The time inside oneDNN's kernels up to each instruction's first frame (read at its
+  // first chunk; everything runs on this thread).
+  double kernel_s_at_first_chunk = 0;
+  int64_t last_segment = -1;
+  stream::MotionStream motion_stream(*generator, {2}, [&](const stream::FrameChunk& chunk) {
+    if (chunk.segment == last_segment) return;
+    last_segment = chunk.segment;
+    kernel_s_at_first_chunk = model::kernel_seconds_on_this_thread();
+  });
 
   const double warmup = motion_stream.generate({kPrompts[0], seconds}).to_first_frame_s;  // allocations, caches
-  std::vector<double> first, text_s, base_s, residual_s, chunk_s;
+  std::vector<double> first, kernels_s, text_s, base_s, residual_s, chunk_s;
   double motion_s = 0, compute_s = 0;
   OperatorProfile profile(args["profile"].as<std::string>());
   for (int64_t i = 0; i < count; ++i) {
+    const double kernel_s_before = model::kernel_seconds_on_this_thread();
     const stream::SegmentTiming t = motion_stream.generate({kPrompts[static_cast<size_t>(i) % kPrompts.size()], seconds});
     first.push_back(t.to_first_frame_s);
+    kernels_s.push_back(kernel_s_at_first_chunk - kernel_s_before);
     text_s.push_back(t.codes.text_s);
     base_s.push_back(t.codes.base_layer_s);
     residual_s.push_back(t.codes.residual_layers_s);
@@ -76,14 +87,27 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args)
                                                 runtime::Products::kInference);
   const double bound = 2.0 * macs / (gflops * 1e9);
 
-  nlohmann::json by_instruction;
-  for (int64_t k : {int64_t{1}, int64_t{10}, int64_t{50}, int64_t{100}})
-    if (k <= count) by_instruction[std::to_string(k)] = first[static_cast<size_t>(k - 1)];
+  // Single latencies vary by 10-20 % on a shared machine; the median of the (up to) nine
+  // instructions centred on the k-th says whether latency grows with k.
+  const int64_t window = std::min<int64_t>(9, count);
+  const auto window_median = [&](int64_t begin) {
+    return percentile({first.begin() + begin, first.begin() + begin + window}, 0.5);
+  };
+  nlohmann::json by_instruction, by_window;
+  for (int64_t k : {int64_t{1}, int64_t{10}, int64_t{50}, int64_t{100}}) {
+    if (k > count) continue;
+    by_instruction[std::to_string(k)] = first[static_cast<size_t>(k - 1)];
+    by_window[std::to_string(k)] = window_median(std::clamp<int64_t>(k - 5, 0, count - window));
+  }
   const double p50 = percentile(first, 0.5);
+  // Products and attention cores alone, at their real shapes and with the weights streamed
+  // from memory as the model streams them; 0 where they do not run on oneDNN.
+  const double kernels_p50 = percentile(kernels_s, 0.5);
   const nlohmann::json report = {{"config", resolved.source},
                                  {"precision", model::precision_name(c.precision)},
                                  {"threads", c.threads},
                                  {"blas_threads", blas_threads},
+                                 {"thread_environment", thread_environment()},
                                  {"instructions", count},
                                  {"seconds_per_instruction", seconds},
                                  {"memory_tokens", c.generate.memory_tokens},
@@ -91,6 +115,9 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args)
                                  {"latency_p50_s", p50},
                                  {"latency_p95_s", percentile(first, 0.95)},
                                  {"latency_by_instruction_s", by_instruction},
+                                 {"latency_window_p50_s", by_window},
+                                 {"latency_last_over_first", window_median(count - window) / window_median(0)},
+                                 {"latency_s", first},
                                  // Where the first frame's time goes (p50 of each part).
                                  {"parts_p50_s",
                                   {{"text", percentile(text_s, 0.5)},
@@ -101,7 +128,9 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args)
                                  {"first_frame_gflop", 2.0 * macs / 1e9},
                                  {"matmul_gflops_per_s", gflops},
                                  {"compute_bound_s", bound},
-                                 {"p50_over_bound", p50 / bound}};
+                                 {"p50_over_bound", p50 / bound},
+                                 {"kernels_p50_s", kernels_p50},
+                                 {"kernels_over_bound", kernels_p50 / bound}};
   print_and_save_json(report, args);
   return 0;
 }

@@ -2,6 +2,7 @@
 
 #include <ATen/ATen.h>
 
+#include <chrono>
 #include <stdexcept>
 
 #ifdef MS_HAVE_ONEDNN
@@ -34,6 +35,17 @@ dnnl::stream& this_thread_stream() {
   thread_local dnnl::stream stream(cpu_engine());
   return stream;
 }
+
+thread_local double kernel_seconds = 0;
+
+// Adds the time from its construction to its end to this thread's kernel_seconds.
+class KernelClock {
+ public:
+  ~KernelClock() { kernel_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count(); }
+
+ private:
+  std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now();
+};
 
 memory::desc rows_desc(int64_t rows, int64_t columns, memory::data_type type) {
   return memory::desc({rows, columns}, type, memory::format_tag::ab);
@@ -132,6 +144,7 @@ struct PackedMatmul::State {
       arguments.emplace(DNNL_ARG_ATTR_MULTIPLE_POST_OP(0) | DNNL_ARG_SRC_1,
                         memory(rows_desc(m, n, memory::data_type::f32), engine, residual.data_ptr()));
     dnnl::stream& stream = this_thread_stream();
+    const KernelClock clock;
     primitive.execute(stream, arguments);
     stream.wait();
   }
@@ -274,6 +287,7 @@ at::Tensor attention_core(const at::Tensor& q_in, const at::Tensor& k_in, const 
   if (bias.defined())
     score_arguments.emplace(DNNL_ARG_ATTR_MULTIPLE_POST_OP(0) | DNNL_ARG_SRC_1, memory(bias_desc, engine, bias.data_ptr()));
   dnnl::stream& stream = this_thread_stream();
+  const KernelClock clock;
   primitives.scores.execute(stream, score_arguments);
   primitives.softmax.execute(stream, {{DNNL_ARG_SRC, scores_memory}, {DNNL_ARG_DST, weights_memory}});
   primitives.mix.execute(stream, {{DNNL_ARG_SRC, weights_memory},
@@ -287,6 +301,8 @@ size_t cached_attention_shapes() {
   std::lock_guard<std::mutex> lock(attention_mutex);
   return attention_cache().size();
 }
+
+double kernel_seconds_on_this_thread() { return kernel_seconds; }
 
 #else
 
@@ -315,6 +331,8 @@ at::Tensor attention_core(const at::Tensor&, const at::Tensor&, const at::Tensor
 }
 
 size_t cached_attention_shapes() { return 0; }
+
+double kernel_seconds_on_this_thread() { return 0; }
 
 #endif
 

@@ -83,4 +83,9 @@ at::Tensor attention_core(const at::Tensor& q, const at::Tensor& k, const at::Te
 constexpr size_t kMaxCachedAttentionShapes = 256;
 size_t cached_attention_shapes();
 
+// Seconds the calling thread has spent inside the kernels above (products and attention
+// cores, from the call into oneDNN to its end), so that a benchmark can split its time
+// into these kernels and everything around them. 0 in a build without oneDNN.
+double kernel_seconds_on_this_thread();
+
 }  // namespace ms::model
