@@ -1,6 +1,7 @@
 // The benchmark commands leave a user's run directory as it was: they work in a scratch
 // directory of their own and remove it. `bench eval` runs the whole protocol and counts
 // what it generated.
+#include <algorithm>
 #include <fstream>
 #include <limits>
 #include <sstream>
@@ -9,6 +10,7 @@
 #include <nlohmann/json.hpp>
 
 #include "src/config/config.h"
+#include "src/model/onednn_kernels.h"
 #include "src/util/files.h"
 
 #include "tests/test_support.h"
@@ -43,6 +45,70 @@ TEST_F(BenchCli, StreamNeverTouchesTheRunDirectory) {
   ASSERT_EQ(bench.exit_code, 0) << bench.output;
   expect_run_directory_untouched();
   EXPECT_NE(read_file(dir / "bench.json").find("latency_p50_s"), std::string::npos);
+}
+
+// Every instruction's latency, the medians of nine around the 1st and the 10th (the window
+// held inside the run), their ratio, and the time inside oneDNN's kernels: none in float32,
+// where LibTorch's own products run, and part of the latency in bfloat16.
+TEST_F(BenchCli, StreamReportsEachLatencyWindowMediansAndTheKernelsShare) {
+  for (const std::string precision : {"bfloat16", "float32"}) {
+    SCOPED_TRACE(precision);
+    const fs::path json = dir / ("stream_" + precision + ".json");
+    auto bench = test::run_cli("bench stream --config " + tiny_config() + " --run-dir " + run.string() +
+                               " --instructions 12 --seconds 1 --set precision=" + precision + " --json " +
+                               json.string());
+    ASSERT_EQ(bench.exit_code, 0) << bench.output;
+    const auto result = nlohmann::json::parse(read_file(json));
+    const std::vector<double> latency = result["latency_s"].get<std::vector<double>>();
+    ASSERT_EQ(latency.size(), 12u);
+    EXPECT_EQ(result["latency_by_instruction_s"]["1"].get<double>(), latency[0]);
+    EXPECT_EQ(result["latency_by_instruction_s"]["10"].get<double>(), latency[9]);
+    const auto median_of_nine = [&](size_t begin) {
+      std::vector<double> window(latency.begin() + static_cast<long>(begin), latency.begin() + static_cast<long>(begin) + 9);
+      std::nth_element(window.begin(), window.begin() + 4, window.end());
+      return window[4];
+    };
+    EXPECT_EQ(result["latency_window_p50_s"]["1"].get<double>(), median_of_nine(0));
+    EXPECT_EQ(result["latency_window_p50_s"]["10"].get<double>(), median_of_nine(3));  // the last nine
+    EXPECT_FALSE(result["latency_window_p50_s"].contains("50"));
+    EXPECT_DOUBLE_EQ(result["latency_last_over_first"].get<double>(), median_of_nine(3) / median_of_nine(0));
+    const double kernels = result["kernels_p50_s"].get<double>();
+    if (result["precision"] == "bfloat16" && model::PackedMatmul::available()) {
+      EXPECT_GT(kernels, 0.0);
+      EXPECT_LT(kernels, result["latency_p50_s"].get<double>());
+    } else {
+      EXPECT_EQ(kernels, 0.0);
+    }
+  }
+}
+
+// More than one thread: the binary restarts itself with OMP_WAIT_POLICY=PASSIVE, and in
+// bfloat16 with a short spin (GOMP_SPINCOUNT), where they are unset; a user's value stands.
+TEST_F(BenchCli, StreamRunsWithTheThreadPolicyOfItsPrecision) {
+  const auto run_with = [&](const std::string& precision, const std::string& launcher) {
+    const fs::path json = dir / "environment.json";
+    fs::remove(json);
+    auto bench = test::run_cli("bench stream --config " + tiny_config() + " --run-dir " + run.string() +
+                                   " --instructions 1 --seconds 1 --set threads=2 --set precision=" + precision +
+                                   " --json " + json.string(),
+                               launcher);
+    EXPECT_EQ(bench.exit_code, 0) << bench.output;
+    return nlohmann::json::parse(read_file(json));
+  };
+  const std::string unset = "env -u OMP_WAIT_POLICY -u GOMP_SPINCOUNT";
+  for (const std::string precision : {"float32", "bfloat16"}) {
+    SCOPED_TRACE(precision);
+    const nlohmann::json result = run_with(precision, unset);
+    EXPECT_EQ(result["thread_environment"]["OMP_WAIT_POLICY"], "PASSIVE");
+    // The precision it ran in: bfloat16 falls back to float32 where the CPU has no fast one.
+    if (result["precision"] == "bfloat16")
+      EXPECT_EQ(result["thread_environment"]["GOMP_SPINCOUNT"], "10000");
+    else
+      EXPECT_TRUE(result["thread_environment"]["GOMP_SPINCOUNT"].is_null());
+  }
+  const nlohmann::json chosen = run_with("bfloat16", "env OMP_WAIT_POLICY=ACTIVE GOMP_SPINCOUNT=5");
+  EXPECT_EQ(chosen["thread_environment"]["OMP_WAIT_POLICY"], "ACTIVE");
+  EXPECT_EQ(chosen["thread_environment"]["GOMP_SPINCOUNT"], "5");
 }
 
 // --profile: LibTorch's operators of the timed instructions, ranked by calls × median self time.

@@ -64,9 +64,10 @@ struct CommandResult {
   std::string output;  // stdout and stderr together
 };
 
-// Runs the motionstream binary with `args` (a shell-quoted string).
-inline CommandResult run_cli(const std::string& args) {
-  std::string cmd = binary_path() + " " + args + " 2>&1";
+// Runs the motionstream binary with `args` (a shell-quoted string), through `launcher`
+// where given (an `env ...` command changing its environment).
+inline CommandResult run_cli(const std::string& args, const std::string& launcher = "") {
+  std::string cmd = (launcher.empty() ? "" : launcher + " ") + binary_path() + " " + args + " 2>&1";
   CommandResult r{0, {}};
   FILE* pipe = popen(cmd.c_str(), "r");
   char buf[4096];

@@ -44,7 +44,7 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args,
   c.eval.repeats = repeats;
   const c10::Device device = resolve_device(c.device);
   c.precision = model::usable_precision(c.precision, device);
-  configure_command_threads(c.threads, c.threads);
+  configure_command_threads(c.threads, c.threads, c.precision);
   seed_everything(c.seed);
 
   // Every clip of the random folder in its test split: the protocol's items.
@@ -106,6 +106,7 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args,
   const nlohmann::json result = {{"config", resolved.source},
                                  {"precision", model::precision_name(c.precision)},
                                  {"threads", c.threads},
+                                 {"thread_environment", thread_environment()},
                                  {"test_items", static_cast<int64_t>(items.size())},
                                  {"scored_per_repeat", report.samples},
                                  {"repeats", repeats},

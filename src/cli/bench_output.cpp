@@ -2,6 +2,7 @@
 
 #include <sys/resource.h>
 
+#include <cstdlib>
 #include <iostream>
 
 #include "src/util/files.h"
@@ -12,6 +13,15 @@ double peak_resident_mb() {
   rusage usage{};
   ::getrusage(RUSAGE_SELF, &usage);
   return static_cast<double>(usage.ru_maxrss) / 1024.0;  // kilobytes on Linux
+}
+
+nlohmann::json thread_environment() {
+  nlohmann::json variables;
+  for (const char* name : {"OMP_WAIT_POLICY", "GOMP_SPINCOUNT"}) {
+    const char* value = std::getenv(name);
+    variables[name] = value ? nlohmann::json(value) : nlohmann::json(nullptr);
+  }
+  return variables;
 }
 
 void save_json_if_asked(const nlohmann::json& result, const cxxopts::ParseResult& args) {

@@ -1,5 +1,5 @@
 // What the `bench` commands end with: their result as JSON, on stdout and in the file
-// `--json` names, and the peak resident memory they report.
+// `--json` names, and the peak resident memory and thread environment they report.
 #pragma once
 #include <cxxopts.hpp>
 #include <nlohmann/json.hpp>
@@ -8,6 +8,10 @@ namespace ms::cli {
 
 // Peak resident memory of this process so far, in MB.
 double peak_resident_mb();
+
+// The libgomp variables this process started with (process_policy.h sets them): each
+// name with its value, or null where unset.
+nlohmann::json thread_environment();
 
 // Writes `result` to the file `--json` names, when it names one (atomically).
 void save_json_if_asked(const nlohmann::json& result, const cxxopts::ParseResult& args);

@@ -44,7 +44,7 @@ config::Resolved load_benchmark_config(const cxxopts::ParseResult& args, const s
 CommandContext::CommandContext(const cxxopts::ParseResult& args, const std::vector<std::string>& extra)
     : resolved_(load_config(args, extra)), device_(resolve_device(resolved_.config.device)) {
   resolved_.config.precision = model::usable_precision(resolved_.config.precision, device_);
-  configure_command_threads(resolved_.config.threads, resolved_.config.threads);
+  configure_command_threads(resolved_.config.threads, resolved_.config.threads, resolved_.config.precision);
   seed_everything(resolved_.config.seed);
 }
 

@@ -10,6 +10,13 @@
 // OpenBLAS's pool needs; `threads: 2` then halved training speed on 2 cores (the tiny
 // mask stage ran 4.5 it/s with 2 threads against 9.5 it/s with 1). PASSIVE idles them,
 // and libgomp reads the variable only when it loads: hence the restart.
+// But a passive worker sleeps after every parallel region, and waking it costs more than
+// splitting a small product saves: bfloat16 streaming with 2 threads took 80 ms an
+// instruction against 58 ms with 1. In bfloat16 the products run on oneDNN inside
+// libgomp's threads and OpenBLAS's pool has little to do, so there the workers first spin
+// for GOMP_SPINCOUNT rounds (about 0.1 ms): 2 threads then stream in 51-53 ms, and the
+// paper mask step went from 0.38-0.40 s to 0.36-0.37 s. In float32, OpenBLAS's threads
+// need the cores: a spin there slowed the paper mask step from 0.95 to 1.05 s.
 //
 // Memory: LibTorch's CPU tensors come from malloc. glibc serves blocks above 32 MiB (a
 // paper-size tokenizer activation, 256 x 512 x 64 floats, is one) with fresh mmaps and
@@ -32,12 +39,15 @@ char** command_line = nullptr;
 
 void remember_command_line(char** argv) { command_line = argv; }
 
-void configure_command_threads(int64_t threads, int64_t blas_threads) {
-  // Restarting costs a second load of LibTorch (0.65 s here): only where spinning threads
-  // can exist at all.
-  if ((threads > 1 || blas_threads > 1) && !std::getenv("OMP_WAIT_POLICY") && command_line) {
-    ::setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
-    ::execv("/proc/self/exe", command_line);  // the same process (pid, signals, exit code), reloaded
+void configure_command_threads(int64_t threads, int64_t blas_threads, model::Precision precision) {
+  // Restarting costs a second load of LibTorch (0.65 s here): only where idle threads
+  // can exist at all, and only for a variable the user left unset.
+  if ((threads > 1 || blas_threads > 1) && command_line) {
+    const bool set_policy = !std::getenv("OMP_WAIT_POLICY");
+    const bool set_spin = precision == model::Precision::kBFloat16 && !std::getenv("GOMP_SPINCOUNT");
+    if (set_policy) ::setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
+    if (set_spin) ::setenv("GOMP_SPINCOUNT", "10000", 1);
+    if (set_policy || set_spin) ::execv("/proc/self/exe", command_line);  // the same process, reloaded
   }
   configure_threads(threads, blas_threads);
 }

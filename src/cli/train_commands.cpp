@@ -192,6 +192,7 @@ int run_bench_train(int argc, char** argv) {
                            {"device", context.device().str()},
                            {"precision", model::precision_name(c.precision)},
                            {"threads", c.threads},
+                           {"thread_environment", thread_environment()},
                            {"batch_size", o.batch_size},
                            {"steps", steps},
                            {"seconds_per_step", total / static_cast<double>(seconds.size())},
