@@ -201,6 +201,64 @@ TEST(ResidualTransformer, OutputProjectionIsTheInputEmbeddingTensor) {
   EXPECT_EQ(grad[3].abs().sum().item<double>(), 0.0);  // layer 3: neither input nor output here
 }
 
+// A batch whose samples predict different layers: each sample's logits and its share of
+// the gradient are those it gets alone (one layer a pass, as decoding runs).
+TEST(ResidualTransformer, SamplesOfDifferentLayersGetWhatEachGetsAlone) {
+  torch::manual_seed(21);
+  ResidualTransformer residual(ResidualTransformerOptions().codebook_size(kCodes).num_quantizers(4).backbone(backbone(ConditionMode::kCrossAttention, 1)));
+  const int64_t b = 5, length = 6;
+  const torch::Tensor codes = torch::randint(kCodes, {b, 4, length}, torch::kInt64);
+  const torch::Tensor layers = torch::tensor({1, 3, 2, 1, 3}, torch::kInt64);
+  const torch::Tensor memory = torch::tensor({0, 2, 0, 3, 1}, torch::kInt64);
+  const torch::Tensor padding = torch::zeros({b, length}, torch::kBool);
+  const text::TextFeatures text = random_text(b);
+  const torch::Tensor weights = torch::randn({b, length, kCodes});
+  const auto run = [&](int64_t first, int64_t n) {
+    text::TextFeatures part;
+    part.pooled = text.pooled.narrow(0, first, n);
+    part.tokens = text.tokens.narrow(0, first, n);
+    part.padding_mask = text.padding_mask.narrow(0, first, n);
+    residual->zero_grad();
+    const torch::Tensor logits = residual(codes.narrow(0, first, n), layers.narrow(0, first, n), memory.narrow(0, first, n),
+                                          padding.narrow(0, first, n), residual->backbone->encode_text(part));
+    (logits * weights.narrow(0, first, n)).sum().backward();
+    return std::make_pair(logits.detach(), residual->code_embeddings.grad().clone());
+  };
+  const auto [together, gradient] = run(0, b);
+  torch::Tensor summed = torch::zeros_like(gradient);
+  for (int64_t i = 0; i < b; ++i) {
+    const auto [alone, share] = run(i, 1);
+    EXPECT_LT(max_abs_diff(together[i], alone[0]), 1e-5) << "sample " << i;
+    summed += share;
+  }
+  EXPECT_LT(max_abs_diff(gradient, summed), 1e-5);
+  EXPECT_GT(gradient[3].abs().sum().item<double>(), 0.0);  // layer 3 predicted by samples 1 and 4
+}
+
+// Which codes a position sees: layers below k everywhere, layer k too on memory positions.
+TEST(ResidualTransformer, SeesLayersBelowItsOwnAndItsOwnOnMemoryPositions) {
+  torch::manual_seed(22);
+  ResidualTransformer residual(ResidualTransformerOptions().codebook_size(kCodes).num_quantizers(4).backbone(backbone(ConditionMode::kCrossAttention, 1)));
+  residual->eval();
+  torch::NoGradGuard no_grad;
+  const torch::Tensor codes = torch::randint(kCodes, {1, 4, 6}, torch::kInt64);
+  const TextContext text = residual->backbone->encode_text(random_text(1));
+  const auto logits = [&](const torch::Tensor& c) {
+    return residual(c, torch::tensor({2}, torch::kInt64), torch::tensor({2}, torch::kInt64),
+                    torch::zeros({1, 6}, torch::kBool), text);
+  };
+  const torch::Tensor reference = logits(codes);
+  const auto changes = [&](int64_t layer, int64_t position) {
+    torch::Tensor c = codes.clone();
+    c[0][layer][position] = (c[0][layer][position] + 5) % kCodes;
+    return max_abs_diff(logits(c), reference) > 1e-6;
+  };
+  EXPECT_TRUE(changes(1, 4));   // a layer below k at a target position
+  EXPECT_TRUE(changes(2, 0));   // layer k at a memory position
+  EXPECT_FALSE(changes(2, 4));  // layer k at a target position: what is predicted
+  EXPECT_FALSE(changes(3, 0));  // above k, even on memory
+}
+
 TEST(Transformers, SaveLoadRoundTripGivesIdenticalLogits) {
   MaskTransformer a(MaskTransformerOptions().codebook_size(kCodes).backbone(backbone(ConditionMode::kInContext, 2)));
   MaskTransformer b(MaskTransformerOptions().codebook_size(kCodes).backbone(backbone(ConditionMode::kInContext, 2)));

@@ -25,23 +25,45 @@ void ResidualTransformerImpl::reset() {
 torch::Tensor ResidualTransformerImpl::forward(const torch::Tensor& codes, const torch::Tensor& layers,
                                                const torch::Tensor& memory_lengths, const torch::Tensor& padding,
                                                const TextContext& text) {
-  const int64_t b = codes.size(0), q = codes.size(1), length = codes.size(2);
-  // (B, Q, L, W): every layer's embedding, then keep layers < k (<= k on memory positions).
+  const int64_t b = codes.size(0), q = codes.size(1), length = codes.size(2), k = options.codebook_size();
+  // Position (b, i) sums the embeddings of its layers < k (<= k on memory positions): one
+  // embedding bag of Q codes per position, each weighted 1 or 0, whose gradient adds
+  // B · L · Q rows into the table. Gathering the (B, Q, L, W) embeddings, masking and
+  // summing them takes 47-58 ms forward and backward at the paper's batch of 64 on 2
+  // cores (the backward is an index_put), the bag 4 ms.
   const torch::Tensor layer_index = torch::arange(q, codes.options()).view({1, q, 1});
-  const torch::Tensor embedded = code_embeddings.index({layer_index, codes.clamp(0, options.codebook_size() - 1)});
   const torch::Tensor memory = torch::arange(length, codes.options()).unsqueeze(0).lt(memory_lengths.unsqueeze(1));
   const torch::Tensor limit = layers.view({b, 1, 1}) + memory.unsqueeze(1).to(torch::kInt64);
-  const torch::Tensor keep = layer_index.lt(limit).unsqueeze(-1).to(embedded.scalar_type());
-  const torch::Tensor input = (embedded * keep).sum(1) + layer_embedding(layers).unsqueeze(1);
-  const torch::Tensor states = head(backbone(input, memory_lengths, padding, text));
-  // logits[b, i, c] = states[b, i] · E_{k_b}[c]
+  const torch::Tensor rows = (codes.clamp(0, k - 1) + layer_index * k).transpose(1, 2).reshape({-1});
+  const torch::Tensor kept = layer_index.lt(limit).transpose(1, 2).reshape({-1}).to(code_embeddings.scalar_type());
+  const torch::Tensor bags = torch::arange(0, b * length * q, q, codes.options());
+  const torch::Tensor summed = std::get<0>(torch::embedding_bag(code_embeddings.view({q * k, -1}), rows, bags,
+                                                                /*scale_grad_by_freq=*/false, /*mode=sum*/ 0,
+                                                                /*sparse=*/false, kept));
+  const torch::Tensor input = summed.view({b, length, -1}) + layer_embedding(layers).unsqueeze(1);
+  return project_to_codes(head(backbone(input, memory_lengths, padding, text)), layers);
+}
+
+torch::Tensor ResidualTransformerImpl::project_to_codes(const torch::Tensor& states, const torch::Tensor& layers) {
   // Every layer's packed projection is a view of code_embeddings, so the first one says
   // whether all of them may be used.
-  if (!packed_projections_.empty() && packed_for(packed_projections_[0], states, code_embeddings)) {
-    const int64_t k = layers[0].item<int64_t>();  // on the CPU: no device to wait for
-    if (layers.eq(k).all().item<bool>()) return (*packed_projections_.at(k))(states);
-  }
-  return torch::bmm(states, code_embeddings.index_select(0, layers).transpose(1, 2));
+  const bool packed = !packed_projections_.empty() && packed_for(packed_projections_[0], states, code_embeddings);
+  const int64_t q = code_embeddings.size(0);
+  const torch::Tensor counts = layers.bincount({}, q).cpu();  // on CUDA, one wait a pass
+  const auto count = counts.accessor<int64_t, 1>();
+  const std::vector<torch::Tensor> tables = code_embeddings.unbind(0);
+  for (int64_t j = 0; j < q; ++j)
+    if (count[j] == layers.size(0))  // one layer for every sample, as in decoding
+      return packed ? (*packed_projections_.at(j))(states) : torch::matmul(states, tables[j].t());
+  // Samples sorted by layer, a product per layer, then back in order. Gathering each
+  // sample's codebook instead, (B, K, W) = 100 MB at the paper's batch of 64, and adding
+  // its gradient back (index_add) took about 90 ms of that 0.7 s step.
+  const torch::Tensor order = layers.argsort();
+  const torch::Tensor sorted = states.index_select(0, order);
+  std::vector<torch::Tensor> parts;
+  for (int64_t j = 0, first = 0; j < q; first += count[j], ++j)
+    if (count[j] > 0) parts.push_back(torch::matmul(sorted.narrow(0, first, count[j]), tables[j].t()));
+  return torch::cat(parts).index_select(0, order.argsort());
 }
 
 void ResidualTransformerImpl::pack_for_inference() {

@@ -37,6 +37,10 @@ class ResidualTransformerImpl : public torch::nn::Cloneable<ResidualTransformerI
   // 2 × 23 tokens and 1,024 codes).
   void pack_for_inference();
 
+  // logits[b, i, c] = states[b, i] · E_{layers[b]}[c]: one product per layer present,
+  // over that layer's samples.
+  torch::Tensor project_to_codes(const torch::Tensor& states, const torch::Tensor& layers);
+
   ResidualTransformerOptions options;
   torch::Tensor code_embeddings;                 // (Q, K, width)
   torch::nn::Embedding layer_embedding{nullptr};  // (Q, width), rows 1..Q-1 used
