@@ -64,21 +64,24 @@ for size in tiny paper; do
 done
 
 echo "bench_report: stream" >&2
-"$ms" bench stream --instructions 100 --set threads=1 --set precision="$precision" --blas-threads "$threads" --json "$work/stream.json" > /dev/null 2>&1
+"$ms" bench stream --instructions 100 --set threads=1 --set precision="$precision" --blas-threads 1 --json "$work/stream_1.json" > /dev/null 2>&1
+"$ms" bench stream --instructions 100 --set threads="$threads" --set precision="$precision" --json "$work/stream_$threads.json" > /dev/null 2>&1
 echo "bench_report: eval" >&2
 # 640 motions without MultiModality: the protocol's rate and its compute bound in minutes;
 # the whole protocol (4,384 motions + 3,000 for MultiModality, 20 times) takes hours on a CPU.
 "$ms" bench eval --motions 640 --repeats 1 --set eval.mm_samples=0 --set threads="$threads" --set precision="$precision" --json "$work/eval.json" > /dev/null 2>&1
 echo "bench_report: data" >&2
 "$ms" bench data --clips 2000 --json "$work/data.json" > /dev/null 2>&1
-j="$work/stream.json"
 {
   echo
   echo "## Streaming (\`bench stream\`, paper-size models, random weights, 100 instructions of 3 s)"
   echo
-  echo "| latency p50 | p95 | compute bound | p50 / bound | oneDNN kernels alone (p50) | kernels / bound | last 9 / first 9 (medians) | real-time factor | matmul GFLOP/s |"
-  echo "|---|---|---|---|---|---|---|---|---|"
-  echo "| $(field "$j" latency_p50_s) s | $(field "$j" latency_p95_s) s | $(field "$j" compute_bound_s) s | $(field "$j" p50_over_bound) | $(field "$j" kernels_p50_s) s | $(field "$j" kernels_over_bound) | $(field "$j" latency_last_over_first) | $(field "$j" realtime_factor) | $(field "$j" matmul_gflops_per_s) |"
+  echo "| threads | latency p50 | p95 | compute bound | p50 / bound | oneDNN kernels alone (p50) | kernels / bound | last 9 / first 9 (medians) | real-time factor | matmul GFLOP/s |"
+  echo "|---|---|---|---|---|---|---|---|---|---|"
+  for t in $(printf "%s\n" 1 "$threads" | sort -un); do
+    j="$work/stream_$t.json"
+    echo "| $t | $(field "$j" latency_p50_s) s | $(field "$j" latency_p95_s) s | $(field "$j" compute_bound_s) s | $(field "$j" p50_over_bound) | $(field "$j" kernels_p50_s) s | $(field "$j" kernels_over_bound) | $(field "$j" latency_last_over_first) | $(field "$j" realtime_factor) | $(field "$j" matmul_gflops_per_s) |"
+  done
   j="$work/eval.json"
   echo
   echo "## Text-to-motion protocol (\`bench eval --motions 640 --repeats 1\`, no MultiModality, paper-size models, random weights)"
