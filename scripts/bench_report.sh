@@ -47,7 +47,8 @@ paper="--config configs/humanml3d/paper.yaml"
 for size in tiny paper; do
   config=""
   steps=5
-  if [ $size = paper ]; then config=$paper; steps=3; fi
+  # 8 paper steps, 2 of them warm-up: a step's time follows its batch's sequence lengths.
+  if [ $size = paper ]; then config=$paper; steps=8; fi
   run="$work/run_$size"
   # The transformer stages read a trained tokenizer from the run directory: one step is enough.
   "$ms" train tokenizer $config --run-dir "$run" --set data.root="$work/synthetic" --set threads="$threads" \
@@ -57,7 +58,7 @@ for size in tiny paper; do
     [ $size = paper ] && [ $stage != tokenizer ] && batch=(--set "train.$stage.batch_size=64")
     echo "bench_report: $size $stage" >&2
     "$ms" bench train --stage $stage $config --run-dir "$run" --set data.root="$work/synthetic" \
-      --set threads="$threads" --set precision="$precision" "${batch[@]}" --steps $steps --warmup 1 --json "$work/$size-$stage.json" > /dev/null 2>&1
+      --set threads="$threads" --set precision="$precision" "${batch[@]}" --steps $steps --warmup $(( steps / 4 )) --json "$work/$size-$stage.json" > /dev/null 2>&1
     j="$work/$size-$stage.json"
     echo "| $size | $stage | $(field "$j" batch_size) | $(field "$j" seconds_per_step) | $(field "$j" seconds_per_step_p50) | $(field "$j" compute_bound_s) | $(field "$j" p50_over_bound) | $(field "$j" frames_per_s) | $(field "$j" peak_resident_mb) |" >> "$out"
   done

@@ -11,12 +11,13 @@
 // mask stage ran 4.5 it/s with 2 threads against 9.5 it/s with 1). PASSIVE idles them,
 // and libgomp reads the variable only when it loads: hence the restart.
 // But a passive worker sleeps after every parallel region, and waking it costs more than
-// splitting a small product saves: bfloat16 streaming with 2 threads took 80 ms an
-// instruction against 58 ms with 1. In bfloat16 the products run on oneDNN inside
+// splitting a small product saves: bfloat16 streaming with 2 threads took 88-95 ms an
+// instruction against 59-60 ms with 1. In bfloat16 the products run on oneDNN inside
 // libgomp's threads and OpenBLAS's pool has little to do, so there the workers first spin
-// for GOMP_SPINCOUNT rounds (about 0.1 ms): 2 threads then stream in 51-53 ms, and the
-// paper mask step went from 0.38-0.40 s to 0.36-0.37 s. In float32, OpenBLAS's threads
-// need the cores: a spin there slowed the paper mask step from 0.95 to 1.05 s.
+// for GOMP_SPINCOUNT rounds (about 0.1 ms): 2 threads then stream in 52 ms, and the
+// paper mask step went from 0.35-0.37 s to 0.32-0.34 s (README "Threads"). In float32,
+// OpenBLAS's threads need the cores: a spin there slowed the paper mask step from
+// 0.95-0.97 s to 1.04-1.07 s.
 //
 // Memory: LibTorch's CPU tensors come from malloc. glibc serves blocks above 32 MiB (a
 // paper-size tokenizer activation, 256 x 512 x 64 floats, is one) with fresh mmaps and

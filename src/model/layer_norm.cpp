@@ -6,7 +6,6 @@
 #include <cstring>
 #include <vector>
 
-#include "src/model/linear.h"
 #include "src/model/precision.h"
 
 namespace ms::model {
@@ -31,7 +30,7 @@ inline float as_float(uint16_t bfloat16) {  // a bfloat16 is a float32's upper h
 // Rows [begin, end) of `width` values normalised in float32 ((x - mean) / sqrt(var + eps),
 // then · gamma + beta where given) and written as bfloat16 bits. The sums run in 16
 // independent lanes so that they vectorise; one copy per instruction set, chosen when the
-// program loads (measured at 24 rows of 384 on this repository's AVX-512 machine: 6 µs
+// program loads (24 rows of 384 on the AVX-512 machine of the README's benchmarks: 6 µs
 // with SSE2 alone, 3.5 µs with AVX-512).
 constexpr int64_t kLanes = 16;
 
@@ -82,10 +81,12 @@ torch::Tensor LayerNormImpl::forward(const torch::Tensor& input) {
 
 torch::Tensor LayerNormImpl::forward_for_products(const torch::Tensor& input) {
   const bool affine = options.elementwise_affine();
-  const bool one_pass = options.normalized_shape().size() == 1 && input.dim() >= 1 &&
-                        (input.scalar_type() == at::kFloat || input.scalar_type() == at::kBFloat16) &&
-                        uses_packed_weights(input, affine ? weight : input) &&
-                        !(torch::GradMode::is_enabled() && affine && bias.requires_grad());
+  const bool records_gradient =
+      torch::GradMode::is_enabled() &&
+      (input.requires_grad() || (affine && (weight.requires_grad() || bias.requires_grad())));
+  const bool one_pass = input.is_cpu() && products_in_bfloat16(input) && !records_gradient &&
+                        options.normalized_shape().size() == 1 && input.dim() >= 1 &&
+                        (input.scalar_type() == at::kFloat || input.scalar_type() == at::kBFloat16);
   if (!one_pass) return forward(input);
   const int64_t width = options.normalized_shape()[0];
   TORCH_CHECK(input.size(-1) == width, "LayerNorm: inputs of ", width, " features, got ", input.sizes());

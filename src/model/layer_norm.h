@@ -12,10 +12,10 @@ class LayerNormImpl : public torch::nn::LayerNormImpl {
   using torch::nn::LayerNormImpl::LayerNormImpl;
   torch::Tensor forward(const torch::Tensor& input);
   // forward(input) for matrix products to read. Where they run in bfloat16 on the CPU with
-  // no gradient recorded (model/linear.h: uses_packed_weights), the rows are normalised in
-  // float32 and written as bfloat16 in one pass: the values the products would have
-  // rounded forward(input) to, without LibTorch's layer norm and cast (about 9 µs at
-  // streaming's 24 rows of 384, 1-2 µs here). Otherwise forward(input).
+  // no gradient recorded (as packed weights do, model/linear.h), the rows are normalised
+  // in float32 and written as bfloat16 in one pass: the values the products would have
+  // rounded forward(input) to, without LibTorch's layer norm and cast (7.5 µs at
+  // streaming's 24 rows of 384, 3.5 µs here). Otherwise forward(input).
   torch::Tensor forward_for_products(const torch::Tensor& input);
 };
 TORCH_MODULE(LayerNorm);

@@ -57,7 +57,8 @@ torch::Tensor ResidualTransformerImpl::project_to_codes(const torch::Tensor& sta
       return packed ? (*packed_projections_.at(j))(states) : torch::matmul(states, tables[j].t());
   // Samples sorted by layer, a product per layer, then back in order. Gathering each
   // sample's codebook instead, (B, K, W) = 100 MB at the paper's batch of 64, and adding
-  // its gradient back (index_add) took about 90 ms of that 0.7 s step.
+  // its gradient back (an index_add, 29 ms) cost over 30 ms of that 0.7 s step besides
+  // the products.
   const torch::Tensor order = layers.argsort();
   const torch::Tensor sorted = states.index_select(0, order);
   std::vector<torch::Tensor> parts;
