@@ -1,6 +1,7 @@
 // The benchmark commands leave a user's run directory as it was: they work in a scratch
-// directory of their own and remove it. `bench eval` runs the whole protocol and counts
-// what it generated.
+// directory of their own and remove it. `bench stream` reports every latency, their
+// medians and its kernels' time, and runs with its precision's thread policy; `bench eval`
+// runs the whole protocol and counts what it generated.
 #include <algorithm>
 #include <fstream>
 #include <limits>
