@@ -4,7 +4,12 @@
 #include <cxxopts.hpp>
 #include <nlohmann/json.hpp>
 
+#include <vector>
+
 namespace ms::cli {
+
+// The q-quantile (0 <= q <= 1) of non-empty `values`, interpolated between neighbours.
+double percentile(std::vector<double> values, double q);
 
 // Peak resident memory of this process so far, in MB.
 double peak_resident_mb();

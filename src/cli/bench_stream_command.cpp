@@ -29,13 +29,6 @@ const std::vector<std::string> kPrompts = {
     "a person runs in a circle", "raises both arms over the head", "sits down on a chair",
     "side steps to the left"};
 
-double percentile(std::vector<double> v, double q) {
-  std::sort(v.begin(), v.end());
-  const double at = q * static_cast<double>(v.size() - 1);
-  const size_t lo = static_cast<size_t>(at), hi = std::min(lo + 1, v.size() - 1);
-  return v[lo] + (at - static_cast<double>(lo)) * (v[hi] - v[lo]);
-}
-
 int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args) {
   config::Config c = resolved.config;
   const int64_t count = args["instructions"].as<int64_t>();

@@ -10,6 +10,7 @@
 
 #include <fmt/format.h>
 
+#include "src/cli/bench_output.h"
 #include "src/util/error.h"
 #include "src/util/files.h"
 
@@ -30,9 +31,8 @@ std::string shapes_text(const std::vector<std::vector<int64_t>>& shapes) {
 
 using Key = std::pair<std::string, std::string>;  // operator, input shapes
 
-// Pairs each thread's push and pop events into calls; a call's self time is its duration
-// less its direct children's.
-// Self times of each operator's calls, in microseconds.
+// Self times of each operator's calls, in microseconds: each thread's push and pop events
+// paired into calls, a call's self time its duration less its direct children's.
 std::map<Key, std::vector<double>> calls_by_operator(const profiler::thread_event_lists& lists) {
   std::map<Key, std::vector<double>> calls;
   for (const auto& events : lists) {
@@ -54,11 +54,6 @@ std::map<Key, std::vector<double>> calls_by_operator(const profiler::thread_even
     }
   }
   return calls;
-}
-
-double median(std::vector<double> v) {
-  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
-  return v[v.size() / 2];
 }
 
 }  // namespace
@@ -90,7 +85,7 @@ void OperatorProfile::write(const std::string& per, double units) {
   for (const auto& [key, self_us] : calls) {
     double total = 0;
     for (double us : self_us) total += us;
-    rows.push_back({&key, self_us.size(), median(self_us), total});
+    rows.push_back({&key, self_us.size(), percentile(self_us, 0.5), total});
   }
   std::sort(rows.begin(), rows.end(), [](const Row& a, const Row& b) {
     return a.median_us * static_cast<double>(a.count) > b.median_us * static_cast<double>(b.count);
