@@ -70,6 +70,39 @@ TEST(Attention, MatchesLibTorchMultiheadAttention) {
   EXPECT_LT(max_abs_diff(ours(x, x, causal), expected_self), 1e-5);
 }
 
+// Backward through the split of the packed projection into queries, keys and values
+// (self-attention) or keys and values (cross-attention) gives LibTorch's gradients.
+TEST(Attention, GradientsMatchLibTorchMultiheadAttention) {
+  model::MultiheadAttention ours(model::AttentionOptions(24, 4));
+  torch::nn::MultiheadAttention reference(torch::nn::MultiheadAttentionOptions(24, 4));
+  {
+    torch::NoGradGuard no_grad;
+    reference->in_proj_weight.copy_(ours->in_proj_weight);
+    ours->in_proj_bias.copy_(torch::randn({72}));
+    reference->in_proj_bias.copy_(ours->in_proj_bias);
+    reference->out_proj->weight.copy_(ours->out_proj->weight);
+    reference->out_proj->bias.copy_(ours->out_proj->bias);
+  }
+  const torch::Tensor x = torch::randn({3, 7, 24}), context = torch::randn({3, 5, 24});
+  const torch::Tensor upstream = torch::randn({3, 7, 24});
+  for (const bool self : {true, false}) {
+    SCOPED_TRACE(self ? "self-attention" : "cross-attention");
+    const torch::Tensor x_ours = x.clone().requires_grad_(), x_reference = x.clone().requires_grad_();
+    const torch::Tensor c_ours = context.clone().requires_grad_(), c_reference = context.clone().requires_grad_();
+    ours->zero_grad();
+    reference->zero_grad();
+    (ours(x_ours, self ? x_ours : c_ours) * upstream).sum().backward();
+    const torch::Tensor q = x_reference.transpose(0, 1), kv = (self ? x_reference : c_reference).transpose(0, 1);
+    (std::get<0>(reference->forward(q, kv, kv)).transpose(0, 1) * upstream).sum().backward();
+    EXPECT_LT(max_abs_diff(ours->in_proj_weight.grad(), reference->in_proj_weight.grad()), 1e-5);
+    EXPECT_LT(max_abs_diff(ours->in_proj_bias.grad(), reference->in_proj_bias.grad()), 1e-5);
+    EXPECT_LT(max_abs_diff(x_ours.grad(), x_reference.grad()), 1e-5);
+    if (!self) EXPECT_LT(max_abs_diff(c_ours.grad(), c_reference.grad()), 1e-5);
+    // Every row block of the packed projection gets a gradient: queries, keys, values.
+    for (int64_t part = 0; part < 3; ++part) EXPECT_GT(ours->in_proj_weight.grad().narrow(0, 24 * part, 24).abs().sum().item<double>(), 0.0);
+  }
+}
+
 TEST(Attention, CachedKeyValuesGiveTheSameOutput) {
   model::MultiheadAttention attention(model::AttentionOptions(16, 2));
   torch::NoGradGuard no_grad;

@@ -46,7 +46,9 @@ torch::Tensor MultiheadAttentionImpl::split_heads(const torch::Tensor& projected
 }
 
 KeyValue MultiheadAttentionImpl::project_key_value(const torch::Tensor& context) {
-  const torch::Tensor kv = split_heads(project(context, kKeysValues), 2);
+  // unbind rather than indexing (here and in forward): its backward stacks the parts' gradients
+  // once, where each index's backward zero-fills a copy of the whole.
+  const std::vector<torch::Tensor> kv = split_heads(project(context, kKeysValues), 2).unbind(0);
   return {kv[0], kv[1]};
 }
 
@@ -81,7 +83,7 @@ torch::Tensor MultiheadAttentionImpl::attend(const torch::Tensor& x, const KeyVa
 torch::Tensor MultiheadAttentionImpl::forward(const torch::Tensor& x, const torch::Tensor& context,
                                               const torch::Tensor& bias, const torch::Tensor& residual) {
   if (!context.is_same(x)) return attend(x, project_key_value(context), bias, residual);
-  const torch::Tensor qkv = split_heads(project(x, kAll), 3);
+  const std::vector<torch::Tensor> qkv = split_heads(project(x, kAll), 3).unbind(0);
   return combine(qkv[0], {qkv[1], qkv[2]}, bias, residual, x.size(0), x.size(1));
 }
 
