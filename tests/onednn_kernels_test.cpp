@@ -9,6 +9,7 @@
 
 #include <limits>
 
+#include "src/model/few_row_matmul.h"
 #include "src/model/linear.h"
 #include "src/model/precision.h"
 
@@ -81,14 +82,19 @@ TEST(PackedMatmul, KeepsABoundedNumberOfPrimitivesAndRemakesEvictedOnes) {
     const torch::Tensor x = torch::randn({rows, 8});
     expect_rounded_exact(packed(x), exact(x, weight, bias));
   };
+  // Products of few rows run on FewRowMatmul where the CPU has it, without primitives.
+  const bool few_row_kernels = FewRowMatmul::supported();
   check(5);
-  check(5);
-  EXPECT_EQ(packed.cached_primitives(), 1u);  // one per row count, made once
-  const int64_t counts = static_cast<int64_t>(PackedMatmul::kMaxCachedPrimitives) + 9;
-  for (int64_t rows = 1; rows <= counts; ++rows) check(rows);
+  EXPECT_EQ(packed.cached_primitives(), few_row_kernels ? 0u : 1u);
+  const int64_t first = few_row_kernels ? FewRowMatmul::kMaxRows + 1 : 1;
+  check(first);
+  check(first);
+  EXPECT_EQ(packed.cached_primitives(), few_row_kernels ? 1u : 2u);  // one per row count, made once
+  const int64_t last = first + static_cast<int64_t>(PackedMatmul::kMaxCachedPrimitives) + 8;
+  for (int64_t rows = first; rows <= last; ++rows) check(rows);
   EXPECT_EQ(packed.cached_primitives(), PackedMatmul::kMaxCachedPrimitives);
-  check(1);  // dropped as the least recently used, made again
-  check(counts);
+  check(first);  // dropped as the least recently used, made again
+  check(last);
   EXPECT_EQ(packed.cached_primitives(), PackedMatmul::kMaxCachedPrimitives);
 }
 

@@ -15,6 +15,8 @@
 #include <unordered_map>
 #include <utility>
 #include <vector>
+
+#include "src/model/few_row_matmul.h"
 #endif
 
 namespace ms::model {
@@ -107,7 +109,13 @@ at::Tensor bfloat16_rows(const at::Tensor& x, int64_t k) {
 struct PackedMatmul::State {
   int64_t n = 0, k = 0;
   std::vector<std::pair<c10::VariableVersion, uint32_t>> watched;  // version counters at packing
-  memory weights;      // (K, N) in the kernels' layout
+  // Products of at most FewRowMatmul::kMaxRows rows run on `few_rows` where the CPU has
+  // AVX-512 BF16; the others on `weights`, (K, N) in oneDNN's layout `packed_layout`, packed
+  // at the first such product (from `few_rows` where it exists, so that a process that
+  // only streams keeps one copy of each weight).
+  std::unique_ptr<FewRowMatmul> few_rows;
+  memory::desc packed_layout;
+  memory weights;
   at::Tensor bias;     // (1, N) float32, or undefined
   std::mutex mutex;  // guards `primitives` and execution (one scratchpad per primitive)
   RecentlyUsed<int64_t, dnnl::matmul> primitives{kMaxCachedPrimitives};  // by rows · 4 + Tail
@@ -126,13 +134,35 @@ struct PackedMatmul::State {
         attributes, cpu_engine());
   }
 
-  // rows · Wᵀ + b, through `tail`, into `out` (rows, N); `residual` for kPlusFloat32.
-  void run(const at::Tensor& rows, Tail tail, at::Tensor& out, const at::Tensor& residual) {
+  // `plain` (N, K) bfloat16 values into `weights`.
+  void pack(const void* plain) {
+    memory source(memory::desc({k, n}, memory::data_type::bf16, memory::format_tag::ba), cpu_engine(),
+                  const_cast<void*>(plain));  // (N, K) is (K, N) "ba"
+    weights = memory(packed_layout, cpu_engine());
+    dnnl::stream stream(cpu_engine());
+    dnnl::reorder(source, weights).execute(stream, source, weights);
+    stream.wait();
+  }
+
+  // epilogue(rows · Wᵀ + b) into `out` (rows, N) in bfloat16, or with `residual` (rows, N)
+  // float32, residual + rows · Wᵀ + b in float32.
+  void run(const at::Tensor& rows, Epilogue epilogue, at::Tensor& out, const at::Tensor& residual) {
     const int64_t m = rows.size(0);
     if (m == 0) return;
+    const auto* x = static_cast<const uint16_t*>(rows.data_ptr());
+    if (few_rows && m <= FewRowMatmul::kMaxRows) {
+      const KernelClock clock;
+      if (residual.defined())
+        few_rows->multiply_plus(x, m, residual.data_ptr<float>(), out.data_ptr<float>());
+      else
+        few_rows->multiply(x, m, epilogue, static_cast<uint16_t*>(out.data_ptr()));
+      return;
+    }
+    const Tail tail = residual.defined() ? Tail::kPlusFloat32 : tail_of(epilogue);
     std::lock_guard<std::mutex> lock(mutex);
+    if (!weights) pack(few_rows->unpacked().data());
     const dnnl::matmul& primitive = primitives.get(m * 4 + static_cast<int64_t>(tail),
-                                                   [&] { return dnnl::matmul(describe(m, weights.get_desc(), tail)); });
+                                                   [&] { return dnnl::matmul(describe(m, packed_layout, tail)); });
     const dnnl::engine& engine = cpu_engine();
     const memory::data_type out_type = tail == Tail::kPlusFloat32 ? memory::data_type::f32 : memory::data_type::bf16;
     std::unordered_map<int, memory> arguments{
@@ -165,14 +195,13 @@ PackedMatmul::PackedMatmul(const at::Tensor& weight, const at::Tensor& bias, con
   try {
     // The layout the kernels want does not depend on the row count (checked for 1 to 4,096).
     const memory::desc any({s.k, s.n}, memory::data_type::bf16, memory::format_tag::any);
-    const dnnl::matmul::primitive_desc pd = s.describe(32, any, Tail::kNone);
-    const at::Tensor plain = weight.detach().to(at::kBFloat16).contiguous();  // (N, K) is (K, N) "ba"
-    memory source(memory::desc({s.k, s.n}, memory::data_type::bf16, memory::format_tag::ba), cpu_engine(),
-                  plain.data_ptr());
-    s.weights = memory(pd.weights_desc(), cpu_engine());
-    dnnl::stream stream(cpu_engine());
-    dnnl::reorder(source, s.weights).execute(stream, source, s.weights);
-    stream.wait();
+    s.packed_layout = s.describe(32, any, Tail::kNone).weights_desc();
+    const at::Tensor plain = weight.detach().to(at::kBFloat16).contiguous();
+    if (FewRowMatmul::supported())
+      s.few_rows = std::make_unique<FewRowMatmul>(static_cast<const uint16_t*>(plain.data_ptr()),
+                                                  s.bias.defined() ? s.bias.data_ptr<float>() : nullptr, s.n, s.k);
+    else
+      s.pack(plain.data_ptr());
   } catch (const dnnl::error& e) {
     throw std::runtime_error(std::string("oneDNN cannot pack a ") + std::to_string(s.n) + " x " + std::to_string(s.k) +
                              " bfloat16 weight: " + e.what());
@@ -184,7 +213,7 @@ at::Tensor PackedMatmul::operator()(const at::Tensor& x, Epilogue epilogue) cons
   std::vector<int64_t> sizes = x.sizes().vec();
   sizes.back() = state_->n;
   at::Tensor out = at::empty({rows.size(0), state_->n}, rows.options());
-  state_->run(rows, tail_of(epilogue), out, at::Tensor());
+  state_->run(rows, epilogue, out, at::Tensor());
   return out.view(sizes);
 }
 
@@ -194,7 +223,7 @@ at::Tensor PackedMatmul::plus(const at::Tensor& x, const at::Tensor& residual) c
               "PackedMatmul: a residual of ", rows.size(0), " x ", state_->n, " values, got ", residual.sizes());
   const at::Tensor added = residual.reshape({-1, state_->n}).to(at::kFloat).contiguous();
   at::Tensor out = at::empty({rows.size(0), state_->n}, added.options());
-  state_->run(rows, Tail::kPlusFloat32, out, added);
+  state_->run(rows, Epilogue::kNone, out, added);
   return out.view(residual.sizes());
 }
 

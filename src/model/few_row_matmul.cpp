@@ -1,0 +1,192 @@
+#include "src/model/few_row_matmul.h"
+
+#include <ATen/Parallel.h>
+#include <immintrin.h>
+
+#include <algorithm>
+#include <array>
+#include <cstdint>
+#include <cstring>
+#include <stdexcept>
+#include <string>
+#include <utility>
+
+// GCC 12's AVX-512 intrinsics start some results from _mm512_undefined_ps(), which its
+// -Wmaybe-uninitialized reports at every use.
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+
+// The kernels are compiled for AVX-512 BF16 whatever the build's target; supported() says
+// whether they may run.
+#define MS_AVX512_BF16 __attribute__((target("avx512f,avx512bw,avx512vl,avx512bf16")))
+
+namespace ms::model {
+
+namespace {
+
+constexpr int kRowsPerTile = 12;       // 12 rows × 2 registers of 16 columns: 24 of the 32 registers
+constexpr int64_t kColumns = 32;       // per block
+constexpr int64_t kPrefetchBytes = 4096;  // how far ahead of the kernel the weight stream is fetched
+
+// e^x: 2^n · e^r with n = round(x / ln 2), |r| <= ln 2 / 2, e^r by its degree-6 Taylor
+// polynomial (relative error below 2e-7, far inside a bfloat16 result's rounding).
+MS_AVX512_BF16 inline __m512 exp_ps(__m512 x) {
+  x = _mm512_min_ps(_mm512_max_ps(x, _mm512_set1_ps(-88.0f)), _mm512_set1_ps(88.0f));
+  const __m512 n = _mm512_roundscale_ps(_mm512_mul_ps(x, _mm512_set1_ps(1.44269504f)),
+                                        _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+  __m512 r = _mm512_fnmadd_ps(n, _mm512_set1_ps(0.693145751953125f), x);  // ln 2 in two parts
+  r = _mm512_fnmadd_ps(n, _mm512_set1_ps(1.42860682e-6f), r);
+  __m512 p = _mm512_set1_ps(1.0f / 720);
+  for (const float c : {1.0f / 120, 1.0f / 24, 1.0f / 6, 0.5f, 1.0f, 1.0f}) p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(c));
+  return _mm512_scalef_ps(p, n);
+}
+
+// erf(x) by Abramowitz and Stegun 7.1.26 (absolute error below 1.5e-7).
+MS_AVX512_BF16 inline __m512 erf_ps(__m512 x) {
+  const __m512 one = _mm512_set1_ps(1.0f), a = _mm512_abs_ps(x);
+  const __m512 t = _mm512_div_ps(one, _mm512_fmadd_ps(_mm512_set1_ps(0.3275911f), a, one));
+  __m512 p = _mm512_set1_ps(1.061405429f);
+  for (const float c : {-1.453152027f, 1.421413741f, -0.284496736f, 0.254829592f}) p = _mm512_fmadd_ps(p, t, _mm512_set1_ps(c));
+  p = _mm512_mul_ps(p, t);
+  const __m512 y = _mm512_fnmadd_ps(p, exp_ps(_mm512_mul_ps(_mm512_sub_ps(_mm512_setzero_ps(), a), a)), one);
+  const __m512i sign = _mm512_and_si512(_mm512_castps_si512(x), _mm512_set1_epi32(INT32_MIN));
+  return _mm512_castsi512_ps(_mm512_or_si512(_mm512_castps_si512(y), sign));
+}
+
+MS_AVX512_BF16 inline __m512 activate(__m512 v, Epilogue epilogue) {
+  switch (epilogue) {
+    case Epilogue::kGelu:  // 0.5 v (1 + erf(v / √2))
+      return _mm512_mul_ps(_mm512_mul_ps(_mm512_set1_ps(0.5f), v),
+                           _mm512_add_ps(_mm512_set1_ps(1.0f), erf_ps(_mm512_mul_ps(v, _mm512_set1_ps(0.70710678f)))));
+    case Epilogue::kQuickGelu:  // v / (1 + e^(-1.702 v))
+      return _mm512_div_ps(v, _mm512_add_ps(_mm512_set1_ps(1.0f), exp_ps(_mm512_mul_ps(v, _mm512_set1_ps(-1.702f)))));
+    case Epilogue::kNone: break;
+  }
+  return v;
+}
+
+__mmask16 first_lanes(int64_t count) {
+  return count >= 16 ? static_cast<__mmask16>(0xFFFF) : count <= 0 ? 0 : static_cast<__mmask16>((1u << count) - 1);
+}
+
+struct TileArguments {
+  const uint16_t* x;  // the tile's first row
+  int64_t k, pairs;
+  const uint16_t* weights;  // the column block's
+  const float* bias;        // the column block's first
+  Epilogue epilogue;
+  const float* residual;  // (M, N) or null
+  void* out;              // (M, N)
+  int64_t n, first_row, column;
+};
+
+// One pair of K's values for every row of the tile, both 16-column registers: `x` the
+// tile's first row, `p` the pair (the last one, of a single value, where `Last`).
+template <int Rows, bool Last>
+MS_AVX512_BF16 inline void accumulate(__m512 (&sums)[Rows][2], const uint16_t* w, const uint16_t* x, int64_t k, int64_t p) {
+  const __m512bh w0 = reinterpret_cast<__m512bh>(_mm512_load_si512(w));
+  const __m512bh w1 = reinterpret_cast<__m512bh>(_mm512_load_si512(w + 32));
+  _mm_prefetch(reinterpret_cast<const char*>(w) + kPrefetchBytes, _MM_HINT_T0);
+  _mm_prefetch(reinterpret_cast<const char*>(w) + kPrefetchBytes + 64, _MM_HINT_T0);
+#pragma GCC unroll 12
+  for (int r = 0; r < Rows; ++r) {
+    int32_t pair = 0;
+    if (Last)
+      pair = x[r * k + k - 1];  // with a zero above it
+    else
+      std::memcpy(&pair, x + r * k + 2 * p, sizeof pair);
+    const __m512bh xr = reinterpret_cast<__m512bh>(_mm512_set1_epi32(pair));
+    sums[r][0] = _mm512_dpbf16_ps(sums[r][0], xr, w0);
+    sums[r][1] = _mm512_dpbf16_ps(sums[r][1], xr, w1);
+  }
+}
+
+// Rows × 32 columns of the product, summed in registers over K, then the epilogue.
+template <int Rows>
+MS_AVX512_BF16 void tile(const TileArguments& a) {
+  __m512 sums[Rows][2];
+  for (int r = 0; r < Rows; ++r) sums[r][0] = sums[r][1] = _mm512_setzero_ps();
+  const int64_t whole = a.k / 2;
+  for (int64_t p = 0; p < whole; ++p) accumulate<Rows, false>(sums, a.weights + p * 2 * kColumns, a.x, a.k, p);
+  if (whole < a.pairs) accumulate<Rows, true>(sums, a.weights + whole * 2 * kColumns, a.x, a.k, whole);  // an odd K
+
+  const std::array<__mmask16, 2> lanes = {first_lanes(a.n - a.column), first_lanes(a.n - a.column - 16)};
+  for (int r = 0; r < Rows; ++r)
+    for (int c = 0; c < 2; ++c) {
+      const int64_t at = (a.first_row + r) * a.n + a.column + 16 * c;
+      const __m512 v = _mm512_add_ps(sums[r][c], _mm512_loadu_ps(a.bias + 16 * c));
+      if (a.residual) {
+        _mm512_mask_storeu_ps(static_cast<float*>(a.out) + at, lanes[c],
+                              _mm512_add_ps(v, _mm512_maskz_loadu_ps(lanes[c], a.residual + at)));
+      } else {
+        const __m256i rounded = reinterpret_cast<__m256i>(_mm512_cvtneps_pbh(activate(v, a.epilogue)));
+        _mm256_mask_storeu_epi16(static_cast<uint16_t*>(a.out) + at, lanes[c], rounded);
+      }
+    }
+}
+
+using Tile = void (*)(const TileArguments&);
+
+template <size_t... Rows>
+constexpr std::array<Tile, sizeof...(Rows)> tiles_of(std::index_sequence<Rows...>) {
+  return {&tile<static_cast<int>(Rows) + 1>...};
+}
+constexpr std::array<Tile, kRowsPerTile> kTiles = tiles_of(std::make_index_sequence<kRowsPerTile>());
+
+}  // namespace
+
+bool FewRowMatmul::supported() {
+  static const bool has = __builtin_cpu_supports("avx512bf16") && __builtin_cpu_supports("avx512bw") &&
+                          __builtin_cpu_supports("avx512vl");
+  return has;
+}
+
+FewRowMatmul::FewRowMatmul(const uint16_t* weight, const float* bias, int64_t n, int64_t k)
+    : n_(n), k_(k), pairs_((k + 1) / 2), blocks_((n + kColumns - 1) / kColumns) {
+  const int64_t values = blocks_ * pairs_ * 2 * kColumns;
+  storage_.assign(static_cast<size_t>(values + 32), 0);  // one cache line more, to start on one
+  const auto address = reinterpret_cast<uintptr_t>(storage_.data());
+  uint16_t* packed = storage_.data() + (64 - address % 64) % 64 / sizeof(uint16_t);
+  packed_ = packed;
+  for (int64_t column = 0; column < n; ++column)
+    for (int64_t i = 0; i < k; ++i) {
+      const int64_t block = column / kColumns, pair = i / 2;
+      packed[((block * pairs_ + pair) * kColumns + column % kColumns) * 2 + i % 2] = weight[column * k + i];
+    }
+  bias_.assign(static_cast<size_t>(blocks_ * kColumns), 0.0f);
+  if (bias) std::copy(bias, bias + n, bias_.begin());
+}
+
+std::vector<uint16_t> FewRowMatmul::unpacked() const {
+  std::vector<uint16_t> weight(static_cast<size_t>(n_ * k_));
+  for (int64_t column = 0; column < n_; ++column)
+    for (int64_t i = 0; i < k_; ++i) {
+      const int64_t block = column / kColumns, pair = i / 2;
+      weight[column * k_ + i] = packed_[((block * pairs_ + pair) * kColumns + column % kColumns) * 2 + i % 2];
+    }
+  return weight;
+}
+
+void FewRowMatmul::multiply(const uint16_t* x, int64_t m, Epilogue epilogue, uint16_t* out) const {
+  run(x, m, epilogue, nullptr, out);
+}
+
+void FewRowMatmul::multiply_plus(const uint16_t* x, int64_t m, const float* residual, float* out) const {
+  run(x, m, Epilogue::kNone, residual, out);
+}
+
+void FewRowMatmul::run(const uint16_t* x, int64_t m, Epilogue epilogue, const float* residual, void* out) const {
+  if (m < 0 || m > kMaxRows)
+    throw std::invalid_argument("FewRowMatmul: at most " + std::to_string(kMaxRows) + " rows, got " + std::to_string(m));
+  // The threads split the column blocks: each reads its share of the weight once.
+  at::parallel_for(0, blocks_, /*grain_size=*/2, [&](int64_t begin, int64_t end) {
+    for (int64_t block = begin; block < end; ++block)
+      for (int64_t row = 0; row < m; row += kRowsPerTile) {
+        const TileArguments arguments{x + row * k_, k_, pairs_, packed_ + block * pairs_ * 2 * kColumns,
+                                      bias_.data() + block * kColumns, epilogue, residual, out, n_, row,
+                                      block * kColumns};
+        kTiles[static_cast<size_t>(std::min<int64_t>(kRowsPerTile, m - row) - 1)](arguments);
+      }
+  });
+}
+
+}  // namespace ms::model
