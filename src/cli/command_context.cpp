@@ -31,10 +31,11 @@ config::Resolved load_benchmark_config(const cxxopts::ParseResult& args, const s
   const std::filesystem::path paper = "configs/humanml3d/paper.yaml";
   if (!std::filesystem::exists(paper))
     throw UsageError(paper.string() + " not found: run from the repository root or pass --config");
-  // "trainable" only so that no frozen-weight file is written for the encoder.
-  std::vector<std::string> sets = {"text.encoder=small", "text.merges=",      "text.clip_weights=",
-                                   "text.width=512",     "text.layers=12",    "text.heads=8",
-                                   "text.embed_dim=512", "text.trainable=true", "device=cpu"};
+  // Frozen, as CLIP is: both transformers then share one encoder and one pass over each
+  // caption (its weight file goes to the benchmark's scratch run directory).
+  std::vector<std::string> sets = {"text.encoder=small", "text.merges=",       "text.clip_weights=",
+                                   "text.width=512",     "text.layers=12",     "text.heads=8",
+                                   "text.embed_dim=512", "text.trainable=false", "device=cpu"};
   if (args.count("set"))
     for (const auto& s : args["set"].as<std::vector<std::string>>()) sets.push_back(s);
   sets.push_back(scratch_run);
