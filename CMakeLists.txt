@@ -20,6 +20,7 @@ endif()
 # LibTorch: Debian's libtorch-dev by default; an official (CUDA) LibTorch through
 # -DTorch_DIR=... or CMAKE_PREFIX_PATH builds the same code.
 find_package(Torch REQUIRED)
+find_package(OpenMP REQUIRED)  # the compiler's, as LibTorch's: libgomp with GCC
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(yaml-cpp REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
@@ -113,9 +114,15 @@ ms_layer(ms_pipeline src/pipeline ms_runtime)
 ms_layer(ms_stream src/stream ms_pipeline ms_export)
 ms_layer(ms_eval eval ms_stream)
 ms_layer(ms_train train ms_eval)
-# The optimizer's one-pass update vectorises only where sqrt need not set errno.
-set_source_files_properties(${PROJECT_SOURCE_DIR}/train/fused_adamw.cpp PROPERTIES COMPILE_OPTIONS -fno-math-errno
-  SKIP_PRECOMPILE_HEADERS ON)  # the header was compiled with errno-setting maths
+# The optimizer's one-pass update vectorises only where sqrt need not set errno; it and the
+# few-row kernels split their loops over LibTorch's OpenMP threads (at::parallel_for runs
+# its body on one thread in code compiled without OpenMP). Both skip the precompiled
+# header, which was compiled without either flag.
+set_source_files_properties(${PROJECT_SOURCE_DIR}/train/fused_adamw.cpp PROPERTIES
+  COMPILE_OPTIONS "-fno-math-errno;${OpenMP_CXX_FLAGS}" SKIP_PRECOMPILE_HEADERS ON)
+set_source_files_properties(${PROJECT_SOURCE_DIR}/src/model/few_row_matmul.cpp PROPERTIES
+  COMPILE_OPTIONS "${OpenMP_CXX_FLAGS}" SKIP_PRECOMPILE_HEADERS ON)
+target_link_libraries(ms_model PUBLIC ${OpenMP_CXX_LIBRARIES})  # the runtime only: no flag on other files
 target_link_libraries(ms_train PUBLIC protobuf::libprotobuf)
 ms_layer(ms_experiment src/experiment ms_eval)
 ms_layer(ms_serve src/serve ms_stream)
