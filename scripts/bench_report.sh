@@ -77,7 +77,7 @@ echo "bench_report: data" >&2
   echo
   echo "## Streaming (\`bench stream\`, paper-size models, random weights, 100 instructions of 3 s)"
   echo
-  echo "| threads | latency p50 | p95 | compute bound | p50 / bound | oneDNN kernels alone (p50) | kernels / bound | last 9 / first 9 (medians) | real-time factor | matmul GFLOP/s |"
+  echo "| threads | latency p50 | p95 | compute bound | p50 / bound | product and attention kernels alone (p50) | kernels / bound | last 9 / first 9 (medians) | real-time factor | matmul GFLOP/s |"
   echo "|---|---|---|---|---|---|---|---|---|---|"
   for t in $(printf "%s\n" 1 "$threads" | sort -un); do
     j="$work/stream_$t.json"

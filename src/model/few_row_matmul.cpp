@@ -1,7 +1,6 @@
 #include "src/model/few_row_matmul.h"
 
 #include <ATen/Parallel.h>
-#include <immintrin.h>
 
 #include <algorithm>
 #include <array>
@@ -10,6 +9,30 @@
 #include <stdexcept>
 #include <string>
 #include <utility>
+
+namespace ms::model {
+namespace {
+
+constexpr int kRowsPerTile = 12;       // 12 rows × 2 registers of 16 columns: 24 of the 32 registers
+constexpr int64_t kColumns = 32;       // per block
+constexpr int64_t kPrefetchBytes = 4096;  // how far ahead of the kernel the weight stream is fetched
+
+struct TileArguments {
+  const uint16_t* x;  // the tile's first row
+  int64_t k, pairs;
+  const uint16_t* weights;  // the column block's
+  const float* bias;        // the column block's first
+  Epilogue epilogue;
+  const float* residual;  // (M, N) or null
+  void* out;              // (M, N)
+  int64_t n, first_row, column;
+};
+
+}  // namespace
+}  // namespace ms::model
+
+#if defined(__x86_64__)
+#include <immintrin.h>
 
 // GCC 12's AVX-512 intrinsics start some results from _mm512_undefined_ps(), which its
 // -Wmaybe-uninitialized reports at every use.
@@ -20,12 +43,7 @@
 #define MS_AVX512_BF16 __attribute__((target("avx512f,avx512bw,avx512vl,avx512bf16")))
 
 namespace ms::model {
-
 namespace {
-
-constexpr int kRowsPerTile = 12;       // 12 rows × 2 registers of 16 columns: 24 of the 32 registers
-constexpr int64_t kColumns = 32;       // per block
-constexpr int64_t kPrefetchBytes = 4096;  // how far ahead of the kernel the weight stream is fetched
 
 // e^x: 2^n · e^r with n = round(x / ln 2), |r| <= ln 2 / 2, e^r by its degree-6 Taylor
 // polynomial (relative error below 2e-7, far inside a bfloat16 result's rounding).
@@ -68,16 +86,6 @@ __mmask16 first_lanes(int64_t count) {
   return count >= 16 ? static_cast<__mmask16>(0xFFFF) : count <= 0 ? 0 : static_cast<__mmask16>((1u << count) - 1);
 }
 
-struct TileArguments {
-  const uint16_t* x;  // the tile's first row
-  int64_t k, pairs;
-  const uint16_t* weights;  // the column block's
-  const float* bias;        // the column block's first
-  Epilogue epilogue;
-  const float* residual;  // (M, N) or null
-  void* out;              // (M, N)
-  int64_t n, first_row, column;
-};
 
 // One pair of K's values for every row of the tile, both 16-column registers: `x` the
 // tile's first row, `p` the pair (the last one, of a single value, where `Last`).
@@ -132,6 +140,8 @@ constexpr std::array<Tile, sizeof...(Rows)> tiles_of(std::index_sequence<Rows...
 }
 constexpr std::array<Tile, kRowsPerTile> kTiles = tiles_of(std::make_index_sequence<kRowsPerTile>());
 
+void run_tile(int64_t rows, const TileArguments& arguments) { kTiles[static_cast<size_t>(rows - 1)](arguments); }
+
 }  // namespace
 
 bool FewRowMatmul::supported() {
@@ -139,6 +149,19 @@ bool FewRowMatmul::supported() {
                           __builtin_cpu_supports("avx512vl");
   return has;
 }
+
+}  // namespace ms::model
+
+#else  // elsewhere PackedMatmul keeps oneDNN's kernels for every product
+namespace ms::model {
+namespace {
+void run_tile(int64_t, const TileArguments&) { throw std::logic_error("FewRowMatmul: no kernels on this architecture"); }
+}  // namespace
+bool FewRowMatmul::supported() { return false; }
+}  // namespace ms::model
+#endif
+
+namespace ms::model {
 
 FewRowMatmul::FewRowMatmul(const uint16_t* weight, const float* bias, int64_t n, int64_t k)
     : n_(n), k_(k), pairs_((k + 1) / 2), blocks_((n + kColumns - 1) / kColumns) {
@@ -184,7 +207,7 @@ void FewRowMatmul::run(const uint16_t* x, int64_t m, Epilogue epilogue, const fl
         const TileArguments arguments{x + row * k_, k_, pairs_, packed_ + block * pairs_ * 2 * kColumns,
                                       bias_.data() + block * kColumns, epilogue, residual, out, n_, row,
                                       block * kColumns};
-        kTiles[static_cast<size_t>(std::min<int64_t>(kRowsPerTile, m - row) - 1)](arguments);
+        run_tile(std::min<int64_t>(kRowsPerTile, m - row), arguments);
       }
   });
 }
