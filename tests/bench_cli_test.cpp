@@ -134,7 +134,10 @@ TEST_F(BenchCli, StreamProfileListsEachOperatorRankedByItsTypicalTime) {
     ASSERT_EQ(cells.size(), 6u) << line;
     const double calls = std::stod(cells[2]), median_us = std::stod(cells[3]), typical_ms = std::stod(cells[4]);
     EXPECT_GT(calls, 0.0) << line;
-    EXPECT_NEAR(typical_ms, calls * median_us / 1e3, 1e-3 + 1e-2 * typical_ms) << line;
+    // Equal up to the cells' printed roundings: calls to 0.1, the median to 0.01 µs, the
+    // typical time to 0.001 ms (a 0.12 µs median of 160 calls may be 18.0 µs, not 19.2).
+    const double rounding_ms = 5e-4 + (calls * 0.005 + median_us * 0.05) / 1e3;
+    EXPECT_NEAR(typical_ms, calls * median_us / 1e3, rounding_ms * (1 + 1e-9)) << line;
     EXPECT_LE(typical_ms, previous) << line;
     previous = typical_ms;
     layer_norm = layer_norm || cells[0] == "aten::native_layer_norm";

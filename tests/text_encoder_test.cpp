@@ -46,16 +46,25 @@ const std::vector<std::string> kCaptions = {"a person walks forward", "a person 
 
 // ------------------------------------------------------------------------ attention
 
+// LibTorch's MultiheadAttention with the parameters of `ours`, whose (zero-initialised)
+// biases are made random first so that they count.
+torch::nn::MultiheadAttention reference_for(model::MultiheadAttention& ours) {
+  const int64_t w = ours->options.width();
+  torch::nn::MultiheadAttention reference(torch::nn::MultiheadAttentionOptions(w, ours->options.heads()));
+  torch::NoGradGuard no_grad;
+  ours->in_proj_bias.copy_(torch::randn({3 * w}));
+  ours->out_proj->bias.copy_(torch::randn({w}));
+  reference->in_proj_weight.copy_(ours->in_proj_weight);
+  reference->in_proj_bias.copy_(ours->in_proj_bias);
+  reference->out_proj->weight.copy_(ours->out_proj->weight);
+  reference->out_proj->bias.copy_(ours->out_proj->bias);
+  return reference;
+}
+
 TEST(Attention, MatchesLibTorchMultiheadAttention) {
   model::MultiheadAttention ours(model::AttentionOptions(24, 4));
-  torch::nn::MultiheadAttention reference(torch::nn::MultiheadAttentionOptions(24, 4));
+  torch::nn::MultiheadAttention reference = reference_for(ours);
   torch::NoGradGuard no_grad;
-  reference->in_proj_weight.copy_(ours->in_proj_weight);
-  reference->in_proj_bias.copy_(torch::randn({72}));
-  ours->in_proj_bias.copy_(reference->in_proj_bias);
-  reference->out_proj->weight.copy_(ours->out_proj->weight);
-  reference->out_proj->bias.copy_(torch::randn({24}));
-  ours->out_proj->bias.copy_(reference->out_proj->bias);
 
   const torch::Tensor x = torch::randn({3, 7, 24}), context = torch::randn({3, 5, 24});
   const torch::Tensor padding = torch::zeros({3, 5}, torch::kBool).index_put_({1, 4}, true);
@@ -74,15 +83,7 @@ TEST(Attention, MatchesLibTorchMultiheadAttention) {
 // (self-attention) or keys and values (cross-attention) gives LibTorch's gradients.
 TEST(Attention, GradientsMatchLibTorchMultiheadAttention) {
   model::MultiheadAttention ours(model::AttentionOptions(24, 4));
-  torch::nn::MultiheadAttention reference(torch::nn::MultiheadAttentionOptions(24, 4));
-  {
-    torch::NoGradGuard no_grad;
-    reference->in_proj_weight.copy_(ours->in_proj_weight);
-    ours->in_proj_bias.copy_(torch::randn({72}));
-    reference->in_proj_bias.copy_(ours->in_proj_bias);
-    reference->out_proj->weight.copy_(ours->out_proj->weight);
-    reference->out_proj->bias.copy_(ours->out_proj->bias);
-  }
+  torch::nn::MultiheadAttention reference = reference_for(ours);
   const torch::Tensor x = torch::randn({3, 7, 24}), context = torch::randn({3, 5, 24});
   const torch::Tensor upstream = torch::randn({3, 7, 24});
   for (const bool self : {true, false}) {
@@ -99,7 +100,8 @@ TEST(Attention, GradientsMatchLibTorchMultiheadAttention) {
     EXPECT_LT(max_abs_diff(x_ours.grad(), x_reference.grad()), 1e-5);
     if (!self) EXPECT_LT(max_abs_diff(c_ours.grad(), c_reference.grad()), 1e-5);
     // Every row block of the packed projection gets a gradient: queries, keys, values.
-    for (int64_t part = 0; part < 3; ++part) EXPECT_GT(ours->in_proj_weight.grad().narrow(0, 24 * part, 24).abs().sum().item<double>(), 0.0);
+    for (int64_t part = 0; part < 3; ++part)
+      EXPECT_GT(ours->in_proj_weight.grad().narrow(0, 24 * part, 24).abs().sum().item<double>(), 0.0);
   }
 }
 
