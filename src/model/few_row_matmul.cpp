@@ -189,6 +189,14 @@ std::vector<uint16_t> FewRowMatmul::unpacked() const {
   return weight;
 }
 
+bool FewRowMatmul::splits_over_threads() {
+#ifdef _OPENMP
+  return true;
+#else
+  return false;
+#endif
+}
+
 void FewRowMatmul::multiply(const uint16_t* x, int64_t m, Epilogue epilogue, uint16_t* out) const {
   run(x, m, epilogue, nullptr, out);
 }
