@@ -41,8 +41,8 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args)
   configure_command_threads(c.threads, blas_threads, c.precision);
   seed_everything(c.seed);
   auto generator = pipeline::TextToMotion::untrained(c, device, kPrompts);
-  // The time inside oneDNN's kernels up to each instruction's first frame (read at its
-  // first chunk; everything runs on this thread).
+  // The time inside the product and attention kernels up to each instruction's first
+  // frame (read at its first chunk; everything runs on this thread).
   double kernel_s_at_first_chunk = 0;
   int64_t last_segment = -1;
   stream::MotionStream motion_stream(*generator, {2}, [&](const stream::FrameChunk& chunk) {
@@ -93,8 +93,9 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args)
     by_window[std::to_string(k)] = window_median(std::clamp<int64_t>(k - 5, 0, count - window));
   }
   const double p50 = percentile(first, 0.5);
-  // Products and attention cores alone, at their real shapes and with the weights streamed
-  // from memory as the model streams them; 0 where they do not run on oneDNN.
+  // Products and attention cores alone (PackedMatmul's and attention_core's kernels), at
+  // their real shapes and with the weights streamed from memory as the model streams them;
+  // 0 where they do not run on those kernels.
   const double kernels_p50 = percentile(kernels_s, 0.5);
   const nlohmann::json report = {{"config", resolved.source},
                                  {"precision", model::precision_name(c.precision)},

@@ -86,7 +86,6 @@ __mmask16 first_lanes(int64_t count) {
   return count >= 16 ? static_cast<__mmask16>(0xFFFF) : count <= 0 ? 0 : static_cast<__mmask16>((1u << count) - 1);
 }
 
-
 // One pair of K's values for every row of the tile, both 16-column registers: `x` the
 // tile's first row, `p` the pair (the last one, of a single value, where `Last`).
 template <int Rows, bool Last>

@@ -5,9 +5,10 @@
 // paper model's 24 × 384 · 384 × 1024 in 83 µs in place against 48 µs on one hot weight.
 // These kernels read the weight as one sequential stream, 32 columns at a time, prefetched
 // 4 KB ahead, and keep 12 rows × 32 columns of float32 sums in registers (AVX-512 BF16's
-// vdpbf16ps): measured on 27 distinct weights of 21 MB in turn, 389 GFLOP/s at 24 rows,
-// as fast as on one hot weight. PackedMatmul (onednn_kernels.h) sends its products of
-// at most kMaxRows rows here where the CPU has AVX-512 BF16.
+// vdpbf16ps): in a loop over 27 distinct weights (21 MB), 389 GFLOP/s at 24 rows, against
+// 430 on one hot weight (README, "Products of a few rows"). PackedMatmul
+// (onednn_kernels.h) sends its products of at most kMaxRows rows here where the CPU has
+// AVX-512 BF16.
 #pragma once
 #include <cstdint>
 #include <vector>
