@@ -68,7 +68,9 @@ TEST(FewRowMatmul, IsTheBfloat16ProductForEveryTileHeightColumnRemainderAndOddK)
       const Problem p = problem(FewRowMatmul::kMaxRows, n, k, /*with_bias=*/n % 2 == 0);
       const FewRowMatmul kernels(p.weight_bits.data(), p.bias.defined() ? p.bias.data_ptr<float>() : nullptr, n, k);
       // Every tile height of 1 to 12 rows, and several tiles.
-      for (const int64_t m : {int64_t{1}, int64_t{2}, int64_t{5}, int64_t{11}, int64_t{12}, int64_t{13}, int64_t{24}, int64_t{46}, FewRowMatmul::kMaxRows}) {
+      std::vector<int64_t> heights = {24, 46, FewRowMatmul::kMaxRows};
+      for (int64_t m = 1; m <= 13; ++m) heights.push_back(m);
+      for (const int64_t m : heights) {
         SCOPED_TRACE(testing::Message() << m << " x " << k << " · " << k << " x " << n);
         Problem rows = p;
         rows.x = p.x.narrow(0, 0, m);
