@@ -20,7 +20,16 @@ endif()
 # LibTorch: Debian's libtorch-dev by default; an official (CUDA) LibTorch through
 # -DTorch_DIR=... or CMAKE_PREFIX_PATH builds the same code.
 find_package(Torch REQUIRED)
-find_package(OpenMP REQUIRED)  # the compiler's, as LibTorch's: libgomp with GCC
+# OpenMP for the few files that split loops with at::parallel_for: libgomp, LibTorch's
+# own runtime, also under clang (whose default, libomp, would start a second thread pool
+# that LibTorch's thread count does not govern).
+if(CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+  find_library(MS_GOMP_LIBRARY NAMES gomp libgomp.so.1 REQUIRED)
+  set(OpenMP_CXX_FLAGS "-fopenmp=libgomp" CACHE STRING "" FORCE)
+  set(OpenMP_CXX_LIB_NAMES "gomp" CACHE STRING "" FORCE)
+  set(OpenMP_gomp_LIBRARY "${MS_GOMP_LIBRARY}" CACHE FILEPATH "" FORCE)
+endif()
+find_package(OpenMP REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(yaml-cpp REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)

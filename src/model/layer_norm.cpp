@@ -29,15 +29,16 @@ inline float as_float(uint16_t bfloat16) {  // a bfloat16 is a float32's upper h
 
 // Rows [begin, end) of `width` values normalised in float32 ((x - mean) / sqrt(var + eps),
 // then · gamma + beta where given) and written as bfloat16 bits. The sums run in 16
-// independent lanes so that they vectorise; one copy per instruction set, chosen when the
-// program loads (24 rows of 384 on the AVX-512 machine of the README's benchmarks: 6 µs
-// with SSE2 alone, 3.5 µs with AVX-512).
+// independent lanes so that they vectorise; inlined into one function per input type,
+// each compiled once per instruction set and chosen when the program loads (24 rows of
+// 384 on the AVX-512 machine of the README's benchmarks: 6 µs with SSE2 alone, 3.5 µs
+// with AVX-512). Clang takes target_clones on plain functions only.
 constexpr int64_t kLanes = 16;
 
 template <typename In>
-__attribute__((target_clones("avx512f", "avx2", "default"))) void normalise_rows(
-    const In* x, const float* gamma, const float* beta, int64_t begin, int64_t end, int64_t width, float eps,
-    uint16_t* out) {
+__attribute__((always_inline)) inline void normalise_rows(const In* x, const float* gamma, const float* beta,
+                                                          int64_t begin, int64_t end, int64_t width, float eps,
+                                                          uint16_t* out) {
   std::vector<float> row(static_cast<size_t>(width));
   float* centred = row.data();
   const int64_t whole = width / kLanes * kLanes;
@@ -73,6 +74,19 @@ __attribute__((target_clones("avx512f", "avx2", "default"))) void normalise_rows
   }
 }
 
+#define MS_EACH_INSTRUCTION_SET __attribute__((target_clones("avx512f", "avx2", "default")))
+
+MS_EACH_INSTRUCTION_SET void normalise_float_rows(const float* x, const float* gamma, const float* beta, int64_t begin,
+                                                  int64_t end, int64_t width, float eps, uint16_t* out) {
+  normalise_rows(x, gamma, beta, begin, end, width, eps, out);
+}
+
+MS_EACH_INSTRUCTION_SET void normalise_bfloat16_rows(const uint16_t* x, const float* gamma, const float* beta,
+                                                     int64_t begin, int64_t end, int64_t width, float eps,
+                                                     uint16_t* out) {
+  normalise_rows(x, gamma, beta, begin, end, width, eps, out);
+}
+
 }  // namespace
 
 torch::Tensor LayerNormImpl::forward(const torch::Tensor& input) {
@@ -101,9 +115,10 @@ torch::Tensor LayerNormImpl::forward_for_products(const torch::Tensor& input) {
   const auto eps = static_cast<float>(options.eps());
   at::parallel_for(0, rows, 16, [&](int64_t begin, int64_t end) {
     if (x.scalar_type() == at::kFloat)
-      normalise_rows(x.data_ptr<float>(), g, b, begin, end, width, eps, bits);
+      normalise_float_rows(x.data_ptr<float>(), g, b, begin, end, width, eps, bits);
     else
-      normalise_rows(reinterpret_cast<const uint16_t*>(x.data_ptr<at::BFloat16>()), g, b, begin, end, width, eps, bits);
+      normalise_bfloat16_rows(reinterpret_cast<const uint16_t*>(x.data_ptr<at::BFloat16>()), g, b, begin, end, width,
+                              eps, bits);
   });
   return out;
 }
