@@ -20,16 +20,15 @@ endif()
 # LibTorch: Debian's libtorch-dev by default; an official (CUDA) LibTorch through
 # -DTorch_DIR=... or CMAKE_PREFIX_PATH builds the same code.
 find_package(Torch REQUIRED)
-# OpenMP for the few files that split loops with at::parallel_for: libgomp, LibTorch's
-# own runtime, also under clang (whose default, libomp, would start a second thread pool
-# that LibTorch's thread count does not govern).
-if(CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
-  find_library(MS_GOMP_LIBRARY NAMES gomp libgomp.so.1 REQUIRED)
-  set(OpenMP_CXX_FLAGS "-fopenmp=libgomp" CACHE STRING "" FORCE)
-  set(OpenMP_CXX_LIB_NAMES "gomp" CACHE STRING "" FORCE)
-  set(OpenMP_gomp_LIBRARY "${MS_GOMP_LIBRARY}" CACHE FILEPATH "" FORCE)
+# OpenMP for the few files that split loops with at::parallel_for, with GCC: libgomp,
+# LibTorch's own runtime. Clang compiles OpenMP only for its libomp, whose second thread
+# pool would not follow LibTorch's thread count, so under clang (the sanitizer and fuzz
+# builds) those loops run on one thread.
+set(MS_OPENMP_FLAGS "")
+if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+  find_package(OpenMP REQUIRED)
+  set(MS_OPENMP_FLAGS ${OpenMP_CXX_FLAGS})
 endif()
-find_package(OpenMP REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(yaml-cpp REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
@@ -128,10 +127,12 @@ ms_layer(ms_train train ms_eval)
 # threads (at::parallel_for runs its body on one thread in code compiled without OpenMP).
 # The three skip the precompiled header, which was compiled without these flags.
 set_source_files_properties(${PROJECT_SOURCE_DIR}/train/fused_adamw.cpp PROPERTIES
-  COMPILE_OPTIONS "-fno-math-errno;${OpenMP_CXX_FLAGS}" SKIP_PRECOMPILE_HEADERS ON)
+  COMPILE_OPTIONS "-fno-math-errno;${MS_OPENMP_FLAGS}" SKIP_PRECOMPILE_HEADERS ON)
 set_source_files_properties(${PROJECT_SOURCE_DIR}/src/model/few_row_matmul.cpp ${PROJECT_SOURCE_DIR}/src/model/layer_norm.cpp
-  PROPERTIES COMPILE_OPTIONS "${OpenMP_CXX_FLAGS}" SKIP_PRECOMPILE_HEADERS ON)
-target_link_libraries(ms_model PUBLIC ${OpenMP_CXX_LIBRARIES})  # the runtime only: no flag on other files
+  PROPERTIES COMPILE_OPTIONS "${MS_OPENMP_FLAGS}" SKIP_PRECOMPILE_HEADERS ON)
+if(MS_OPENMP_FLAGS)
+  target_link_libraries(ms_model PUBLIC ${OpenMP_CXX_LIBRARIES})  # the runtime only: no flag on other files
+endif()
 target_link_libraries(ms_train PUBLIC protobuf::libprotobuf)
 ms_layer(ms_experiment src/experiment ms_eval)
 ms_layer(ms_serve src/serve ms_stream)

@@ -113,7 +113,9 @@ TEST(FewRowMatmul, GivesTheSameValuesOnTwoThreadsAndKeepsTheWeightExactly) {
   const torch::Tensor two = multiply(kernels, p, Epilogue::kGelu);
   at::set_num_threads(threads);
   EXPECT_TRUE(torch::equal(one, two));  // each column block is one thread's, whole
+#ifndef __clang__  // clang builds compile it without OpenMP (CMakeLists.txt says why)
   EXPECT_TRUE(FewRowMatmul::splits_over_threads()) << "few_row_matmul.cpp compiled without OpenMP";
+#endif
   expect_rounded(one, torch::gelu(p.exact));
   std::vector<uint16_t> out(static_cast<size_t>((FewRowMatmul::kMaxRows + 1) * n));
   EXPECT_THROW(kernels.multiply(p.x_bits.data(), FewRowMatmul::kMaxRows + 1, Epilogue::kNone, out.data()),
