@@ -6,9 +6,10 @@
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
-#include <cmath>
 #include <cstring>
 #include <vector>
+
+#include "tests/bfloat16_products.h"
 
 namespace ms::model {
 namespace {
@@ -40,18 +41,11 @@ Problem problem(int64_t m, int64_t n, int64_t k, bool with_bias, double scale = 
   p.bias = with_bias ? torch::randn({n}) : torch::Tensor();
   p.x_bits = bits(p.x);
   p.weight_bits = bits(p.weight);
-  const auto rounded = [](const torch::Tensor& t) { return t.to(torch::kBFloat16).to(torch::kDouble); };
-  p.exact = torch::matmul(rounded(p.x), rounded(p.weight).t());
-  if (with_bias) p.exact = p.exact + p.bias.to(torch::kDouble);
+  p.exact = test::exact_product(p.x, p.weight, p.bias);
   return p;
 }
 
-// Within the rounding of the result to bfloat16 (2^-8 relative) plus float32 summation.
-void expect_rounded(const torch::Tensor& got, const torch::Tensor& expected) {
-  const torch::Tensor error = (got.to(torch::kDouble) - expected).abs();
-  const torch::Tensor allowed = expected.abs() * std::ldexp(1.0, -8) + 1e-5;
-  EXPECT_TRUE(error.le(allowed).all().item<bool>()) << "worst excess " << (error - allowed).max().item<double>();
-}
+using test::expect_rounded_exact;
 
 torch::Tensor multiply(const FewRowMatmul& kernels, const Problem& p, Epilogue epilogue) {
   const int64_t m = p.x.size(0), n = p.weight.size(0);
@@ -75,7 +69,7 @@ TEST(FewRowMatmul, IsTheBfloat16ProductForEveryTileHeightColumnRemainderAndOddK)
         Problem rows = p;
         rows.x = p.x.narrow(0, 0, m);
         rows.x_bits.resize(static_cast<size_t>(m * k));
-        expect_rounded(multiply(kernels, rows, Epilogue::kNone), p.exact.narrow(0, 0, m));
+        expect_rounded_exact(multiply(kernels, rows, Epilogue::kNone), p.exact.narrow(0, 0, m));
       }
     }
 }
@@ -87,8 +81,8 @@ TEST(FewRowMatmul, RunsEachEpilogueAndTheFloat32ResidualAddOnTheFloat32Sums) {
   const Problem p = problem(m, n, k, true, /*scale=*/3);  // values out to about ±60: the activations' tails and middle
   const FewRowMatmul kernels(p.weight_bits.data(), nullptr, n, k);
   const torch::Tensor product = p.exact - p.bias.to(torch::kDouble);  // kernels without the bias
-  expect_rounded(multiply(kernels, p, Epilogue::kGelu), torch::gelu(product));
-  expect_rounded(multiply(kernels, p, Epilogue::kQuickGelu), product * torch::sigmoid(1.702 * product));
+  expect_rounded_exact(multiply(kernels, p, Epilogue::kGelu), torch::gelu(product));
+  expect_rounded_exact(multiply(kernels, p, Epilogue::kQuickGelu), product * torch::sigmoid(1.702 * product));
 
   const FewRowMatmul with_bias(p.weight_bits.data(), p.bias.data_ptr<float>(), n, k);
   const torch::Tensor residual = torch::randn({m, n}) * 100;
@@ -116,7 +110,7 @@ TEST(FewRowMatmul, GivesTheSameValuesOnTwoThreadsAndKeepsTheWeightExactly) {
 #ifndef __clang__  // clang builds compile it without OpenMP (CMakeLists.txt says why)
   EXPECT_TRUE(FewRowMatmul::splits_over_threads()) << "few_row_matmul.cpp compiled without OpenMP";
 #endif
-  expect_rounded(one, torch::gelu(p.exact));
+  expect_rounded_exact(one, torch::gelu(p.exact));
   std::vector<uint16_t> out(static_cast<size_t>((FewRowMatmul::kMaxRows + 1) * n));
   EXPECT_THROW(kernels.multiply(p.x_bits.data(), FewRowMatmul::kMaxRows + 1, Epilogue::kNone, out.data()),
                std::invalid_argument);

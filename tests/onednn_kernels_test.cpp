@@ -12,28 +12,16 @@
 #include "src/model/few_row_matmul.h"
 #include "src/model/linear.h"
 #include "src/model/precision.h"
+#include "tests/bfloat16_products.h"
 
 namespace ms::model {
 namespace {
 
 const c10::Device kCpu(c10::kCPU);
 
-torch::Tensor bfloat16_rounded(const torch::Tensor& x) { return x.to(torch::kBFloat16).to(torch::kDouble); }
-
-// The exact product of the bfloat16-rounded operands, with a float32 bias.
-torch::Tensor exact(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias) {
-  torch::Tensor y = torch::matmul(bfloat16_rounded(x), bfloat16_rounded(weight).t());
-  return bias.defined() ? y + bias.to(torch::kDouble) : y;
-}
-
-// Within the rounding of the result to bfloat16 (2^-8 relative) of the exact product.
-void expect_rounded_exact(const torch::Tensor& got, const torch::Tensor& expected) {
-  ASSERT_EQ(got.scalar_type(), torch::kBFloat16);
-  ASSERT_EQ(got.sizes(), expected.sizes());
-  const torch::Tensor error = (got.to(torch::kDouble) - expected).abs();
-  const torch::Tensor allowed = expected.abs() * std::ldexp(1.0, -8) + 1e-5;
-  EXPECT_TRUE(error.le(allowed).all().item<bool>()) << "worst excess " << (error - allowed).max().item<double>();
-}
+using test::bfloat16_rounded;
+using test::exact_product;
+using test::expect_rounded_exact;
 
 TEST(PackedMatmul, IsTheBfloat16ProductPlusAFloat32BiasForEveryRowCountAndShape) {
   if (!PackedMatmul::available()) GTEST_SKIP() << "built without oneDNN's API (libdnnl-dev)";
@@ -43,15 +31,15 @@ TEST(PackedMatmul, IsTheBfloat16ProductPlusAFloat32BiasForEveryRowCountAndShape)
   // Row counts seen for the first time and again (one oneDNN primitive per count).
   for (int64_t rows : {1, 3, 24, 3, 77}) {
     const torch::Tensor x = torch::randn({rows, 24});
-    expect_rounded_exact(with_bias(x), exact(x, weight, bias));
-    expect_rounded_exact(without_bias(x), exact(x, weight, torch::Tensor()));
+    expect_rounded_exact(with_bias(x), exact_product(x, weight, bias));
+    expect_rounded_exact(without_bias(x), exact_product(x, weight, torch::Tensor()));
   }
   const torch::Tensor batch = torch::randn({2, 5, 24});
-  expect_rounded_exact(with_bias(batch), exact(batch, weight, bias));
+  expect_rounded_exact(with_bias(batch), exact_product(batch, weight, bias));
   // A bfloat16 input and a non-contiguous one read the same values.
   const torch::Tensor x = torch::randn({24, 6}).t();
-  expect_rounded_exact(with_bias(x.to(torch::kBFloat16)), exact(x, weight, bias));
-  expect_rounded_exact(with_bias(x), exact(x, weight, bias));
+  expect_rounded_exact(with_bias(x.to(torch::kBFloat16)), exact_product(x, weight, bias));
+  expect_rounded_exact(with_bias(x), exact_product(x, weight, bias));
   EXPECT_EQ(with_bias(torch::randn({0, 24})).sizes(), (std::vector<int64_t>{0, 40}));
   EXPECT_THROW(with_bias(torch::randn({3, 23})), c10::Error);
 }
@@ -61,7 +49,7 @@ TEST(PackedMatmul, RunsTheActivationOrTheResidualAddOnTheFloat32Accumulator) {
   torch::manual_seed(5);
   const torch::Tensor weight = torch::randn({40, 24}), bias = torch::randn({40});
   const PackedMatmul packed(weight, bias);
-  const torch::Tensor x = torch::randn({2, 7, 24}), y = exact(x, weight, bias);
+  const torch::Tensor x = torch::randn({2, 7, 24}), y = exact_product(x, weight, bias);
   expect_rounded_exact(packed(x, Epilogue::kGelu), torch::gelu(y));
   expect_rounded_exact(packed(x, Epilogue::kQuickGelu), y * torch::sigmoid(1.702 * y));
   // The residual stream stays float32: no rounding of the product to bfloat16 before the add.
@@ -80,7 +68,7 @@ TEST(PackedMatmul, KeepsABoundedNumberOfPrimitivesAndRemakesEvictedOnes) {
   const PackedMatmul packed(weight, bias);
   const auto check = [&](int64_t rows) {
     const torch::Tensor x = torch::randn({rows, 8});
-    expect_rounded_exact(packed(x), exact(x, weight, bias));
+    expect_rounded_exact(packed(x), exact_product(x, weight, bias));
   };
   // Products of few rows run on FewRowMatmul where the CPU has it, without primitives.
   const bool few_row_kernels = FewRowMatmul::supported();
@@ -174,7 +162,7 @@ TEST(Linear, UsesItsPackedWeightOnlyForBfloat16ProductsWithoutGradients) {
   {
     torch::NoGradGuard no_grad;
     const torch::Tensor packed = linear(x);
-    const torch::Tensor y = exact(x, linear->weight, linear->bias);
+    const torch::Tensor y = exact_product(x, linear->weight, linear->bias);
     if (PackedMatmul::available()) {
       expect_rounded_exact(packed, y);
       expect_rounded_exact(linear->forward_through(x, Epilogue::kQuickGelu), y * torch::sigmoid(1.702 * y));
@@ -187,7 +175,7 @@ TEST(Linear, UsesItsPackedWeightOnlyForBfloat16ProductsWithoutGradients) {
     const auto relative_error = [](const torch::Tensor& got, const torch::Tensor& expected) {
       return ((got.to(torch::kDouble) - expected).norm() / expected.norm()).item<double>();
     };
-    const torch::Tensor changed = exact(x, linear->weight, linear->bias);
+    const torch::Tensor changed = exact_product(x, linear->weight, linear->bias);
     EXPECT_LT(relative_error(linear(x), changed), 1e-2);  // the stale copy would be off by ~1
     EXPECT_LT(relative_error(linear->forward_through(x, Epilogue::kGelu), torch::gelu(changed)), 1e-2);
     linear->weight.mul_(-1);

@@ -172,21 +172,19 @@ FewRowMatmul::FewRowMatmul(const uint16_t* weight, const float* bias, int64_t n,
   uint16_t* packed = storage_.data() + (64 - address % 64) % 64 / sizeof(uint16_t);
   packed_ = packed;
   for (int64_t column = 0; column < n; ++column)
-    for (int64_t i = 0; i < k; ++i) {
-      const int64_t block = column / kColumns, pair = i / 2;
-      packed[((block * pairs_ + pair) * kColumns + column % kColumns) * 2 + i % 2] = weight[column * k + i];
-    }
+    for (int64_t i = 0; i < k; ++i) packed[packed_index(column, i)] = weight[column * k + i];
   bias_.assign(static_cast<size_t>(blocks_ * kColumns), 0.0f);
   if (bias) std::copy(bias, bias + n, bias_.begin());
+}
+
+int64_t FewRowMatmul::packed_index(int64_t column, int64_t i) const {
+  return ((column / kColumns * pairs_ + i / 2) * kColumns + column % kColumns) * 2 + i % 2;
 }
 
 std::vector<uint16_t> FewRowMatmul::unpacked() const {
   std::vector<uint16_t> weight(static_cast<size_t>(n_ * k_));
   for (int64_t column = 0; column < n_; ++column)
-    for (int64_t i = 0; i < k_; ++i) {
-      const int64_t block = column / kColumns, pair = i / 2;
-      weight[column * k_ + i] = packed_[((block * pairs_ + pair) * kColumns + column % kColumns) * 2 + i % 2];
-    }
+    for (int64_t i = 0; i < k_; ++i) weight[column * k_ + i] = packed_[packed_index(column, i)];
   return weight;
 }
 

@@ -43,6 +43,8 @@ class FewRowMatmul {
 
  private:
   void run(const uint16_t* x, int64_t m, Epilogue epilogue, const float* residual, void* out) const;
+  // Where row `i` of K, column `column` of N lies in the packed weight.
+  int64_t packed_index(int64_t column, int64_t i) const;
 
   int64_t n_, k_, pairs_, blocks_;
   // Blocks of 32 columns, each (K/2 rounded up) pairs of rows of K by 32 columns by 2: the

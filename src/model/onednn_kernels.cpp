@@ -149,8 +149,8 @@ struct PackedMatmul::State {
   void run(const at::Tensor& rows, Epilogue epilogue, at::Tensor& out, const at::Tensor& residual) {
     const int64_t m = rows.size(0);
     if (m == 0) return;
-    const auto* x = static_cast<const uint16_t*>(rows.data_ptr());
     if (few_rows && m <= FewRowMatmul::kMaxRows) {
+      const auto* x = static_cast<const uint16_t*>(rows.data_ptr());
       const KernelClock clock;
       if (residual.defined())
         few_rows->multiply_plus(x, m, residual.data_ptr<float>(), out.data_ptr<float>());
