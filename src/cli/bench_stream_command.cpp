@@ -93,7 +93,7 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args)
     by_window[std::to_string(k)] = window_median(std::clamp<int64_t>(k - 5, 0, count - window));
   }
   const double p50 = percentile(first, 0.5);
-  // Products and attention cores alone (PackedMatmul's and attention_core's kernels), at
+  // Products and attention alone (model::kernel_seconds_on_this_thread's kernels), at
   // their real shapes and with the weights streamed from memory as the model streams them;
   // 0 where they do not run on those kernels.
   const double kernels_p50 = percentile(kernels_s, 0.5);

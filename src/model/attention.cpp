@@ -4,9 +4,40 @@
 #include <limits>
 
 #include "src/model/dropout.h"
+#include "src/model/few_row_attention.h"
 #include "src/model/precision.h"
 
 namespace ms::model {
+namespace {
+
+// The heads' outputs merged, (B, T, W) bfloat16, from the few-row kernels
+// (model/few_row_attention.h) reading `q` (B, heads, T, W / heads) and the keys and values
+// through their strides; undefined where the kernels do not take the shape.
+torch::Tensor few_row_attention_merged(const torch::Tensor& q, const KeyValue& kv, const torch::Tensor& bias, double scale) {
+  const FewRowAttentionShape shape{q.size(0), q.size(1), q.size(2), kv.keys.size(2), q.size(3)};
+  if (!few_row_attention_takes(shape)) return {};
+  const auto readable = [](const torch::Tensor& x) {
+    return x.scalar_type() == torch::kBFloat16 && x.stride(3) == 1 ? x : x.to(torch::kBFloat16).contiguous();
+  };
+  const torch::Tensor queries = readable(q), keys = readable(kv.keys), values = readable(kv.values);
+  const auto rows = [](const torch::Tensor& x) {
+    return HeadRows{reinterpret_cast<const uint16_t*>(x.data_ptr()), x.stride(0), x.stride(1), x.stride(2)};
+  };
+  torch::Tensor bias4;
+  if (bias.defined()) {
+    bias4 = bias.to(torch::kFloat).expand({shape.batch, shape.heads, shape.queries, shape.keys});
+    if (bias4.stride(3) != 1) bias4 = bias4.contiguous();
+  }
+  const HeadBias head_bias = bias4.defined() ? HeadBias{bias4.data_ptr<float>(), bias4.stride(0), bias4.stride(1), bias4.stride(2)}
+                                             : HeadBias{};
+  torch::Tensor out = torch::empty({shape.batch, shape.queries, shape.heads * shape.width}, queries.options());
+  const KernelClock clock;
+  few_row_attention(shape, rows(queries), rows(keys), rows(values), bias4.defined() ? &head_bias : nullptr,
+                    static_cast<float>(scale), reinterpret_cast<uint16_t*>(out.data_ptr()));
+  return out;
+}
+
+}  // namespace
 
 MultiheadAttentionImpl::MultiheadAttentionImpl(AttentionOptions options_) : options(std::move(options_)) {
   reset();
@@ -39,52 +70,55 @@ void MultiheadAttentionImpl::pack_for_inference() {
   packed_[kAll] = PackedMatmul::for_inference(in_proj_weight, in_proj_bias);
 }
 
-torch::Tensor MultiheadAttentionImpl::split_heads(const torch::Tensor& projected, int64_t parts) const {
+torch::Tensor MultiheadAttentionImpl::heads_of(const torch::Tensor& projected, int64_t parts) const {
   const int64_t b = projected.size(0), t = projected.size(1), heads = options.heads();
-  const int64_t head_width = options.width() / heads;
-  return projected.view({b, t, parts, heads, head_width}).permute({2, 0, 3, 1, 4}).reshape({parts, b * heads, t, head_width});
+  return projected.view({b, t, parts, heads, options.width() / heads}).permute({2, 0, 3, 1, 4});
 }
 
 KeyValue MultiheadAttentionImpl::project_key_value(const torch::Tensor& context) {
-  // unbind rather than indexing (here and in forward): its backward stacks the parts' gradients
+  // Contiguous, so that the products of every later attend() read them in place; unbind
+  // rather than indexing (here and in forward): its backward stacks the parts' gradients
   // once, where each index's backward zero-fills a copy of the whole.
-  const std::vector<torch::Tensor> kv = split_heads(project(context, kKeysValues), 2).unbind(0);
+  const std::vector<torch::Tensor> kv = heads_of(project(context, kKeysValues), 2).contiguous().unbind(0);
   return {kv[0], kv[1]};
 }
 
 torch::Tensor MultiheadAttentionImpl::combine(const torch::Tensor& q, const KeyValue& kv, const torch::Tensor& bias,
-                                              const torch::Tensor& residual, int64_t b, int64_t t) {
-  const int64_t w = options.width(), heads = options.heads(), s = kv.keys.size(1);
+                                              const torch::Tensor& residual) {
+  const int64_t b = q.size(0), t = q.size(2), s = kv.keys.size(2), w = options.width(), heads = options.heads();
   const double scale = 1.0 / std::sqrt(static_cast<double>(w / heads));
-  const torch::Tensor bias3 =
-      bias.defined() ? bias.expand({b, heads, bias.size(-2), s}).reshape({b * heads, bias.size(-2), s}) : torch::Tensor();
-  const auto merge_heads = [&](const torch::Tensor& y) {
-    const torch::Tensor merged = y.view({b, heads, t, w / heads}).transpose(1, 2).reshape({b, t, w});
+  const auto project_out = [&](const torch::Tensor& merged) {
     return residual.defined() ? out_proj->forward_plus(merged, residual) : out_proj(merged);
   };
+  const auto as_batch = [&](const torch::Tensor& x) { return x.reshape({b * heads, x.size(2), w / heads}); };
+  const auto merge_heads = [&](const torch::Tensor& y) { return y.view({b, heads, t, w / heads}).transpose(1, 2).reshape({b, t, w}); };
+  const torch::Tensor bias3 =
+      bias.defined() ? bias.expand({b, heads, bias.size(-2), s}).reshape({b * heads, bias.size(-2), s}) : torch::Tensor();
   const bool dropout_active = is_training() && options.dropout() > 0;
-  if (PackedMatmul::available() && !dropout_active && uses_packed_weights(q, in_proj_weight))
-    return merge_heads(attention_core(q, kv.keys, kv.values, bias3, scale));
-  const torch::Tensor keys_t = kv.keys.transpose(1, 2);
+  if (PackedMatmul::available() && !dropout_active && uses_packed_weights(q, in_proj_weight)) {
+    if (const torch::Tensor merged = few_row_attention_merged(q, kv, bias, scale); merged.defined()) return project_out(merged);
+    return project_out(merge_heads(attention_core(as_batch(q), as_batch(kv.keys), as_batch(kv.values), bias3, scale)));
+  }
+  const torch::Tensor keys_t = as_batch(kv.keys).transpose(1, 2);
   // One product adds the mask while it scales: (B · heads, T or 1, S).
-  const torch::Tensor scores = bias3.defined() ? torch::baddbmm(bias3, q, keys_t, /*beta=*/1.0, /*alpha=*/scale)
-                                               : torch::bmm(q, keys_t) * scale;
+  const torch::Tensor scores = bias3.defined() ? torch::baddbmm(bias3, as_batch(q), keys_t, /*beta=*/1.0, /*alpha=*/scale)
+                                               : torch::bmm(as_batch(q), keys_t) * scale;
   // Softmax statistics in float32 under bfloat16 autocast (model/precision.h).
   torch::Tensor weights = torch::softmax(at_least_float32(scores), -1);
   weights = fast_dropout(weights, options.dropout(), is_training());
-  return merge_heads(torch::bmm(weights, kv.values));
+  return project_out(merge_heads(torch::bmm(weights, as_batch(kv.values))));
 }
 
 torch::Tensor MultiheadAttentionImpl::attend(const torch::Tensor& x, const KeyValue& kv, const torch::Tensor& bias,
                                              const torch::Tensor& residual) {
-  return combine(split_heads(project(x, kQueries), 1)[0], kv, bias, residual, x.size(0), x.size(1));
+  return combine(heads_of(project(x, kQueries), 1).select(0, 0), kv, bias, residual);
 }
 
 torch::Tensor MultiheadAttentionImpl::forward(const torch::Tensor& x, const torch::Tensor& context,
                                               const torch::Tensor& bias, const torch::Tensor& residual) {
   if (!context.is_same(x)) return attend(x, project_key_value(context), bias, residual);
-  const std::vector<torch::Tensor> qkv = split_heads(project(x, kAll), 3).unbind(0);
-  return combine(qkv[0], {qkv[1], qkv[2]}, bias, residual, x.size(0), x.size(1));
+  const std::vector<torch::Tensor> qkv = heads_of(project(x, kAll), 3).unbind(0);
+  return combine(qkv[0], {qkv[1], qkv[2]}, bias, residual);
 }
 
 torch::Tensor causal_bias(int64_t length, const torch::TensorOptions& options) {

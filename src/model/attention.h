@@ -24,7 +24,7 @@ struct AttentionOptions {
   TORCH_ARG(double, dropout) = 0.0;  // on the attention weights, training only
 };
 
-// Projected keys and values of a context, (B · heads, T_key, W / heads) each.
+// Projected keys and values of a context, (B, heads, T_key, W / heads) each, contiguous.
 struct KeyValue {
   torch::Tensor keys, values;
 };
@@ -54,10 +54,11 @@ class MultiheadAttentionImpl : public torch::nn::Cloneable<MultiheadAttentionImp
   // The rows of in_proj a product uses: queries, keys and values, or all three.
   enum Rows { kQueries, kKeysValues, kAll };
   torch::Tensor project(const torch::Tensor& x, Rows rows);
-  // (B, T, parts · W) -> (parts, B · heads, T, W / heads), contiguous.
-  torch::Tensor split_heads(const torch::Tensor& projected, int64_t parts) const;
+  // (B, T, parts · W) -> (parts, B, heads, T, W / heads), a view.
+  torch::Tensor heads_of(const torch::Tensor& projected, int64_t parts) const;
+  // `queries` (B, heads, T, W / heads) -> out_proj of the merged heads (+ `residual`).
   torch::Tensor combine(const torch::Tensor& queries, const KeyValue& key_value, const torch::Tensor& bias,
-                        const torch::Tensor& residual, int64_t batch, int64_t length);
+                        const torch::Tensor& residual);
 
   std::array<std::shared_ptr<const PackedMatmul>, 3> packed_;  // by Rows
 };

@@ -32,33 +32,13 @@ struct TileArguments {
 }  // namespace ms::model
 
 #if defined(__x86_64__)
-#include <immintrin.h>
-
-// GCC 12's AVX-512 intrinsics start some results from _mm512_undefined_ps(), which its
-// -Wmaybe-uninitialized reports at every use.
-#if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-#endif
-
-// The kernels are compiled for AVX-512 BF16 whatever the build's target; supported() says
-// whether they may run.
-#define MS_AVX512_BF16 __attribute__((target("avx512f,avx512bw,avx512vl,avx512bf16")))
+#include "src/model/avx512_math.h"
 
 namespace ms::model {
 namespace {
 
-// e^x: 2^n · e^r with n = round(x / ln 2), |r| <= ln 2 / 2, e^r by its degree-6 Taylor
-// polynomial (relative error below 2e-7, far inside a bfloat16 result's rounding).
-MS_AVX512_BF16 inline __m512 exp_ps(__m512 x) {
-  x = _mm512_min_ps(_mm512_max_ps(x, _mm512_set1_ps(-88.0f)), _mm512_set1_ps(88.0f));
-  const __m512 n = _mm512_roundscale_ps(_mm512_mul_ps(x, _mm512_set1_ps(1.44269504f)),
-                                        _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
-  __m512 r = _mm512_fnmadd_ps(n, _mm512_set1_ps(0.693145751953125f), x);  // ln 2 in two parts
-  r = _mm512_fnmadd_ps(n, _mm512_set1_ps(1.42860682e-6f), r);
-  __m512 p = _mm512_set1_ps(1.0f / 720);
-  for (const float c : {1.0f / 120, 1.0f / 24, 1.0f / 6, 0.5f, 1.0f, 1.0f}) p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(c));
-  return _mm512_scalef_ps(p, n);
-}
+using avx512::exp_ps;
+using avx512::first_lanes;
 
 // erf(x) by Abramowitz and Stegun 7.1.26 (absolute error below 1.5e-7).
 MS_AVX512_BF16 inline __m512 erf_ps(__m512 x) {
@@ -82,10 +62,6 @@ MS_AVX512_BF16 inline __m512 activate(__m512 v, Epilogue epilogue) {
     case Epilogue::kNone: break;
   }
   return v;
-}
-
-__mmask16 first_lanes(int64_t count) {
-  return count >= 16 ? static_cast<__mmask16>(0xFFFF) : count <= 0 ? 0 : static_cast<__mmask16>((1u << count) - 1);
 }
 
 // One pair of K's values for every row of the tile, both 16-column registers: `x` the
@@ -127,8 +103,7 @@ MS_AVX512_BF16 void tile(const TileArguments& a) {
         _mm512_mask_storeu_ps(static_cast<float*>(a.out) + at, lanes[c],
                               _mm512_add_ps(v, _mm512_maskz_loadu_ps(lanes[c], a.residual + at)));
       } else {
-        const __m256i rounded = reinterpret_cast<__m256i>(_mm512_cvtneps_pbh(activate(v, a.epilogue)));
-        _mm256_mask_storeu_epi16(static_cast<uint16_t*>(a.out) + at, lanes[c], rounded);
+        avx512::store_bfloat16(static_cast<uint16_t*>(a.out) + at, activate(v, a.epilogue), lanes[c]);
       }
     }
 }

@@ -38,17 +38,6 @@ dnnl::stream& this_thread_stream() {
   return stream;
 }
 
-thread_local double kernel_seconds = 0;
-
-// Adds the time from its construction to its end to this thread's kernel_seconds.
-class KernelClock {
- public:
-  ~KernelClock() { kernel_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count(); }
-
- private:
-  std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now();
-};
-
 memory::desc rows_desc(int64_t rows, int64_t columns, memory::data_type type) {
   return memory::desc({rows, columns}, type, memory::format_tag::ab);
 }
@@ -331,8 +320,6 @@ size_t cached_attention_shapes() {
   return attention_cache().size();
 }
 
-double kernel_seconds_on_this_thread() { return kernel_seconds; }
-
 #else
 
 struct PackedMatmul::State {};
@@ -361,9 +348,19 @@ at::Tensor attention_core(const at::Tensor&, const at::Tensor&, const at::Tensor
 
 size_t cached_attention_shapes() { return 0; }
 
-double kernel_seconds_on_this_thread() { return 0; }
-
 #endif
+
+namespace {
+thread_local double kernel_seconds = 0;
+}  // namespace
+
+KernelClock::KernelClock() : start_(std::chrono::steady_clock::now()) {}
+
+KernelClock::~KernelClock() {
+  kernel_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+}
+
+double kernel_seconds_on_this_thread() { return kernel_seconds; }
 
 PackedMatmul::PackedMatmul(const at::Tensor& weight, const at::Tensor& bias) : PackedMatmul(weight, bias, weight) {}
 

@@ -16,6 +16,7 @@
 // faster than LibTorch's baddbmm, softmax and bmm at streaming sizes (12 heads × 12 queries
 // × 77 keys: 56 → 26 µs).
 #pragma once
+#include <chrono>
 #include <cstddef>
 #include <cstdint>
 #include <memory>
@@ -85,9 +86,22 @@ at::Tensor attention_core(const at::Tensor& q, const at::Tensor& k, const at::Te
 constexpr size_t kMaxCachedAttentionShapes = 256;
 size_t cached_attention_shapes();
 
-// Seconds the calling thread has spent inside the kernels above (products and attention
-// cores, from the call into oneDNN to its end), so that a benchmark can split its time
-// into these kernels and everything around them. 0 in a build without oneDNN.
+// Seconds the calling thread has spent inside the inference kernels (the products and
+// attention above, few_row_matmul.h's and few_row_attention.h's, from the call into them
+// to their end), so that a benchmark can split its time into these kernels and everything
+// around them. 0 in a build without oneDNN, which runs none of them.
 double kernel_seconds_on_this_thread();
+
+// Adds the time from its construction to its end to kernel_seconds_on_this_thread().
+class KernelClock {
+ public:
+  KernelClock();
+  ~KernelClock();
+  KernelClock(const KernelClock&) = delete;
+  KernelClock& operator=(const KernelClock&) = delete;
+
+ private:
+  std::chrono::steady_clock::time_point start_;
+};
 
 }  // namespace ms::model
