@@ -2,13 +2,41 @@
 
 #include <cmath>
 #include <limits>
+#include <vector>
 
 #include "src/model/dropout.h"
 #include "src/model/few_row_attention.h"
+#include "src/model/few_row_matmul.h"
 #include "src/model/precision.h"
 
 namespace ms::model {
 namespace {
+
+// 1 / √(head width), as torch.nn.MultiheadAttention scales.
+double attention_scale(const AttentionOptions& options) {
+  return 1.0 / std::sqrt(static_cast<double>(options.width() / options.heads()));
+}
+
+// `bias` broadcastable to (B, heads, T, S) as the few-row kernels read it: float32, its
+// keys contiguous (`values` holds it); undefined for none.
+struct KernelBias {
+  torch::Tensor values;
+  HeadBias view{};
+  const HeadBias* get() const { return values.defined() ? &view : nullptr; }
+};
+
+KernelBias kernel_bias(const torch::Tensor& bias, const FewRowAttentionShape& shape) {
+  KernelBias kernel;
+  if (!bias.defined()) return kernel;
+  kernel.values = bias.to(torch::kFloat).expand({shape.batch, shape.heads, shape.queries, shape.keys});
+  if (kernel.values.stride(3) != 1) kernel.values = kernel.values.contiguous();
+  kernel.view = {kernel.values.data_ptr<float>(), kernel.values.stride(0), kernel.values.stride(1), kernel.values.stride(2)};
+  return kernel;
+}
+
+HeadRows head_rows(const torch::Tensor& x) {  // (B, heads, rows, D), D contiguous, bfloat16
+  return {reinterpret_cast<const uint16_t*>(x.data_ptr()), x.stride(0), x.stride(1), x.stride(2)};
+}
 
 // The heads' outputs merged, (B, T, W) bfloat16, from the few-row kernels
 // (model/few_row_attention.h) reading `q` (B, heads, T, W / heads) and the keys and values
@@ -20,20 +48,11 @@ torch::Tensor few_row_attention_merged(const torch::Tensor& q, const KeyValue& k
     return x.scalar_type() == torch::kBFloat16 && x.stride(3) == 1 ? x : x.to(torch::kBFloat16).contiguous();
   };
   const torch::Tensor queries = readable(q), keys = readable(kv.keys), values = readable(kv.values);
-  const auto rows = [](const torch::Tensor& x) {
-    return HeadRows{reinterpret_cast<const uint16_t*>(x.data_ptr()), x.stride(0), x.stride(1), x.stride(2)};
-  };
-  torch::Tensor bias4;
-  if (bias.defined()) {
-    bias4 = bias.to(torch::kFloat).expand({shape.batch, shape.heads, shape.queries, shape.keys});
-    if (bias4.stride(3) != 1) bias4 = bias4.contiguous();
-  }
-  const HeadBias head_bias = bias4.defined() ? HeadBias{bias4.data_ptr<float>(), bias4.stride(0), bias4.stride(1), bias4.stride(2)}
-                                             : HeadBias{};
+  const KernelBias kernel = kernel_bias(bias, shape);
   torch::Tensor out = torch::empty({shape.batch, shape.queries, shape.heads * shape.width}, queries.options());
   const KernelClock clock;
-  few_row_attention(shape, rows(queries), rows(keys), rows(values), bias4.defined() ? &head_bias : nullptr,
-                    static_cast<float>(scale), reinterpret_cast<uint16_t*>(out.data_ptr()));
+  few_row_attention(shape, head_rows(queries), head_rows(keys), head_rows(values), kernel.get(), static_cast<float>(scale),
+                    reinterpret_cast<uint16_t*>(out.data_ptr()));
   return out;
 }
 
@@ -63,6 +82,33 @@ torch::Tensor MultiheadAttentionImpl::project(const torch::Tensor& x, Rows rows)
   return linear_on_rows(x, in_proj_weight.narrow(0, first, count), in_proj_bias.narrow(0, first, count));
 }
 
+bool MultiheadAttentionImpl::add_on_few_row_kernels(const torch::Tensor& probe, const uint16_t* h, int64_t batch,
+                                                    int64_t length, const KeyValue* cross, const torch::Tensor& bias,
+                                                    float* x) {
+  const int64_t w = options.width(), heads = options.heads(), rows = batch * length;
+  const PackedMatmul* projection = packed_for(packed_[cross ? kQueries : kAll], probe, in_proj_weight);
+  const FewRowMatmul* project_kernels = projection ? projection->few_row_kernels(rows) : nullptr;
+  const FewRowMatmul* out_kernels = out_proj->few_row_kernels(probe, rows);
+  const bool bfloat16_cross = !cross || (cross->keys.scalar_type() == torch::kBFloat16 && cross->keys.is_contiguous() &&
+                                         cross->values.scalar_type() == torch::kBFloat16 && cross->values.is_contiguous() &&
+                                         cross->keys.size(0) == batch);
+  const FewRowAttentionShape shape{batch, heads, length, cross ? cross->keys.size(2) : length, w / heads};
+  if (!project_kernels || !out_kernels || !bfloat16_cross || !few_row_attention_takes(shape)) return false;
+  const KernelBias kernel = kernel_bias(bias, shape);
+  const int64_t parts = cross ? 1 : 3;
+  std::vector<uint16_t> projected(static_cast<size_t>(rows * parts * w)), merged(static_cast<size_t>(rows * w));
+  // The heads in place in the projection: (B, T, parts, heads, D).
+  const HeadRows q{projected.data(), length * parts * w, w / heads, parts * w};
+  const HeadRows k = cross ? head_rows(cross->keys) : HeadRows{q.data + w, q.batch_stride, q.head_stride, q.row_stride};
+  const HeadRows v = cross ? head_rows(cross->values) : HeadRows{q.data + 2 * w, q.batch_stride, q.head_stride, q.row_stride};
+  const KernelClock clock;
+  project_kernels->multiply(h, rows, Epilogue::kNone, projected.data());
+  few_row_attention(shape, q, k, v, kernel.get(), static_cast<float>(attention_scale(options)),
+                    merged.data());
+  out_kernels->multiply_plus(merged.data(), rows, x, x);  // each sum reads its residual before it is stored
+  return true;
+}
+
 void MultiheadAttentionImpl::pack_for_inference() {
   const int64_t w = options.width();
   packed_[kQueries] = PackedMatmul::for_inference(in_proj_weight.narrow(0, 0, w), in_proj_bias.narrow(0, 0, w));
@@ -86,7 +132,7 @@ KeyValue MultiheadAttentionImpl::project_key_value(const torch::Tensor& context)
 torch::Tensor MultiheadAttentionImpl::combine(const torch::Tensor& q, const KeyValue& kv, const torch::Tensor& bias,
                                               const torch::Tensor& residual) {
   const int64_t b = q.size(0), t = q.size(2), s = kv.keys.size(2), w = options.width(), heads = options.heads();
-  const double scale = 1.0 / std::sqrt(static_cast<double>(w / heads));
+  const double scale = attention_scale(options);
   const auto project_out = [&](const torch::Tensor& merged) {
     return residual.defined() ? out_proj->forward_plus(merged, residual) : out_proj(merged);
   };

@@ -1,5 +1,6 @@
 #include "src/model/conditioned_transformer.h"
 
+#include "src/model/few_row_block.h"
 #include "src/model/text_features.h"
 
 namespace ms::model {
@@ -47,6 +48,12 @@ torch::Tensor TransformerBlockImpl::forward(const torch::Tensor& x_in, const tor
   // In evaluation dropout is the identity, and each residual add runs inside the product
   // that ends its branch (Linear::forward_plus). Each norm feeds products only.
   const bool fuse = !is_training();
+  if (fuse) {
+    const FewRowBlock kernels{norm_self.get(), self_attention.get(), self_bias,
+                              cross ? norm_cross.get() : nullptr, cross ? cross_attention.get() : nullptr, cross, cross_bias,
+                              norm_ffn.get(), ffn[0]->as<Linear>(), Epilogue::kGelu, ffn[3]->as<Linear>()};
+    if (torch::Tensor y = run_on_few_row_kernels(kernels, x); y.defined()) return y;
+  }
   const auto add_to_x = [&](const torch::Tensor& branch) { return fuse ? branch : x + dropout(branch); };
   torch::Tensor h = norm_self->forward_for_products(x);
   x = add_to_x(self_attention->forward(h, h, self_bias, fuse ? x : torch::Tensor()));

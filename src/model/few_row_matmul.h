@@ -35,7 +35,7 @@ class FewRowMatmul {
 
   // out (M, N) = epilogue(x · Wᵀ + b) as bfloat16, x (M, K) bfloat16 rows, contiguous.
   void multiply(const uint16_t* x, int64_t m, Epilogue epilogue, uint16_t* out) const;
-  // out (M, N) = residual + x · Wᵀ + b in float32.
+  // out (M, N) = residual + x · Wᵀ + b in float32; `out` may be `residual` (added in place).
   void multiply_plus(const uint16_t* x, int64_t m, const float* residual, float* out) const;
 
   // The weight's (N, K) bfloat16 values back, for kernels that want another layout.

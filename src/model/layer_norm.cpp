@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <type_traits>
 #include <vector>
 
 #include "src/model/precision.h"
@@ -93,34 +94,46 @@ torch::Tensor LayerNormImpl::forward(const torch::Tensor& input) {
   return torch::nn::LayerNormImpl::forward(at_least_float32(input));
 }
 
-torch::Tensor LayerNormImpl::forward_for_products(const torch::Tensor& input) {
+bool LayerNormImpl::normalises_in_one_pass(const torch::Tensor& input) const {
   const bool affine = options.elementwise_affine();
   const bool records_gradient =
       torch::GradMode::is_enabled() &&
       (input.requires_grad() || (affine && (weight.requires_grad() || bias.requires_grad())));
-  const bool one_pass = input.is_cpu() && products_in_bfloat16(input) && !records_gradient &&
-                        options.normalized_shape().size() == 1 && input.dim() >= 1 &&
-                        (input.scalar_type() == at::kFloat || input.scalar_type() == at::kBFloat16);
-  if (!one_pass) return forward(input);
+  return input.is_cpu() && products_in_bfloat16(input) && !records_gradient && options.normalized_shape().size() == 1 &&
+         input.dim() >= 1 && input.size(-1) == options.normalized_shape()[0] &&
+         (input.scalar_type() == at::kFloat || input.scalar_type() == at::kBFloat16) &&
+         (!affine || (weight.scalar_type() == at::kFloat && weight.is_contiguous() && bias.scalar_type() == at::kFloat &&
+                      bias.is_contiguous()));
+}
+
+template <typename In>
+void LayerNormImpl::run_one_pass(const In* x, int64_t rows, uint16_t* out) const {
+  const bool affine = options.elementwise_affine();
+  const float* gamma = affine ? weight.data_ptr<float>() : nullptr;
+  const float* beta = affine ? bias.data_ptr<float>() : nullptr;
   const int64_t width = options.normalized_shape()[0];
-  TORCH_CHECK(input.size(-1) == width, "LayerNorm: inputs of ", width, " features, got ", input.sizes());
-  const torch::Tensor x = input.contiguous();
-  const torch::Tensor gamma = affine ? weight.to(at::kFloat).contiguous() : torch::Tensor();
-  const torch::Tensor beta = affine ? bias.to(at::kFloat).contiguous() : torch::Tensor();
-  torch::Tensor out = torch::empty(x.sizes(), x.options().dtype(at::kBFloat16));
-  const int64_t rows = width > 0 ? x.numel() / width : 0;
-  auto* bits = reinterpret_cast<uint16_t*>(out.data_ptr<at::BFloat16>());
-  const float* g = affine ? gamma.data_ptr<float>() : nullptr;
-  const float* b = affine ? beta.data_ptr<float>() : nullptr;
   const auto eps = static_cast<float>(options.eps());
   at::parallel_for(0, rows, 16, [&](int64_t begin, int64_t end) {
-    if (x.scalar_type() == at::kFloat)
-      normalise_float_rows(x.data_ptr<float>(), g, b, begin, end, width, eps, bits);
+    if constexpr (std::is_same_v<In, float>)
+      normalise_float_rows(x, gamma, beta, begin, end, width, eps, out);
     else
-      normalise_bfloat16_rows(reinterpret_cast<const uint16_t*>(x.data_ptr<at::BFloat16>()), g, b, begin, end, width,
-                              eps, bits);
+      normalise_bfloat16_rows(x, gamma, beta, begin, end, width, eps, out);
   });
+}
+
+torch::Tensor LayerNormImpl::forward_for_products(const torch::Tensor& input) {
+  if (!normalises_in_one_pass(input)) return forward(input);
+  const torch::Tensor x = input.contiguous();
+  torch::Tensor out = torch::empty(x.sizes(), x.options().dtype(at::kBFloat16));
+  auto* bits = reinterpret_cast<uint16_t*>(out.data_ptr<at::BFloat16>());
+  const int64_t rows = x.numel() / options.normalized_shape()[0];
+  if (x.scalar_type() == at::kFloat)
+    run_one_pass(x.data_ptr<float>(), rows, bits);
+  else
+    run_one_pass(reinterpret_cast<const uint16_t*>(x.data_ptr<at::BFloat16>()), rows, bits);
   return out;
 }
+
+void LayerNormImpl::normalise_rows(const float* x, int64_t rows, uint16_t* out) const { run_one_pass(x, rows, out); }
 
 }  // namespace ms::model

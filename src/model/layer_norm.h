@@ -17,6 +17,17 @@ class LayerNormImpl : public torch::nn::LayerNormImpl {
   // rounded forward(input) to, without LibTorch's layer norm and cast (7.5 µs at
   // streaming's 24 rows of 384, 3.5 µs here). Otherwise forward(input).
   torch::Tensor forward_for_products(const torch::Tensor& input);
+
+  // Whether forward_for_products(input) runs that one pass.
+  bool normalises_in_one_pass(const torch::Tensor& input) const;
+  // The one pass on `rows` float32 rows of the width at `x`, written to `out` as bfloat16
+  // bits, for an inference pass that keeps its rows in its own buffers
+  // (conditioned_transformer.cpp). Needs normalises_in_one_pass() of a float32 input.
+  void normalise_rows(const float* x, int64_t rows, uint16_t* out) const;
+
+ private:
+  template <typename In>
+  void run_one_pass(const In* x, int64_t rows, uint16_t* out) const;
 };
 TORCH_MODULE(LayerNorm);
 

@@ -54,6 +54,11 @@ torch::Tensor LinearImpl::forward_plus(const torch::Tensor& input, const torch::
   return residual + linear_on_rows(input, weight, bias);
 }
 
+const FewRowMatmul* LinearImpl::few_row_kernels(const torch::Tensor& probe, int64_t rows) const {
+  const PackedMatmul* packed = packed_for(packed_, probe, weight);
+  return packed ? packed->few_row_kernels(rows) : nullptr;
+}
+
 void LinearImpl::pack_for_inference() {
   packed_ = PackedMatmul::for_inference(weight, bias);
 }

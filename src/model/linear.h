@@ -36,6 +36,10 @@ class LinearImpl : public torch::nn::LinearImpl {
   // Packs the weight as it is now (a later change in place turns the packed copy off).
   // Nothing where PackedMatmul is not available.
   void pack_for_inference();
+  // The few-row kernels of the packed weight for `rows` rows where products of `probe`
+  // (a tensor of the rows' type and device) use it (packed_for), else null: for inference
+  // passes that keep their rows in their own buffers (conditioned_transformer.cpp).
+  const FewRowMatmul* few_row_kernels(const torch::Tensor& probe, int64_t rows) const;
 
  private:
   std::shared_ptr<const PackedMatmul> packed_;

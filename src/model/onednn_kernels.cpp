@@ -216,6 +216,10 @@ at::Tensor PackedMatmul::plus(const at::Tensor& x, const at::Tensor& residual) c
   return out.view(residual.sizes());
 }
 
+const FewRowMatmul* PackedMatmul::few_row_kernels(int64_t rows) const {
+  return rows <= FewRowMatmul::kMaxRows ? state_->few_rows.get() : nullptr;
+}
+
 size_t PackedMatmul::cached_primitives() const {
   std::lock_guard<std::mutex> lock(state_->mutex);
   return state_->primitives.size();
@@ -337,6 +341,8 @@ at::Tensor PackedMatmul::plus(const at::Tensor&, const at::Tensor&) const {
 }
 
 size_t PackedMatmul::cached_primitives() const { return 0; }
+
+const FewRowMatmul* PackedMatmul::few_row_kernels(int64_t) const { return nullptr; }
 
 bool PackedMatmul::is_current() const { return false; }
 

@@ -27,6 +27,8 @@ class Tensor;
 
 namespace ms::model {
 
+class FewRowMatmul;
+
 // What the product's result goes through before it is stored.
 enum class Epilogue {
   kNone,
@@ -52,6 +54,10 @@ class PackedMatmul {
   at::Tensor operator()(const at::Tensor& x, Epilogue epilogue = Epilogue::kNone) const;
   // residual + x · Wᵀ + b in float32, `residual` (..., N) (a transformer's residual stream).
   at::Tensor plus(const at::Tensor& x, const at::Tensor& residual) const;
+  // The few-row kernels (few_row_matmul.h) that multiply `rows` rows by this weight, or null
+  // where they do not (more than FewRowMatmul::kMaxRows rows, a CPU without AVX-512 BF16):
+  // for inference passes that keep their rows in their own buffers.
+  const FewRowMatmul* few_row_kernels(int64_t rows) const;
 
   // The primitives (one per row count and epilogue) a weight keeps at most, the least
   // recently used dropped first, and how many it keeps now.

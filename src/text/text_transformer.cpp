@@ -2,6 +2,8 @@
 
 #include <cmath>
 
+#include "src/model/few_row_block.h"
+
 namespace ms::text {
 
 ClipMlpImpl::ClipMlpImpl(int64_t width_) : width(width_) { reset(); }
@@ -30,7 +32,11 @@ void ResidualAttentionBlockImpl::reset() {
 
 torch::Tensor ResidualAttentionBlockImpl::forward(const torch::Tensor& x, const torch::Tensor& attention_bias) {
   // CLIP's blocks have no dropout: each residual add runs inside the product that ends its
-  // branch (Linear::forward_plus), and each norm feeds products only.
+  // branch (Linear::forward_plus), and each norm feeds products only; in inference all on
+  // the few-row kernels where they take it.
+  const model::FewRowBlock kernels{ln_1.get(), attn.get(), attention_bias, nullptr, nullptr, nullptr, {},
+                                   ln_2.get(), mlp->c_fc.get(), model::Epilogue::kQuickGelu, mlp->c_proj.get()};
+  if (torch::Tensor y = model::run_on_few_row_kernels(kernels, x); y.defined()) return y;
   const torch::Tensor h = ln_1->forward_for_products(x);
   const torch::Tensor y = attn(h, h, attention_bias, x);
   return mlp(ln_2->forward_for_products(y), y);
