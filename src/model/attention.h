@@ -46,7 +46,7 @@ class MultiheadAttentionImpl : public torch::nn::Cloneable<MultiheadAttentionImp
   // a Linear of its own.
   void pack_for_inference();
   // attend() (`cross`) or self-attention (null) for an inference pass that keeps its rows
-  // in its own buffers (conditioned_transformer.cpp), all on the few-row kernels:
+  // in its own buffers (model/few_row_block.h), all on the few-row kernels:
   // x += out_proj(attention(h)) in place, `h` (batch, length, W) bfloat16 rows (normalised),
   // `x` (batch · length, W) float32; `probe` a tensor of x's type and device for the packed
   // weights' checks. False, with `x` untouched, where those kernels do not take it.

@@ -22,7 +22,7 @@ class LayerNormImpl : public torch::nn::LayerNormImpl {
   bool normalises_in_one_pass(const torch::Tensor& input) const;
   // The one pass on `rows` float32 rows of the width at `x`, written to `out` as bfloat16
   // bits, for an inference pass that keeps its rows in its own buffers
-  // (conditioned_transformer.cpp). Needs normalises_in_one_pass() of a float32 input.
+  // (model/few_row_block.h). Needs normalises_in_one_pass() of a float32 input.
   void normalise_rows(const float* x, int64_t rows, uint16_t* out) const;
 
  private:

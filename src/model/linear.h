@@ -38,7 +38,7 @@ class LinearImpl : public torch::nn::LinearImpl {
   void pack_for_inference();
   // The few-row kernels of the packed weight for `rows` rows where products of `probe`
   // (a tensor of the rows' type and device) use it (packed_for), else null: for inference
-  // passes that keep their rows in their own buffers (conditioned_transformer.cpp).
+  // passes that keep their rows in their own buffers (model/few_row_block.h).
   const FewRowMatmul* few_row_kernels(const torch::Tensor& probe, int64_t rows) const;
 
  private:

@@ -14,7 +14,8 @@
 //
 // attention_core: softmax(scale · q · kᵀ + bias) · v in three oneDNN primitives, 2-3.5x
 // faster than LibTorch's baddbmm, softmax and bmm at streaming sizes (12 heads × 12 queries
-// × 77 keys: 56 → 26 µs).
+// × 77 keys: 56 → 26 µs). MultiheadAttention runs it where few_row_attention.h's kernels
+// do not take the shape.
 #pragma once
 #include <chrono>
 #include <cstddef>
