@@ -138,17 +138,19 @@ torch::Tensor MultiheadAttentionImpl::combine(const torch::Tensor& q, const KeyV
   };
   const auto as_batch = [&](const torch::Tensor& x) { return x.reshape({b * heads, x.size(2), w / heads}); };
   const auto merge_heads = [&](const torch::Tensor& y) { return y.view({b, heads, t, w / heads}).transpose(1, 2).reshape({b, t, w}); };
-  const torch::Tensor bias3 =
-      bias.defined() ? bias.expand({b, heads, bias.size(-2), s}).reshape({b * heads, bias.size(-2), s}) : torch::Tensor();
+  // (B · heads, T or 1, S): a copy where the bias is broadcast, so made only on the paths that read it.
+  const auto bias3 = [&] {
+    return bias.defined() ? bias.expand({b, heads, bias.size(-2), s}).reshape({b * heads, bias.size(-2), s}) : torch::Tensor();
+  };
   const bool dropout_active = is_training() && options.dropout() > 0;
   if (PackedMatmul::available() && !dropout_active && uses_packed_weights(q, in_proj_weight)) {
     if (const torch::Tensor merged = few_row_attention_merged(q, kv, bias, scale); merged.defined()) return project_out(merged);
-    return project_out(merge_heads(attention_core(as_batch(q), as_batch(kv.keys), as_batch(kv.values), bias3, scale)));
+    return project_out(merge_heads(attention_core(as_batch(q), as_batch(kv.keys), as_batch(kv.values), bias3(), scale)));
   }
   const torch::Tensor keys_t = as_batch(kv.keys).transpose(1, 2);
-  // One product adds the mask while it scales: (B · heads, T or 1, S).
-  const torch::Tensor scores = bias3.defined() ? torch::baddbmm(bias3, as_batch(q), keys_t, /*beta=*/1.0, /*alpha=*/scale)
-                                               : torch::bmm(as_batch(q), keys_t) * scale;
+  // One product adds the mask while it scales.
+  const torch::Tensor scores = bias.defined() ? torch::baddbmm(bias3(), as_batch(q), keys_t, /*beta=*/1.0, /*alpha=*/scale)
+                                              : torch::bmm(as_batch(q), keys_t) * scale;
   // Softmax statistics in float32 under bfloat16 autocast (model/precision.h).
   torch::Tensor weights = torch::softmax(at_least_float32(scores), -1);
   weights = fast_dropout(weights, options.dropout(), is_training());

@@ -28,6 +28,9 @@ struct Scratch {
   std::vector<float> values;   // (keys, width) widened to float32
 };
 
+// The keys rounded up to whole registers: the width of a row of scores.
+int64_t padded_keys(const FewRowAttentionShape& shape) { return (shape.keys + kLanes - 1) / kLanes * kLanes; }
+
 struct Head {
   const uint16_t *q, *k, *v;
   const float* bias;  // null for none
@@ -51,7 +54,7 @@ constexpr int kMixRows = 6;     // query rows of a tile of the weighted sum of v
 constexpr int kMixColumns = 4;  // ... by 4 registers of 16 columns: 24 registers
 
 MS_AVX512_BF16 void pack_keys(const FewRowAttentionShape& shape, const HeadRows& k, const uint16_t* keys, Scratch& scratch) {
-  const int64_t pairs = shape.width / 2, padded = (shape.keys + kLanes - 1) / kLanes * kLanes;
+  const int64_t pairs = shape.width / 2, padded = padded_keys(shape);
   scratch.keys.assign(static_cast<size_t>(pairs * padded), 0);
   for (int64_t s = 0; s < shape.keys; ++s) {
     const uint16_t* row = keys + s * k.row_stride;
@@ -62,7 +65,7 @@ MS_AVX512_BF16 void pack_keys(const FewRowAttentionShape& shape, const HeadRows&
 // scale · q · kᵀ + bias for up to kScoreRows query rows from `first`, -inf past the keys.
 MS_AVX512_BF16 void score_tile(const FewRowAttentionShape& shape, const HeadRows& q, const HeadBias* bias,
                                const Head& head, float scale, int64_t first, Scratch& scratch) {
-  const int64_t pairs = shape.width / 2, padded = (shape.keys + kLanes - 1) / kLanes * kLanes;
+  const int64_t pairs = shape.width / 2, padded = padded_keys(shape);
   const int64_t rows = std::min<int64_t>(kScoreRows, shape.queries - first);
   const __m512 minus_infinity = _mm512_set1_ps(-std::numeric_limits<float>::infinity());
   for (int64_t block = 0; block < padded; block += kLanes) {
@@ -115,7 +118,7 @@ MS_AVX512_BF16 void softmax_row(float* w, int64_t padded) {
 // `column`: weights · values, rounded to bfloat16 into the merged heads.
 MS_AVX512_BF16 void mix_tile(const FewRowAttentionShape& shape, const Head& head, int64_t first, int64_t column,
                              const Scratch& scratch) {
-  const int64_t padded = (shape.keys + kLanes - 1) / kLanes * kLanes;
+  const int64_t padded = padded_keys(shape);
   const int64_t rows = std::min<int64_t>(kMixRows, shape.queries - first);
   const int64_t registers = std::min<int64_t>(kMixColumns, (shape.width - column) / kLanes);
   __m512 sums[kMixRows][kMixColumns];
@@ -141,7 +144,7 @@ MS_AVX512_BF16 void mix_tile(const FewRowAttentionShape& shape, const Head& head
 
 MS_AVX512_BF16 void attend(const FewRowAttentionShape& shape, const HeadRows& q, const HeadRows& k, const HeadRows& v,
                            const HeadBias* bias, float scale, const Head& head, Scratch& scratch) {
-  const int64_t padded = (shape.keys + kLanes - 1) / kLanes * kLanes;
+  const int64_t padded = padded_keys(shape);
   pack_keys(shape, k, head.k, scratch);
   scratch.weights.resize(static_cast<size_t>(shape.queries * padded));
   for (int64_t first = 0; first < shape.queries; first += kScoreRows) score_tile(shape, q, bias, head, scale, first, scratch);
