@@ -26,6 +26,7 @@ struct TileArguments {
   const float* residual;  // (M, N) or null
   void* out;              // (M, N)
   int64_t n, first_row, column;
+  int64_t prefetch_bytes;  // how far ahead of `weights` the stream is fetched
 };
 
 }  // namespace
@@ -67,11 +68,12 @@ MS_AVX512_BF16 inline __m512 activate(__m512 v, Epilogue epilogue) {
 // One pair of K's values for every row of the tile, both 16-column registers: `x` the
 // tile's first row, `p` the pair (the last one, of a single value, where `Last`).
 template <int Rows, bool Last>
-MS_AVX512_BF16 inline void accumulate(__m512 (&sums)[Rows][2], const uint16_t* w, const uint16_t* x, int64_t k, int64_t p) {
+MS_AVX512_BF16 inline void accumulate(__m512 (&sums)[Rows][2], const uint16_t* w, const uint16_t* x, int64_t k, int64_t p,
+                                      int64_t prefetch_bytes) {
   const __m512bh w0 = reinterpret_cast<__m512bh>(_mm512_load_si512(w));
   const __m512bh w1 = reinterpret_cast<__m512bh>(_mm512_load_si512(w + 32));
-  _mm_prefetch(reinterpret_cast<const char*>(w) + kPrefetchBytes, _MM_HINT_T0);
-  _mm_prefetch(reinterpret_cast<const char*>(w) + kPrefetchBytes + 64, _MM_HINT_T0);
+  _mm_prefetch(reinterpret_cast<const char*>(w) + prefetch_bytes, _MM_HINT_T0);
+  _mm_prefetch(reinterpret_cast<const char*>(w) + prefetch_bytes + 64, _MM_HINT_T0);
 #pragma GCC unroll 12
   for (int r = 0; r < Rows; ++r) {
     int32_t pair = 0;
@@ -91,8 +93,10 @@ MS_AVX512_BF16 void tile(const TileArguments& a) {
   __m512 sums[Rows][2];
   for (int r = 0; r < Rows; ++r) sums[r][0] = sums[r][1] = _mm512_setzero_ps();
   const int64_t whole = a.k / 2;
-  for (int64_t p = 0; p < whole; ++p) accumulate<Rows, false>(sums, a.weights + p * 2 * kColumns, a.x, a.k, p);
-  if (whole < a.pairs) accumulate<Rows, true>(sums, a.weights + whole * 2 * kColumns, a.x, a.k, whole);  // an odd K
+  for (int64_t p = 0; p < whole; ++p)
+    accumulate<Rows, false>(sums, a.weights + p * 2 * kColumns, a.x, a.k, p, a.prefetch_bytes);
+  if (whole < a.pairs)  // an odd K
+    accumulate<Rows, true>(sums, a.weights + whole * 2 * kColumns, a.x, a.k, whole, a.prefetch_bytes);
 
   const std::array<__mmask16, 2> lanes = {first_lanes(a.n - a.column), first_lanes(a.n - a.column - 16)};
   for (int r = 0; r < Rows; ++r)
@@ -183,12 +187,17 @@ void FewRowMatmul::run(const uint16_t* x, int64_t m, Epilogue epilogue, const fl
   if (m < 0 || m > kMaxRows)
     throw std::invalid_argument("FewRowMatmul: at most " + std::to_string(kMaxRows) + " rows, got " + std::to_string(m));
   // The threads split the column blocks: each reads its share of the weight once.
+  // The first row tile of a block streams its weights from memory, fetched a little
+  // ahead; the later ones reread them from the cache while fetching the next block's, so
+  // that memory keeps streaming while they compute.
+  const int64_t block_bytes = pairs_ * 2 * kColumns * static_cast<int64_t>(sizeof(uint16_t));
   at::parallel_for(0, blocks_, /*grain_size=*/2, [&](int64_t begin, int64_t end) {
     for (int64_t block = begin; block < end; ++block)
       for (int64_t row = 0; row < m; row += kRowsPerTile) {
+        const int64_t ahead = row == 0 ? kPrefetchBytes : block + 1 < end ? block_bytes : 0;
         const TileArguments arguments{x + row * k_, k_, pairs_, packed_ + block * pairs_ * 2 * kColumns,
                                       bias_.data() + block * kColumns, epilogue, residual, out, n_, row,
-                                      block * kColumns};
+                                      block * kColumns, ahead};
         run_tile(std::min<int64_t>(kRowsPerTile, m - row), arguments);
       }
   });
