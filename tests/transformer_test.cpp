@@ -154,6 +154,36 @@ TEST(Decoding, TopKSamplingDrawsEachKeptCodeWithItsSoftmaxProbability) {
   }
 }
 
+TEST(Decoding, AGuidedDrawIsGuidanceSamplingAndTheSoftmaxOfTheDrawnCode) {
+  // What decode_base_layer and decode_residual_layers do each step, composed from the
+  // tensor operators, against draw_guided_codes (which fuses them on CPU rows where it
+  // can) from the same generator state: the same codes, the same probabilities.
+  torch::manual_seed(3);
+  const int64_t b = 2, length = 24, codes = 1024;
+  const torch::Tensor needed = torch::rand({b, length}).lt(0.6);
+  const torch::Tensor current = torch::randint(codes, {b, length}, torch::kInt64);
+  for (const auto type : {torch::kFloat, torch::kBFloat16})
+    for (const double scale : {1.0, 4.0})
+      for (const double fraction : {0.1, 0.0}) {
+        const SamplingOptions sampling{0.8, fraction, true};
+        const torch::Tensor both = (3 * torch::randn({2 * b, length, codes})).to(type);
+        torch::manual_seed(41);
+        const GuidedDraw draw = draw_guided_codes(both, scale, sampling, needed, current, true);
+        torch::manual_seed(41);
+        const torch::Tensor logits = guided(both.narrow(0, 0, b), both.narrow(0, b, b), scale);
+        const torch::Tensor drawn = sample_codes(logits, sampling);
+        const torch::Tensor p = torch::softmax(logits, -1).gather(-1, drawn.unsqueeze(-1)).squeeze(-1);
+        const std::string where = std::string(type == torch::kFloat ? "float32" : "bfloat16") + " scale " +
+                                  std::to_string(scale) + " top-k " + std::to_string(fraction);
+        EXPECT_TRUE(draw.codes.equal(torch::where(needed, drawn, current))) << where;
+        EXPECT_LT(max_abs_diff(draw.confidence, p.masked_fill(~needed, 0.0)), 1e-6 * p.max().item<double>()) << where;
+        EXPECT_GT(p.masked_select(needed).min().item<double>(), 0.0) << where;
+        EXPECT_EQ(draw.codes.scalar_type(), torch::kInt64);
+        torch::manual_seed(41);
+        EXPECT_TRUE(draw_guided_codes(both, scale, sampling, needed, current, false).codes.equal(draw.codes)) << where;
+      }
+}
+
 TEST(Decoding, MemoryTokensAreNeverChangedAndDecodingIsDeterministic) {
   MaskTransformer mask(MaskTransformerOptions().codebook_size(kCodes).backbone(backbone(ConditionMode::kCrossAttention, 2)));
   ResidualTransformer residual(ResidualTransformerOptions().codebook_size(kCodes).num_quantizers(3).backbone(backbone(ConditionMode::kCrossAttention, 2)));

@@ -6,9 +6,10 @@
 #include <cstdint>
 
 // GCC 12's AVX-512 intrinsics start some results from _mm512_undefined_ps(), which its
-// -Wmaybe-uninitialized reports at every use.
+// -Wmaybe-uninitialized (and, in the reductions, -Wuninitialized) reports at every use.
 #if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
 #endif
 
 // The kernels are compiled for AVX-512 BF16 whatever the build's target;

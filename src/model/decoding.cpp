@@ -8,8 +8,13 @@
 #include <tuple>
 #include <vector>
 
+#include "src/model/few_row_matmul.h"
 #include "src/model/precision.h"
 #include "src/model/text_features.h"
+
+#if defined(__x86_64__)
+#include "src/model/avx512_math.h"
+#endif
 
 namespace ms::model {
 
@@ -26,46 +31,63 @@ uint32_t order_key(float value) {
   return bits ^ (static_cast<uint32_t>(-static_cast<int32_t>(bits >> 31)) | 0x80000000u);
 }
 
-// The k largest entries of each row of a CPU float32 (rows, n), as (values, indices)
-// (rows, k) in index order; among entries tied at the k-th largest value, the first.
-// LibTorch's CPU topk is an nth_element whose comparisons mispredict on fresh logits
-// (233 µs at 24 × 1,024, k = 103, against 40-60 µs on one tensor again and again: a loop
-// benchmark flatters it). Here the k-th largest key is found by a histogram of each key's
-// top 11 bits, then an nth_element among the few keys of its bucket, and the kept entries
-// are gathered without data-dependent branches: 86 µs on the same fresh logits.
-std::tuple<torch::Tensor, torch::Tensor> top_k_rows(const torch::Tensor& logits, int64_t k) {
-  const int64_t rows = logits.size(0), n = logits.size(1);
-  const torch::Tensor values = torch::empty({rows, k}, logits.options());
-  const torch::Tensor indices = torch::empty({rows, k}, logits.options().dtype(torch::kInt64));
-  std::vector<uint32_t> keys(static_cast<size_t>(n)), bucket(static_cast<size_t>(n));
-  std::vector<int64_t> kept(static_cast<size_t>(n));  // written at taken <= k < n
-  std::vector<int64_t> count(2048);
-  for (int64_t r = 0; r < rows; ++r) {
-    const float* row = logits.data_ptr<float>() + r * n;
-    for (int64_t i = 0; i < n; ++i) keys[i] = order_key(row[i]);
-    std::fill(count.begin(), count.end(), 0);
-    for (int64_t i = 0; i < n; ++i) ++count[keys[i] >> 21];
+// The k largest of n floats, for one row after another: their indices in index order;
+// among entries tied at the k-th largest value, the first. LibTorch's CPU topk is an
+// nth_element whose comparisons mispredict on fresh logits (233 µs at 24 × 1,024,
+// k = 103, against 40-60 µs on one tensor again and again: a loop benchmark flatters it).
+// Here the k-th largest key is found by a histogram of each key's top 11 bits, then an
+// nth_element among the few keys of its bucket, and the kept entries are gathered without
+// data-dependent branches: 86 µs on the same fresh logits.
+class LargestK {
+ public:
+  explicit LargestK(int64_t n)
+      : keys_(static_cast<size_t>(n)), bucket_(static_cast<size_t>(n)), kept_(static_cast<size_t>(n)), count_(2048) {}
+
+  // The indices of the k largest of `row` (n values), 1 <= k <= n.
+  const int64_t* select(const float* row, int64_t k) {
+    const auto n = static_cast<int64_t>(keys_.size());
+    for (int64_t i = 0; i < n; ++i) keys_[i] = order_key(row[i]);
+    std::fill(count_.begin(), count_.end(), 0);
+    for (int64_t i = 0; i < n; ++i) ++count_[keys_[i] >> 21];
     uint32_t digit = 2047;
     int64_t rank = k;  // the wanted key's rank, from the top, within the keys of `digit`
-    while (count[digit] < rank) rank -= count[digit--];
+    while (count_[digit] < rank) rank -= count_[digit--];
     int64_t in_bucket = 0;
     for (int64_t i = 0; i < n; ++i) {
-      bucket[in_bucket] = keys[i];
-      in_bucket += (keys[i] >> 21) == digit;
+      bucket_[in_bucket] = keys_[i];
+      in_bucket += (keys_[i] >> 21) == digit;
     }
-    const auto first = bucket.begin(), last = first + in_bucket;
+    const auto first = bucket_.begin(), last = first + in_bucket;
     std::nth_element(first, first + (rank - 1), last, std::greater<uint32_t>());
     const uint32_t threshold = first[rank - 1];
     // Above the threshold: k - rank in higher buckets, and the bucket's keys greater than it.
     int64_t above = k - rank;
     for (auto it = first; it != last; ++it) above += *it > threshold;
     int64_t ties_left = k - above, taken = 0;
-    for (int64_t i = 0; i < n; ++i) {
-      const bool tie = keys[i] == threshold;
-      kept[taken] = i;
-      taken += (keys[i] > threshold) | (tie & (ties_left > 0));
+    for (int64_t i = 0; i < n; ++i) {  // kept_ is written at taken <= k < n
+      const bool tie = keys_[i] == threshold;
+      kept_[taken] = i;
+      taken += (keys_[i] > threshold) | (tie & (ties_left > 0));
       ties_left -= tie;
     }
+    return kept_.data();
+  }
+
+ private:
+  std::vector<uint32_t> keys_, bucket_;
+  std::vector<int64_t> kept_, count_;
+};
+
+// The k largest entries of each row of a CPU float32 (rows, n), as (values, indices)
+// (rows, k) in index order.
+std::tuple<torch::Tensor, torch::Tensor> top_k_rows(const torch::Tensor& logits, int64_t k) {
+  const int64_t rows = logits.size(0), n = logits.size(1);
+  const torch::Tensor values = torch::empty({rows, k}, logits.options());
+  const torch::Tensor indices = torch::empty({rows, k}, logits.options().dtype(torch::kInt64));
+  LargestK largest(n);
+  for (int64_t r = 0; r < rows; ++r) {
+    const float* row = logits.data_ptr<float>() + r * n;
+    const int64_t* kept = largest.select(row, k);
     float* out_values = values.data_ptr<float>() + r * k;
     int64_t* out_indices = indices.data_ptr<int64_t>() + r * k;
     for (int64_t j = 0; j < k; ++j) {
@@ -75,6 +97,88 @@ std::tuple<torch::Tensor, torch::Tensor> top_k_rows(const torch::Tensor& logits,
   }
   return {values, indices};
 }
+
+int64_t kept_count(const SamplingOptions& options, int64_t codes) {
+  return options.top_k_fraction > 0
+             ? std::max<int64_t>(1, static_cast<int64_t>(std::ceil(options.top_k_fraction * codes)))
+             : codes;
+}
+
+// log(-log(u)), u ~ U(0, 1) clamped to [1e-20, 1]: minus the Gumbel noise of `sizes`
+// draws, in the order and with the operators sample_codes draws them.
+torch::Tensor log_minus_log_uniform(at::IntArrayRef sizes) {
+  return torch::rand(sizes).clamp_(1e-20, 1.0).log_().neg_().log_();
+}
+
+#if defined(__x86_64__)
+// The largest of n floats and Σ e^(x - largest): a softmax's statistics.
+MS_AVX512_BF16 std::pair<float, float> softmax_statistics(const float* x, int64_t n) {
+  __m512 largest = _mm512_set1_ps(-INFINITY);
+  for (int64_t i = 0; i < n; i += 16) {
+    const __mmask16 lanes = avx512::first_lanes(n - i);
+    largest = _mm512_mask_max_ps(largest, lanes, largest, _mm512_maskz_loadu_ps(lanes, x + i));
+  }
+  const float top = _mm512_reduce_max_ps(largest);
+  __m512 sum = _mm512_setzero_ps();
+  for (int64_t i = 0; i < n; i += 16) {
+    const __mmask16 lanes = avx512::first_lanes(n - i);
+    const __m512 e = avx512::exp_ps(_mm512_sub_ps(_mm512_maskz_loadu_ps(lanes, x + i), _mm512_set1_ps(top)));
+    sum = _mm512_mask_add_ps(sum, lanes, sum, e);
+  }
+  return {top, _mm512_reduce_add_ps(sum)};
+}
+
+// draw_guided_codes on raw CPU rows: guidance, top-k, the Gumbel-max draw and the drawn
+// code's probability fused per position, and only at the positions that keep their
+// draw. The same arithmetic as the tensor path, whose noise it draws alike.
+template <typename Logit>
+GuidedDraw draw_on_rows(const torch::Tensor& both, double scale, const SamplingOptions& options, const torch::Tensor& needed,
+                        const torch::Tensor& current, bool with_confidence) {
+  const int64_t b = needed.size(0), length = needed.size(1), codes = both.size(2), k = kept_count(options, codes);
+  const torch::Tensor lnl = log_minus_log_uniform({b, length, k});
+  const torch::Tensor drawn = torch::empty({b, length}, torch::kInt64).copy_(current);
+  const torch::Tensor confidence = with_confidence ? torch::zeros({b, length}) : torch::Tensor();
+  const torch::Tensor need = needed.to(torch::kBool).contiguous();
+  const bool* needs = need.data_ptr<bool>();
+  const float* noise_rows = lnl.data_ptr<float>();
+  int64_t* codes_out = drawn.data_ptr<int64_t>();
+  float* confidence_out = with_confidence ? confidence.data_ptr<float>() : nullptr;
+  const auto* logits = reinterpret_cast<const Logit*>(both.data_ptr());
+  const float guidance = static_cast<float>(scale), temperature = static_cast<float>(std::max(options.temperature, 1e-10));
+  std::vector<float> row(static_cast<size_t>(codes));
+  std::vector<int64_t> all(static_cast<size_t>(codes));
+  for (int64_t i = 0; i < codes; ++i) all[i] = i;
+  LargestK largest(codes);
+  for (int64_t position = 0; position < b * length; ++position) {
+    if (!needs[position]) continue;
+    const Logit* c = logits + position * codes;
+    const Logit* u = logits + (b * length + position) * codes;  // the unconditional half
+    if (scale == 1.0) {
+      for (int64_t i = 0; i < codes; ++i) row[i] = static_cast<float>(c[i]);
+    } else {
+      for (int64_t i = 0; i < codes; ++i) {
+        const float ci = static_cast<float>(c[i]), ui = static_cast<float>(u[i]);
+        row[i] = ui + guidance * (ci - ui);
+      }
+    }
+    const int64_t* kept = k < codes ? largest.select(row.data(), k) : all.data();
+    const float* noise = noise_rows + position * k;
+    int64_t best = 0;  // the first largest, as argmax
+    float best_value = row[kept[0]] / temperature - noise[0];
+    for (int64_t j = 1; j < k; ++j) {
+      const float value = row[kept[j]] / temperature - noise[j];
+      if (value > best_value) best = j, best_value = value;
+    }
+    const int64_t code = kept[best];
+    codes_out[position] = code;
+    if (confidence_out) {
+      const auto [top, sum] = softmax_statistics(row.data(), codes);
+      confidence_out[position] = std::exp(row[code] - top) / sum;
+    }
+  }
+  return {drawn, confidence};
+}
+#endif
 
 TextFeatures repeat_twice(const TextFeatures& f) {
   return {torch::cat({f.pooled, f.pooled}), torch::cat({f.tokens, f.tokens}),
@@ -110,10 +214,7 @@ torch::Tensor guided(const torch::Tensor& conditional_logits, const torch::Tenso
 
 torch::Tensor sample_codes(const torch::Tensor& logits_in, const SamplingOptions& options) {
   const torch::Tensor logits = at_least_float32(logits_in);
-  const int64_t codes = logits.size(-1);
-  const int64_t k = options.top_k_fraction > 0
-                        ? std::max<int64_t>(1, static_cast<int64_t>(std::ceil(options.top_k_fraction * codes)))
-                        : codes;
+  const int64_t codes = logits.size(-1), k = kept_count(options, codes);
   // Draw among the k largest logits only (unsorted: the order does not matter), then map
   // back to codes: the same distribution as masking the others to -inf, with the noise
   // and the softmax over k entries instead of all of them (7.8x faster at 24 x 1,024, k = 103);
@@ -132,8 +233,7 @@ torch::Tensor sample_codes(const torch::Tensor& logits_in, const SamplingOptions
   const double temperature = std::max(options.temperature, 1e-10);
   torch::Tensor drawn;
   if (options.gumbel) {
-    const torch::Tensor u = torch::rand_like(kept).clamp(1e-20, 1.0);
-    drawn = (kept / temperature - torch::log(-torch::log(u))).argmax(-1, /*keepdim=*/true);
+    drawn = (kept / temperature - log_minus_log_uniform(kept.sizes())).argmax(-1, /*keepdim=*/true);
   } else {
     const torch::Tensor probs = torch::softmax(kept / temperature, -1);
     std::vector<int64_t> sizes = probs.sizes().vec();
@@ -141,6 +241,25 @@ torch::Tensor sample_codes(const torch::Tensor& logits_in, const SamplingOptions
     drawn = torch::multinomial(probs.reshape({-1, probs.size(-1)}), 1).view(sizes);
   }
   return (index.defined() ? index.gather(-1, drawn) : drawn).squeeze(-1);
+}
+
+GuidedDraw draw_guided_codes(const torch::Tensor& both, double scale, const SamplingOptions& options,
+                             const torch::Tensor& needed, const torch::Tensor& current, bool with_confidence) {
+  const int64_t b = needed.size(0);
+#if defined(__x86_64__)
+  if (both.is_cpu() && options.gumbel && both.is_contiguous() && FewRowMatmul::supported()) {
+    if (both.scalar_type() == torch::kFloat)
+      return draw_on_rows<float>(both, scale, options, needed, current, with_confidence);
+    if (both.scalar_type() == torch::kBFloat16)
+      return draw_on_rows<c10::BFloat16>(both, scale, options, needed, current, with_confidence);
+  }
+#endif
+  const torch::Tensor logits = guided(both.narrow(0, 0, b), both.narrow(0, b, b), scale);
+  const torch::Tensor drawn = sample_codes(logits, options);
+  GuidedDraw draw{torch::where(needed, drawn, current), {}};
+  if (with_confidence)
+    draw.confidence = torch::softmax(logits, -1).gather(-1, drawn.unsqueeze(-1)).squeeze(-1).masked_fill(~needed, 0.0);
+  return draw;
 }
 
 TextContext guidance_context(ConditionedTransformer& backbone, const TextFeatures& text) {
@@ -170,11 +289,10 @@ torch::Tensor decode_base_layer(MaskTransformer& model, const TextContext& text,
     const torch::Tensor count = torch::round(std::cos(M_PI / 2 * progress) * target_lengths.to(torch::kFloat)).clamp_min(1);
     const torch::Tensor masked = ranks(scores).lt(count.unsqueeze(1).to(ids.device())) & target;
     ids = torch::where(masked, torch::full_like(ids, model->options.mask_id()), ids);
-    const torch::Tensor both = model(torch::cat({ids, ids}), memory_lengths_2, text);
-    const torch::Tensor logits = guided(both.narrow(0, 0, b), both.narrow(0, b, b), options.mask_guidance);
-    const torch::Tensor predicted = sample_codes(logits, options.sampling);
-    ids = torch::where(masked, predicted, ids);
-    scores = torch::softmax(logits, -1).gather(2, predicted.unsqueeze(2)).squeeze(2).masked_fill(~masked, pinned);
+    const GuidedDraw draw = draw_guided_codes(model(torch::cat({ids, ids}), memory_lengths_2, text), options.mask_guidance,
+                                              options.sampling, masked, ids, /*with_confidence=*/true);
+    ids = draw.codes;
+    scores = draw.confidence.masked_fill(~masked, pinned);
   }
   return ids;
 }
@@ -188,8 +306,8 @@ torch::Tensor decode_residual_layers(ResidualTransformer& model, const TextConte
   for (int64_t k = 1; k < q; ++k) {
     const torch::Tensor layers = torch::full({2 * b}, k, codes.options());
     const torch::Tensor both = model(torch::cat({codes, codes}), layers, memory_lengths_2, padding_2, text);
-    const torch::Tensor logits = guided(both.narrow(0, 0, b), both.narrow(0, b, b), options.residual_guidance);
-    codes.select(1, k).copy_(torch::where(target, sample_codes(logits, options.sampling), codes.select(1, k)));
+    codes.select(1, k).copy_(
+        draw_guided_codes(both, options.residual_guidance, options.sampling, target, codes.select(1, k), false).codes);
   }
   return codes;
 }

@@ -27,6 +27,18 @@ torch::Tensor guided(const torch::Tensor& conditional, const torch::Tensor& unco
 // Codes drawn from (B, L, K) logits.
 torch::Tensor sample_codes(const torch::Tensor& logits, const SamplingOptions& options);
 
+// One decoding step's draw from a guided pass's logits `both` (2B, L, K), B conditional
+// rows then B unconditional: at each `needed` (B, L) position a code drawn by
+// sample_codes from guided(conditional, unconditional, scale), `current` (B, L) kept
+// elsewhere; with `with_confidence`, the drawn code's probability under the softmax of
+// the guided logits there (0 elsewhere), which the mask transformer re-masks by.
+struct GuidedDraw {
+  torch::Tensor codes;       // (B, L) int64
+  torch::Tensor confidence;  // (B, L) float32, or undefined
+};
+GuidedDraw draw_guided_codes(const torch::Tensor& both, double scale, const SamplingOptions& options,
+                             const torch::Tensor& needed, const torch::Tensor& current, bool with_confidence);
+
 // The batch for guided decoding: B conditional then B unconditional contexts.
 TextContext guidance_context(ConditionedTransformer& backbone, const TextFeatures& text);
 
