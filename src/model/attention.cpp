@@ -84,7 +84,7 @@ torch::Tensor MultiheadAttentionImpl::project(const torch::Tensor& x, Rows rows)
 
 bool MultiheadAttentionImpl::add_on_few_row_kernels(const torch::Tensor& probe, const uint16_t* h, int64_t batch,
                                                     int64_t length, const KeyValue* cross, const torch::Tensor& bias,
-                                                    float* x) {
+                                                    const float* residual, float* out) {
   const int64_t w = options.width(), heads = options.heads(), rows = batch * length;
   const PackedMatmul* projection = packed_for(packed_[cross ? kQueries : kAll], probe, in_proj_weight);
   const FewRowMatmul* project_kernels = projection ? projection->few_row_kernels(rows) : nullptr;
@@ -105,7 +105,7 @@ bool MultiheadAttentionImpl::add_on_few_row_kernels(const torch::Tensor& probe, 
   project_kernels->multiply(h, rows, Epilogue::kNone, projected.data());
   few_row_attention(shape, q, k, v, kernel.get(), static_cast<float>(attention_scale(options)),
                     merged.data());
-  out_kernels->multiply_plus(merged.data(), rows, x, x);  // each sum reads its residual before it is stored
+  out_kernels->multiply_plus(merged.data(), rows, residual, out);
   return true;
 }
 

@@ -47,11 +47,12 @@ class MultiheadAttentionImpl : public torch::nn::Cloneable<MultiheadAttentionImp
   void pack_for_inference();
   // attend() (`cross`) or self-attention (null) for an inference pass that keeps its rows
   // in its own buffers (model/few_row_block.h), all on the few-row kernels:
-  // x += out_proj(attention(h)) in place, `h` (batch, length, W) bfloat16 rows (normalised),
-  // `x` (batch · length, W) float32; `probe` a tensor of x's type and device for the packed
-  // weights' checks. False, with `x` untouched, where those kernels do not take it.
+  // out = residual + out_proj(attention(h)), `h` (batch, length, W) bfloat16 rows
+  // (normalised), `residual` and `out` (batch · length, W) float32, `out` may be
+  // `residual`; `probe` a tensor of their type and device for the packed weights' checks.
+  // False, with `out` untouched, where those kernels do not take it.
   bool add_on_few_row_kernels(const torch::Tensor& probe, const uint16_t* h, int64_t batch, int64_t length,
-                              const KeyValue* cross, const torch::Tensor& bias, float* x);
+                              const KeyValue* cross, const torch::Tensor& bias, const float* residual, float* out);
 
   AttentionOptions options;
   torch::Tensor in_proj_weight, in_proj_bias;

@@ -121,36 +121,53 @@ TextContext ConditionedTransformerImpl::encode_text(const TextFeatures& text, co
   const torch::Tensor projected = text_token_projection(tokens);
   for (const auto& block : *blocks)
     context.cross.push_back(block->as<TransformerBlockImpl>()->cross_attention->project_key_value(projected));
-  context.cross_bias = padding_bias(padding, projected.scalar_type());
+  // In the type of the states of the model's own (non-product) parameters: float32 under
+  // bfloat16 autocast, which every attention path takes (the few-row kernels read it as
+  // is, converted on every call where it is bfloat16).
+  context.cross_bias = padding_bias(padding, position_embedding->weight.scalar_type());
   return context;
 }
 
-torch::Tensor ConditionedTransformerImpl::forward(const torch::Tensor& embeddings, const torch::Tensor& memory_lengths,
-                                                  const torch::Tensor& padding_in, const TextContext& text) {
-  const int64_t b = embeddings.size(0), length = embeddings.size(1), w = options.width(), r = options.compression();
+SequenceLayout ConditionedTransformerImpl::layout(const torch::Tensor& memory_lengths, const torch::Tensor& padding_in) {
+  const int64_t b = padding_in.size(0), length = padding_in.size(1), r = options.compression();
   TORCH_CHECK(length % r == 0 && length <= options.max_tokens(), "sequence of ", length,
               " tokens: must be a multiple of ", r, " and at most ", options.max_tokens());
   const torch::Tensor positions = torch::arange(length, memory_lengths.options());
   torch::Tensor segment = positions.unsqueeze(0).ge(memory_lengths.unsqueeze(1)).to(torch::kInt64);
-  torch::Tensor padding = padding_in, x = embeddings;
+  torch::Tensor padding = padding_in;
   if (r > 1) {
-    x = compress(x.reshape({b, length / r, r * w}));
     segment = segment.view({b, length / r, r}).select(2, 0);
     padding = padding.view({b, length / r, r}).all(2);
   }
-  const int64_t n = length / r;
-  x = x + position_embedding(torch::arange(n, segment.options())).unsqueeze(0) + segment_embedding(segment);
+  SequenceLayout layout;
+  layout.added = position_embedding(torch::arange(length / r, segment.options())).unsqueeze(0) + segment_embedding(segment);
+  if (options.condition() == ConditionMode::kInContext)
+    padding = torch::cat({torch::zeros({b, 1}, padding.options()), padding}, 1);
+  // The states the bias is added to have the embeddings' type (their sum with them).
+  layout.self_bias = padding_bias(padding, position_embedding->weight.scalar_type());
+  return layout;
+}
+
+torch::Tensor ConditionedTransformerImpl::forward(const torch::Tensor& embeddings, const torch::Tensor& memory_lengths,
+                                                  const torch::Tensor& padding, const TextContext& text) {
+  return forward_with_layout(embeddings, layout(memory_lengths, padding), text);
+}
+
+torch::Tensor ConditionedTransformerImpl::forward_with_layout(const torch::Tensor& embeddings, const SequenceLayout& layout,
+                                                  const TextContext& text) {
+  const int64_t b = embeddings.size(0), length = embeddings.size(1), w = options.width(), r = options.compression();
+  const int64_t n = layout.added.size(1);
+  TORCH_CHECK(length == n * r, "a sequence of ", length, " tokens given the layout of ", n * r);
+  torch::Tensor x = (r > 1 ? compress(embeddings.reshape({b, n, r * w})) : embeddings) + layout.added;
   const bool in_context = options.condition() == ConditionMode::kInContext;
   if (in_context) {
-    const torch::Tensor text_position = torch::full({1}, options.max_tokens() / r, segment.options());
+    const torch::Tensor text_position = torch::full({1}, options.max_tokens() / r, torch::TensorOptions(torch::kInt64).device(x.device()));
     x = torch::cat({(text.pooled + position_embedding(text_position)).unsqueeze(1), x}, 1);
-    padding = torch::cat({torch::zeros({b, 1}, padding.options()), padding}, 1);
   }
-  const torch::Tensor self_bias = padding_bias(padding, x.scalar_type());
   for (size_t i = 0; i < blocks->size(); ++i)
-    x = blocks[i]->as<TransformerBlockImpl>()->forward(x, self_bias, text.cross.empty() ? nullptr : &text.cross[i],
+    x = blocks[i]->as<TransformerBlockImpl>()->forward(x, layout.self_bias, text.cross.empty() ? nullptr : &text.cross[i],
                                                      text.cross_bias, text.pooled);
-  x = final_norm(x);
+  x = final_norm->forward_for_products(x);
   if (in_context) x = x.narrow(1, 1, n);
   if (r > 1) x = expand(x).reshape({b, length, w});
   return x;

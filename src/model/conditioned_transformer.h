@@ -39,6 +39,15 @@ struct TextContext {
   torch::Tensor cross_bias;             // (B, 1, 1, S) hiding padded text tokens
 };
 
+// Where a batch's positions stand: the position and segment embeddings added to the
+// (compressed) token embeddings, and the bias hiding padded positions from
+// self-attention. It depends on the memory lengths and the padding only, so the passes of
+// one decoding, which change codes but never those, share one.
+struct SequenceLayout {
+  torch::Tensor added;      // (B, L / R, width)
+  torch::Tensor self_bias;  // (B, 1, 1, L / R), one column more with an in-context text token
+};
+
 class TransformerBlockImpl : public torch::nn::Cloneable<TransformerBlockImpl> {
  public:
   explicit TransformerBlockImpl(TransformerOptions options);
@@ -71,8 +80,13 @@ class ConditionedTransformerImpl : public torch::nn::Cloneable<ConditionedTransf
   // whose condition is replaced by the learned null condition (classifier-free guidance).
   TextContext encode_text(const TextFeatures& text, const torch::Tensor& drop = {});
 
-  // `embeddings` (B, L, width), L a multiple of R; `memory_lengths` (B) int64, multiples
-  // of R; `padding` (B, L) bool, true = padding. -> (B, L, width) final states.
+  // `memory_lengths` (B) int64, multiples of R; `padding` (B, L) bool, true = padding,
+  // L a multiple of R.
+  SequenceLayout layout(const torch::Tensor& memory_lengths, const torch::Tensor& padding);
+
+  // `embeddings` (B, L, width) laid out as `layout` says -> (B, L, width) final states,
+  // for the heads' products (bfloat16 where those run in bfloat16).
+  torch::Tensor forward_with_layout(const torch::Tensor& embeddings, const SequenceLayout& layout, const TextContext& text);
   torch::Tensor forward(const torch::Tensor& embeddings, const torch::Tensor& memory_lengths,
                         const torch::Tensor& padding, const TextContext& text);
 

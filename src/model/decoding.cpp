@@ -279,17 +279,24 @@ torch::Tensor decode_base_layer(MaskTransformer& model, const TextContext& text,
   const torch::Tensor target = positions.ge(m) & positions.lt(m + target_lengths.unsqueeze(1));
   torch::Tensor ids = torch::full({b, length}, model->options.pad_id(), long_options);
   ids.narrow(1, 0, m).copy_(memory);
-  const torch::Tensor memory_lengths = torch::full({b}, m, long_options);
-  const torch::Tensor memory_lengths_2 = torch::cat({memory_lengths, memory_lengths});
+  const torch::Tensor memory_lengths_2 = torch::full({2 * b}, m, long_options);
+  // The first iteration masks every target position, which holds [MASK] or a code from
+  // then on: the positions the model reads as padding (ids == [PAD]) stay those after the
+  // target, and one layout serves every pass.
+  const torch::Tensor padding = positions.ge(m + target_lengths.unsqueeze(1));
+  const SequenceLayout layout = model->backbone->layout(memory_lengths_2, torch::cat({padding, padding}));
+  const torch::Tensor lengths = target_lengths.to(torch::kFloat).unsqueeze(1);
   // Scores of positions that may be (re-)masked; everything else is pinned high.
   const double pinned = 1e5;
   torch::Tensor scores = torch::zeros({b, length}, torch::TensorOptions().device(ids.device())).masked_fill(~target, pinned);
   for (int64_t t = 0; t < options.iterations; ++t) {
-    const double progress = options.iterations == 1 ? 1.0 : static_cast<double>(t) / (options.iterations - 1);
-    const torch::Tensor count = torch::round(std::cos(M_PI / 2 * progress) * target_lengths.to(torch::kFloat)).clamp_min(1);
-    const torch::Tensor masked = ranks(scores).lt(count.unsqueeze(1).to(ids.device())) & target;
-    ids = torch::where(masked, torch::full_like(ids, model->options.mask_id()), ids);
-    const GuidedDraw draw = draw_guided_codes(model(torch::cat({ids, ids}), memory_lengths_2, text), options.mask_guidance,
+    // MoMask's schedule: round(cos(π p / 2) · n) positions masked, at least 1, at
+    // progress p = t / (M - 1) (its linspace(0, 1, M): 0 for M = 1, all masked).
+    const double progress = options.iterations == 1 ? 0.0 : static_cast<double>(t) / (options.iterations - 1);
+    const torch::Tensor count = torch::round(std::cos(M_PI / 2 * progress) * lengths).clamp_min(1);
+    const torch::Tensor masked = ranks(scores).lt(count) & target;
+    ids = ids.masked_fill(masked, model->options.mask_id());
+    const GuidedDraw draw = draw_guided_codes(model->forward_with_layout(torch::cat({ids, ids}), layout, text), options.mask_guidance,
                                               options.sampling, masked, ids, /*with_confidence=*/true);
     ids = draw.codes;
     scores = draw.confidence.masked_fill(~masked, pinned);
@@ -302,10 +309,10 @@ torch::Tensor decode_residual_layers(ResidualTransformer& model, const TextConte
                                      const torch::Tensor& target, const GenerationOptions& options) {
   const int64_t b = codes.size(0), q = codes.size(1);
   const torch::Tensor memory_lengths_2 = torch::cat({memory_lengths, memory_lengths});
-  const torch::Tensor padding_2 = torch::cat({padding, padding});
+  const SequenceLayout layout = model->backbone->layout(memory_lengths_2, torch::cat({padding, padding}));
   for (int64_t k = 1; k < q; ++k) {
     const torch::Tensor layers = torch::full({2 * b}, k, codes.options());
-    const torch::Tensor both = model(torch::cat({codes, codes}), layers, memory_lengths_2, padding_2, text);
+    const torch::Tensor both = model->forward_with_layout(torch::cat({codes, codes}), layers, memory_lengths_2, layout, text);
     codes.select(1, k).copy_(
         draw_guided_codes(both, options.residual_guidance, options.sampling, target, codes.select(1, k), false).codes);
   }

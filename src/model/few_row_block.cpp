@@ -15,14 +15,17 @@ torch::Tensor run_on_few_row_kernels(const FewRowBlock& block, const torch::Tens
                      (!block.cross || block.norm_cross->normalises_in_one_pass(x));
   if (rows == 0 || !up || !down || !norms) return {};
 
-  torch::Tensor y = x.clone();  // the residual stream, each branch added in place
+  // The residual stream: the first branch's sum with x, then each branch added in place.
+  torch::Tensor y = torch::empty_like(x);
   float* stream = y.data_ptr<float>();
   std::vector<uint16_t> h(static_cast<size_t>(rows * w)), hidden(static_cast<size_t>(rows * block.up->weight.size(0)));
-  block.norm_self->normalise_rows(stream, rows, h.data());
-  if (!block.self_attention->add_on_few_row_kernels(x, h.data(), b, t, nullptr, block.self_bias, stream)) return {};
+  const float* input = x.data_ptr<float>();
+  block.norm_self->normalise_rows(input, rows, h.data());
+  if (!block.self_attention->add_on_few_row_kernels(x, h.data(), b, t, nullptr, block.self_bias, input, stream)) return {};
   if (block.cross) {
     block.norm_cross->normalise_rows(stream, rows, h.data());
-    if (!block.cross_attention->add_on_few_row_kernels(x, h.data(), b, t, block.cross, block.cross_bias, stream)) return {};
+    if (!block.cross_attention->add_on_few_row_kernels(x, h.data(), b, t, block.cross, block.cross_bias, stream, stream))
+      return {};
   }
   block.norm_ffn->normalise_rows(stream, rows, h.data());
   const KernelClock clock;

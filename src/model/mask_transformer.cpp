@@ -19,8 +19,12 @@ void MaskTransformerImpl::reset() {
 
 torch::Tensor MaskTransformerImpl::forward(const torch::Tensor& ids, const torch::Tensor& memory_lengths,
                                            const TextContext& text) {
-  const torch::Tensor padding = ids.eq(options.pad_id());
-  return head(backbone(token_embedding(ids), memory_lengths, padding, text));
+  return forward_with_layout(ids, backbone->layout(memory_lengths, ids.eq(options.pad_id())), text);
+}
+
+torch::Tensor MaskTransformerImpl::forward_with_layout(const torch::Tensor& ids, const SequenceLayout& layout,
+                                                       const TextContext& text) {
+  return head(backbone->forward_with_layout(token_embedding(ids), layout, text));
 }
 
 }  // namespace ms::model

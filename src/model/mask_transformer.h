@@ -17,6 +17,8 @@ class MaskTransformerImpl : public torch::nn::Cloneable<MaskTransformerImpl> {
   // `ids` (B, L): memory codes, target codes / [MASK], [PAD]; `memory_lengths` (B).
   // -> logits over the K codes, (B, L, K).
   torch::Tensor forward(const torch::Tensor& ids, const torch::Tensor& memory_lengths, const TextContext& text);
+  // The same with the backbone's layout of `ids`' memory lengths and [PAD] positions.
+  torch::Tensor forward_with_layout(const torch::Tensor& ids, const SequenceLayout& layout, const TextContext& text);
 
   MaskTransformerOptions options;
   torch::nn::Embedding token_embedding{nullptr};

@@ -25,6 +25,12 @@ void ResidualTransformerImpl::reset() {
 torch::Tensor ResidualTransformerImpl::forward(const torch::Tensor& codes, const torch::Tensor& layers,
                                                const torch::Tensor& memory_lengths, const torch::Tensor& padding,
                                                const TextContext& text) {
+  return forward_with_layout(codes, layers, memory_lengths, backbone->layout(memory_lengths, padding), text);
+}
+
+torch::Tensor ResidualTransformerImpl::forward_with_layout(const torch::Tensor& codes, const torch::Tensor& layers,
+                                                           const torch::Tensor& memory_lengths,
+                                                           const SequenceLayout& layout, const TextContext& text) {
   const int64_t b = codes.size(0), q = codes.size(1), length = codes.size(2), k = options.codebook_size();
   // Position (b, i) sums the embeddings of its layers < k (<= k on memory positions): one
   // embedding bag of Q codes per position, each weighted 1 or 0, whose gradient adds
@@ -41,7 +47,7 @@ torch::Tensor ResidualTransformerImpl::forward(const torch::Tensor& codes, const
                                                                 /*scale_grad_by_freq=*/false, /*mode=sum*/ 0,
                                                                 /*sparse=*/false, kept));
   const torch::Tensor input = summed.view({b, length, -1}) + layer_embedding(layers).unsqueeze(1);
-  return project_to_codes(head(backbone(input, memory_lengths, padding, text)), layers);
+  return project_to_codes(head(backbone->forward_with_layout(input, layout, text)), layers);
 }
 
 torch::Tensor ResidualTransformerImpl::project_to_codes(const torch::Tensor& states, const torch::Tensor& layers) {

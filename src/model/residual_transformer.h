@@ -26,6 +26,10 @@ class ResidualTransformerImpl : public torch::nn::Cloneable<ResidualTransformerI
   // of layer `layers[b]`.
   torch::Tensor forward(const torch::Tensor& codes, const torch::Tensor& layers, const torch::Tensor& memory_lengths,
                         const torch::Tensor& padding, const TextContext& text);
+  // The same with the backbone's layout of `memory_lengths` and `padding`.
+  torch::Tensor forward_with_layout(const torch::Tensor& codes, const torch::Tensor& layers,
+                                    const torch::Tensor& memory_lengths, const SequenceLayout& layout,
+                                    const TextContext& text);
 
   // The input embedding of layer-j codes, which is also the output projection of layer j.
   torch::Tensor input_embedding(int64_t layer) { return code_embeddings[layer]; }
