@@ -8,6 +8,7 @@
 
 #include <cmath>
 
+#include "src/model/few_row_matmul.h"
 #include "src/model/precision.h"
 
 namespace ms::model {
@@ -38,6 +39,7 @@ void expect_bfloat16_of(const torch::Tensor& got, const torch::Tensor& expected)
 // row count of streaming's products, float32 and bfloat16 inputs, with and without the
 // affine parameters.
 TEST(LayerNorm, NormalisesStraightIntoBfloat16ForBfloat16Products) {
+  if (!FewRowMatmul::supported()) GTEST_SKIP() << "the one-pass norm needs AVX-512 BF16; forward_for_products is forward()";
   torch::manual_seed(11);
   for (int64_t width : {384, 71, 5})
     for (bool affine : {true, false}) {
@@ -57,6 +59,7 @@ TEST(LayerNorm, NormalisesStraightIntoBfloat16ForBfloat16Products) {
                   .to(type);
           const PrecisionScope bfloat16(Precision::kBFloat16, kCpu);
           torch::NoGradGuard no_grad;
+          ASSERT_TRUE(norm->normalises_in_one_pass(x));
           const torch::Tensor y = norm->forward_for_products(x);
           expect_bfloat16_of(y, reference(norm, x));
         }

@@ -265,6 +265,30 @@ TEST(ResidualTransformer, SamplesOfDifferentLayersGetWhatEachGetsAlone) {
   EXPECT_GT(gradient[3].abs().sum().item<double>(), 0.0);  // layer 3 predicted by samples 1 and 4
 }
 
+// The input sums, on the bag that trains them and on the CPU rows of inference: each
+// position's codes of the layers it sees, exactly.
+TEST(ResidualTransformer, InputSumsAreTheSeenCodesEmbeddingsWithAndWithoutGradients) {
+  torch::manual_seed(23);
+  ResidualTransformer residual(ResidualTransformerOptions().codebook_size(kCodes).num_quantizers(4).backbone(backbone(ConditionMode::kCrossAttention, 1)));
+  const int64_t b = 3, length = 7;
+  const torch::Tensor codes = torch::randint(kCodes, {b, 4, length}, torch::kInt64);
+  const torch::Tensor layers = torch::tensor({1, 3, 2}, torch::kInt64), memory = torch::tensor({0, 2, 7}, torch::kInt64);
+  const torch::Tensor trained = residual->summed_embeddings(codes, layers, memory);
+  ASSERT_TRUE(trained.requires_grad());  // the embedding bag
+  torch::Tensor inferred;
+  {
+    torch::NoGradGuard no_grad;
+    inferred = residual->summed_embeddings(codes, layers, memory);
+  }
+  EXPECT_TRUE(inferred.equal(trained.detach()));
+  torch::Tensor expected = torch::zeros({b, length, 32});
+  for (int64_t s = 0; s < b; ++s)
+    for (int64_t i = 0; i < length; ++i)
+      for (int64_t j = 0; j < layers[s].item<int64_t>() + (i < memory[s].item<int64_t>() ? 1 : 0); ++j)
+        expected[s][i] += residual->input_embedding(j)[codes[s][j][i].item<int64_t>()].detach();
+  EXPECT_LT(max_abs_diff(inferred, expected), 1e-6);
+}
+
 // Which codes a position sees: layers below k everywhere, layer k too on memory positions.
 TEST(ResidualTransformer, SeesLayersBelowItsOwnAndItsOwnOnMemoryPositions) {
   torch::manual_seed(22);

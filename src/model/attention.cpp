@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <limits>
+#include <memory>
 #include <vector>
 
 #include "src/model/dropout.h"
@@ -96,16 +97,17 @@ bool MultiheadAttentionImpl::add_on_few_row_kernels(const torch::Tensor& probe, 
   if (!project_kernels || !out_kernels || !bfloat16_cross || !few_row_attention_takes(shape)) return false;
   const KernelBias kernel = kernel_bias(bias, shape);
   const int64_t parts = cross ? 1 : 3;
-  std::vector<uint16_t> projected(static_cast<size_t>(rows * parts * w)), merged(static_cast<size_t>(rows * w));
+  const std::unique_ptr<uint16_t[]> projected(new uint16_t[static_cast<size_t>(rows * parts * w)]),
+      merged(new uint16_t[static_cast<size_t>(rows * w)]);  // uninitialised: each is written before it is read
   // The heads in place in the projection: (B, T, parts, heads, D).
-  const HeadRows q{projected.data(), length * parts * w, w / heads, parts * w};
+  const HeadRows q{projected.get(), length * parts * w, w / heads, parts * w};
   const HeadRows k = cross ? head_rows(cross->keys) : HeadRows{q.data + w, q.batch_stride, q.head_stride, q.row_stride};
   const HeadRows v = cross ? head_rows(cross->values) : HeadRows{q.data + 2 * w, q.batch_stride, q.head_stride, q.row_stride};
   const KernelClock clock;
-  project_kernels->multiply(h, rows, Epilogue::kNone, projected.data());
+  project_kernels->multiply(h, rows, Epilogue::kNone, projected.get());
   few_row_attention(shape, q, k, v, kernel.get(), static_cast<float>(attention_scale(options)),
-                    merged.data());
-  out_kernels->multiply_plus(merged.data(), rows, residual, out);
+                    merged.get());
+  out_kernels->multiply_plus(merged.get(), rows, residual, out);
   return true;
 }
 

@@ -75,7 +75,8 @@ class LargestK {
 
  private:
   std::vector<uint32_t> keys_, bucket_;
-  std::vector<int64_t> kept_, count_;
+  std::vector<int64_t> kept_;
+  std::vector<int32_t> count_;
 };
 
 // The k largest entries of each row of a CPU float32 (rows, n), as (values, indices)

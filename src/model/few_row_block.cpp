@@ -1,6 +1,6 @@
 #include "src/model/few_row_block.h"
 
-#include <vector>
+#include <memory>
 
 #include "src/model/few_row_matmul.h"
 
@@ -18,19 +18,22 @@ torch::Tensor run_on_few_row_kernels(const FewRowBlock& block, const torch::Tens
   // The residual stream: the first branch's sum with x, then each branch added in place.
   torch::Tensor y = torch::empty_like(x);
   float* stream = y.data_ptr<float>();
-  std::vector<uint16_t> h(static_cast<size_t>(rows * w)), hidden(static_cast<size_t>(rows * block.up->weight.size(0)));
+  // Uninitialised (each is written before it is read): zero-filling them cost 0.3 ms of a
+  // streamed instruction's first frame.
+  const std::unique_ptr<uint16_t[]> h(new uint16_t[static_cast<size_t>(rows * w)]),
+      hidden(new uint16_t[static_cast<size_t>(rows * block.up->weight.size(0))]);
   const float* input = x.data_ptr<float>();
-  block.norm_self->normalise_rows(input, rows, h.data());
-  if (!block.self_attention->add_on_few_row_kernels(x, h.data(), b, t, nullptr, block.self_bias, input, stream)) return {};
+  block.norm_self->normalise_rows(input, rows, h.get());
+  if (!block.self_attention->add_on_few_row_kernels(x, h.get(), b, t, nullptr, block.self_bias, input, stream)) return {};
   if (block.cross) {
-    block.norm_cross->normalise_rows(stream, rows, h.data());
-    if (!block.cross_attention->add_on_few_row_kernels(x, h.data(), b, t, block.cross, block.cross_bias, stream, stream))
+    block.norm_cross->normalise_rows(stream, rows, h.get());
+    if (!block.cross_attention->add_on_few_row_kernels(x, h.get(), b, t, block.cross, block.cross_bias, stream, stream))
       return {};
   }
-  block.norm_ffn->normalise_rows(stream, rows, h.data());
+  block.norm_ffn->normalise_rows(stream, rows, h.get());
   const KernelClock clock;
-  up->multiply(h.data(), rows, block.activation, hidden.data());
-  down->multiply_plus(hidden.data(), rows, stream, stream);
+  up->multiply(h.get(), rows, block.activation, hidden.get());
+  down->multiply_plus(hidden.get(), rows, stream, stream);
   return y;
 }
 

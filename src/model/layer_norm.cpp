@@ -3,90 +3,75 @@
 #include <ATen/Parallel.h>
 
 #include <cmath>
-#include <cstring>
-#include <type_traits>
-#include <vector>
+#include <cstdint>
+#include <stdexcept>
 
+#include "src/model/few_row_matmul.h"
 #include "src/model/precision.h"
+
+#if defined(__x86_64__)
+#include "src/model/avx512_math.h"
+#endif
 
 namespace ms::model {
 namespace {
 
-// float -> bfloat16 bits, rounded to nearest even as c10::BFloat16 rounds (NaN stays NaN),
-// without a branch the loop below could not vectorise.
-inline uint16_t bfloat16_bits(float value) {
-  uint32_t bits;
-  std::memcpy(&bits, &value, sizeof bits);
-  return value != value ? uint16_t{0x7FC0} : static_cast<uint16_t>((bits + 0x7FFFu + ((bits >> 16) & 1u)) >> 16);
-}
+#if defined(__x86_64__)
 
-inline float as_float(float value) { return value; }
-inline float as_float(uint16_t bfloat16) {  // a bfloat16 is a float32's upper half
-  const uint32_t bits = static_cast<uint32_t>(bfloat16) << 16;
-  float value;
-  std::memcpy(&value, &bits, sizeof value);
-  return value;
+using avx512::first_lanes;
+
+MS_AVX512_BF16 inline __m512 load_lanes(const float* from, __mmask16 lanes) { return _mm512_maskz_loadu_ps(lanes, from); }
+MS_AVX512_BF16 inline __m512 load_lanes(const uint16_t* from, __mmask16 lanes) {
+  return avx512::load_bfloat16(from, lanes);
 }
 
 // Rows [begin, end) of `width` values normalised in float32 ((x - mean) / sqrt(var + eps),
-// then · gamma + beta where given) and written as bfloat16 bits. The sums run in 16
-// independent lanes so that they vectorise; inlined into one function per input type,
-// each compiled once per instruction set and chosen when the program loads (24 rows of
-// 384 on the AVX-512 machine of the README's benchmarks: 6 µs with SSE2 alone, 3.5 µs
-// with AVX-512). Clang takes target_clones on plain functions only.
-constexpr int64_t kLanes = 16;
+// then · gamma + beta where given) and written as bfloat16 bits, 16 columns a vector; the
+// sums run in four chains of vectors so that each add waits for a fourth of the row.
+constexpr int kChains = 4;
+
+MS_AVX512_BF16 inline float reduce(const __m512 (&chains)[kChains]) {
+  return _mm512_reduce_add_ps(_mm512_add_ps(_mm512_add_ps(chains[0], chains[1]), _mm512_add_ps(chains[2], chains[3])));
+}
 
 template <typename In>
-__attribute__((always_inline)) inline void normalise_rows(const In* x, const float* gamma, const float* beta,
-                                                          int64_t begin, int64_t end, int64_t width, float eps,
-                                                          uint16_t* out) {
-  std::vector<float> row(static_cast<size_t>(width));
-  float* centred = row.data();
-  const int64_t whole = width / kLanes * kLanes;
+MS_AVX512_BF16 void normalise_row_range(const In* x, const float* gamma, const float* beta, int64_t begin, int64_t end,
+                                        int64_t width, float eps, uint16_t* out) {
+  const auto count = static_cast<float>(width);
   for (int64_t r = begin; r < end; ++r) {
     const In* in = x + r * width;
-    float lanes[kLanes] = {};
-    for (int64_t i = 0; i < whole; i += kLanes)
-      for (int64_t j = 0; j < kLanes; ++j) lanes[j] += centred[i + j] = as_float(in[i + j]);
-    float sum = 0;
-    for (int64_t i = whole; i < width; ++i) sum += centred[i] = as_float(in[i]);
-    for (float lane : lanes) sum += lane;
-    const float mean = sum / static_cast<float>(width);
-
-    float squares_lanes[kLanes] = {};
-    for (int64_t i = 0; i < whole; i += kLanes)
-      for (int64_t j = 0; j < kLanes; ++j) {
-        const float d = centred[i + j] -= mean;
-        squares_lanes[j] += d * d;
+    __m512 sums[kChains] = {_mm512_setzero_ps(), _mm512_setzero_ps(), _mm512_setzero_ps(), _mm512_setzero_ps()};
+    for (int64_t i = 0; i < width; i += 16 * kChains)
+      for (int c = 0; c < kChains; ++c)
+        sums[c] = _mm512_add_ps(sums[c], load_lanes(in + i + 16 * c, first_lanes(width - i - 16 * c)));
+    const __m512 mean = _mm512_set1_ps(reduce(sums) / count);
+    __m512 squares[kChains] = {_mm512_setzero_ps(), _mm512_setzero_ps(), _mm512_setzero_ps(), _mm512_setzero_ps()};
+    for (int64_t i = 0; i < width; i += 16 * kChains)
+      for (int c = 0; c < kChains; ++c) {
+        const __mmask16 lanes = first_lanes(width - i - 16 * c);
+        const __m512 d = _mm512_maskz_sub_ps(lanes, load_lanes(in + i + 16 * c, lanes), mean);
+        squares[c] = _mm512_fmadd_ps(d, d, squares[c]);
       }
-    float squares = 0;
-    for (int64_t i = whole; i < width; ++i) {
-      const float d = centred[i] -= mean;
-      squares += d * d;
-    }
-    for (float lane : squares_lanes) squares += lane;
-    const float scale = 1.0f / std::sqrt(squares / static_cast<float>(width) + eps);
-
+    const __m512 scale = _mm512_set1_ps(1.0f / std::sqrt(reduce(squares) / count + eps));
     uint16_t* o = out + r * width;
-    if (gamma)
-      for (int64_t i = 0; i < width; ++i) o[i] = bfloat16_bits(centred[i] * scale * gamma[i] + beta[i]);
-    else
-      for (int64_t i = 0; i < width; ++i) o[i] = bfloat16_bits(centred[i] * scale);
+    for (int64_t i = 0; i < width; i += 16) {
+      const __mmask16 lanes = first_lanes(width - i);
+      __m512 y = _mm512_mul_ps(_mm512_sub_ps(load_lanes(in + i, lanes), mean), scale);
+      if (gamma) y = _mm512_fmadd_ps(y, _mm512_maskz_loadu_ps(lanes, gamma + i), _mm512_maskz_loadu_ps(lanes, beta + i));
+      avx512::store_bfloat16(o + i, y, lanes);
+    }
   }
 }
 
-#define MS_EACH_INSTRUCTION_SET __attribute__((target_clones("avx512f", "avx2", "default")))
+bool architecture_normalises() { return FewRowMatmul::supported(); }
 
-MS_EACH_INSTRUCTION_SET void normalise_float_rows(const float* x, const float* gamma, const float* beta, int64_t begin,
-                                                  int64_t end, int64_t width, float eps, uint16_t* out) {
-  normalise_rows(x, gamma, beta, begin, end, width, eps, out);
+#else  // elsewhere forward_for_products keeps LibTorch's layer norm
+template <typename In>
+void normalise_row_range(const In*, const float*, const float*, int64_t, int64_t, int64_t, float, uint16_t*) {
+  throw std::logic_error("LayerNorm: no one-pass kernel on this architecture");
 }
-
-MS_EACH_INSTRUCTION_SET void normalise_bfloat16_rows(const uint16_t* x, const float* gamma, const float* beta,
-                                                     int64_t begin, int64_t end, int64_t width, float eps,
-                                                     uint16_t* out) {
-  normalise_rows(x, gamma, beta, begin, end, width, eps, out);
-}
+bool architecture_normalises() { return false; }
+#endif
 
 }  // namespace
 
@@ -99,7 +84,7 @@ bool LayerNormImpl::normalises_in_one_pass(const torch::Tensor& input) const {
   const bool records_gradient =
       torch::GradMode::is_enabled() &&
       (input.requires_grad() || (affine && (weight.requires_grad() || bias.requires_grad())));
-  return input.is_cpu() && products_in_bfloat16(input) && !records_gradient && options.normalized_shape().size() == 1 &&
+  return architecture_normalises() && input.is_cpu() && products_in_bfloat16(input) && !records_gradient && options.normalized_shape().size() == 1 &&
          input.dim() >= 1 && options.normalized_shape()[0] > 0 && input.size(-1) == options.normalized_shape()[0] &&
          (input.scalar_type() == at::kFloat || input.scalar_type() == at::kBFloat16) &&
          (!affine || (weight.scalar_type() == at::kFloat && weight.is_contiguous() && bias.scalar_type() == at::kFloat &&
@@ -113,12 +98,8 @@ void LayerNormImpl::run_one_pass(const In* x, int64_t rows, uint16_t* out) const
   const float* beta = affine ? bias.data_ptr<float>() : nullptr;
   const int64_t width = options.normalized_shape()[0];
   const auto eps = static_cast<float>(options.eps());
-  at::parallel_for(0, rows, 16, [&](int64_t begin, int64_t end) {
-    if constexpr (std::is_same_v<In, float>)
-      normalise_float_rows(x, gamma, beta, begin, end, width, eps, out);
-    else
-      normalise_bfloat16_rows(x, gamma, beta, begin, end, width, eps, out);
-  });
+  at::parallel_for(0, rows, 16,
+                   [&](int64_t begin, int64_t end) { normalise_row_range(x, gamma, beta, begin, end, width, eps, out); });
 }
 
 torch::Tensor LayerNormImpl::forward_for_products(const torch::Tensor& input) {

@@ -11,11 +11,11 @@ class LayerNormImpl : public torch::nn::LayerNormImpl {
  public:
   using torch::nn::LayerNormImpl::LayerNormImpl;
   torch::Tensor forward(const torch::Tensor& input);
-  // forward(input) for matrix products to read. Where they run in bfloat16 on the CPU with
-  // no gradient recorded (as packed weights do, model/linear.h), the rows are normalised
-  // in float32 and written as bfloat16 in one pass: the values the products would have
-  // rounded forward(input) to, without LibTorch's layer norm and cast (7.5 µs at
-  // streaming's 24 rows of 384, 3.5 µs here). Otherwise forward(input).
+  // forward(input) for matrix products to read. Where they run in bfloat16 on a CPU with
+  // AVX-512 BF16 with no gradient recorded (as packed weights do, model/linear.h), the
+  // rows are normalised in float32 and written as bfloat16 in one pass: the values the
+  // products would have rounded forward(input) to, without LibTorch's layer norm and cast
+  // (7.5 µs at streaming's 24 rows of 384). Otherwise forward(input).
   torch::Tensor forward_for_products(const torch::Tensor& input);
 
   // Whether forward_for_products(input) runs that one pass.

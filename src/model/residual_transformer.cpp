@@ -1,5 +1,7 @@
 #include "src/model/residual_transformer.h"
 
+#include <algorithm>
+
 namespace ms::model {
 
 ResidualTransformerImpl::ResidualTransformerImpl(ResidualTransformerOptions options_) : options(std::move(options_)) {
@@ -28,9 +30,39 @@ torch::Tensor ResidualTransformerImpl::forward(const torch::Tensor& codes, const
   return forward_with_layout(codes, layers, memory_lengths, backbone->layout(memory_lengths, padding), text);
 }
 
-torch::Tensor ResidualTransformerImpl::forward_with_layout(const torch::Tensor& codes, const torch::Tensor& layers,
-                                                           const torch::Tensor& memory_lengths,
-                                                           const SequenceLayout& layout, const TextContext& text) {
+namespace {
+
+// summed_embeddings on the CPU without gradients: each position's rows added in the bag's
+// order, straight from the table (the bag and the 18 operators around it took 90-100 µs
+// of a 2 × 24-token decoding pass, this 5).
+torch::Tensor summed_rows(const torch::Tensor& table, const torch::Tensor& codes_in, const torch::Tensor& layers_in,
+                          const torch::Tensor& memory_lengths_in) {
+  const int64_t b = codes_in.size(0), q = codes_in.size(1), length = codes_in.size(2), k = table.size(1), w = table.size(2);
+  const torch::Tensor codes = codes_in.to(torch::kInt64).contiguous(), layers = layers_in.to(torch::kInt64).contiguous(),
+                      memory_lengths = memory_lengths_in.to(torch::kInt64).contiguous();
+  torch::Tensor summed = torch::zeros({b, length, w}, table.options());
+  const float* rows = table.data_ptr<float>();
+  float* out = summed.data_ptr<float>();
+  for (int64_t s = 0; s < b; ++s)
+    for (int64_t i = 0; i < length; ++i) {
+      const int64_t limit = layers.data_ptr<int64_t>()[s] + (i < memory_lengths.data_ptr<int64_t>()[s] ? 1 : 0);
+      float* sum = out + (s * length + i) * w;
+      for (int64_t j = 0; j < std::min(limit, q); ++j) {
+        const int64_t code = std::clamp<int64_t>(codes.data_ptr<int64_t>()[(s * q + j) * length + i], 0, k - 1);
+        const float* row = rows + (j * k + code) * w;
+        for (int64_t c = 0; c < w; ++c) sum[c] += row[c];
+      }
+    }
+  return summed;
+}
+
+}  // namespace
+
+torch::Tensor ResidualTransformerImpl::summed_embeddings(const torch::Tensor& codes, const torch::Tensor& layers,
+                                                         const torch::Tensor& memory_lengths) {
+  if (codes.is_cpu() && code_embeddings.is_cpu() && code_embeddings.scalar_type() == torch::kFloat &&
+      code_embeddings.is_contiguous() && !(torch::GradMode::is_enabled() && code_embeddings.requires_grad()))
+    return summed_rows(code_embeddings, codes, layers, memory_lengths);
   const int64_t b = codes.size(0), q = codes.size(1), length = codes.size(2), k = options.codebook_size();
   // Position (b, i) sums the embeddings of its layers < k (<= k on memory positions): one
   // embedding bag of Q codes per position, each weighted 1 or 0, whose gradient adds
@@ -46,7 +78,13 @@ torch::Tensor ResidualTransformerImpl::forward_with_layout(const torch::Tensor& 
   const torch::Tensor summed = std::get<0>(torch::embedding_bag(code_embeddings.view({q * k, -1}), rows, bags,
                                                                 /*scale_grad_by_freq=*/false, /*mode=sum*/ 0,
                                                                 /*sparse=*/false, kept));
-  const torch::Tensor input = summed.view({b, length, -1}) + layer_embedding(layers).unsqueeze(1);
+  return summed.view({b, length, -1});
+}
+
+torch::Tensor ResidualTransformerImpl::forward_with_layout(const torch::Tensor& codes, const torch::Tensor& layers,
+                                                           const torch::Tensor& memory_lengths,
+                                                           const SequenceLayout& layout, const TextContext& text) {
+  const torch::Tensor input = summed_embeddings(codes, layers, memory_lengths) + layer_embedding(layers).unsqueeze(1);
   return project_to_codes(head(backbone->forward_with_layout(input, layout, text)), layers);
 }
 

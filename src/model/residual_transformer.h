@@ -31,6 +31,11 @@ class ResidualTransformerImpl : public torch::nn::Cloneable<ResidualTransformerI
                                     const torch::Tensor& memory_lengths, const SequenceLayout& layout,
                                     const TextContext& text);
 
+  // (B, L, width): at each position the sum of its codes' input embeddings of the layers
+  // below `layers[b]`, and of layer `layers[b]` too on memory positions (i < memory_lengths[b]).
+  torch::Tensor summed_embeddings(const torch::Tensor& codes, const torch::Tensor& layers,
+                                  const torch::Tensor& memory_lengths);
+
   // The input embedding of layer-j codes, which is also the output projection of layer j.
   torch::Tensor input_embedding(int64_t layer) { return code_embeddings[layer]; }
   torch::Tensor output_projection(int64_t layer) { return code_embeddings[layer]; }
