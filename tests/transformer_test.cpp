@@ -154,6 +154,23 @@ TEST(Decoding, TopKSamplingDrawsEachKeptCodeWithItsSoftmaxProbability) {
   }
 }
 
+TEST(Decoding, RemaskingTakesTheLowestScoredTargetsOfEachRow) {
+  // Row 0: the two lowest are 4 and 1, of which 1 is a target; row 1: three asked, the
+  // tie at 0.5 broken towards the first.
+  const torch::Tensor scores = torch::tensor({{0.9f, 0.1f, 0.7f, 0.2f, 0.0f}, {0.5f, 0.3f, 0.5f, 0.8f, 0.5f}});
+  const torch::Tensor target = torch::tensor({{true, true, true, true, false}, {true, true, true, true, true}});
+  const torch::Tensor count = torch::tensor({{2.0f}, {3.0f}});
+  const torch::Tensor expected = torch::tensor({{false, true, false, false, false}, {true, true, true, false, false}});
+  EXPECT_TRUE(lowest_scored(scores, count, target).equal(expected));
+  // Distinct random scores: the same positions as ranking the whole row.
+  torch::manual_seed(5);
+  const torch::Tensor random = torch::rand({6, 24});
+  const torch::Tensor counts = torch::randint(1, 24, {6, 1}).to(torch::kFloat);
+  const torch::Tensor targets = torch::rand({6, 24}).lt(0.8);
+  const torch::Tensor ranked = random.argsort(1, false).argsort(1, false).lt(counts) & targets;
+  EXPECT_TRUE(lowest_scored(random, counts, targets).equal(ranked));
+}
+
 TEST(Decoding, AGuidedDrawIsGuidanceSamplingAndTheSoftmaxOfTheDrawnCode) {
   // What decode_base_layer and decode_residual_layers do each step, composed from the
   // tensor operators, against draw_guided_codes (which fuses them on CPU rows where it

@@ -188,6 +188,27 @@ TextFeatures repeat_twice(const TextFeatures& f) {
 
 }  // namespace
 
+torch::Tensor lowest_scored(const torch::Tensor& scores, const torch::Tensor& count, const torch::Tensor& target) {
+  if (!scores.is_cpu() || scores.scalar_type() != torch::kFloat || !scores.is_contiguous())
+    return ranks(scores).lt(count) & target;
+  const int64_t b = scores.size(0), length = scores.size(1);
+  const torch::Tensor counts = count.to(torch::kInt64).contiguous(), targets = target.to(torch::kBool).contiguous();
+  torch::Tensor chosen = torch::zeros({b, length}, torch::kBool);
+  std::vector<int64_t> order(static_cast<size_t>(length));
+  for (int64_t r = 0; r < b; ++r) {
+    const float* row = scores.data_ptr<float>() + r * length;
+    const int64_t n = std::clamp<int64_t>(counts.data_ptr<int64_t>()[r], 0, length);
+    for (int64_t i = 0; i < length; ++i) order[i] = i;
+    std::nth_element(order.begin(), order.begin() + n, order.end(),
+                     [&](int64_t i, int64_t j) { return row[i] < row[j] || (row[i] == row[j] && i < j); });
+    for (int64_t i = 0; i < n; ++i) {
+      const int64_t at = r * length + order[i];
+      chosen.data_ptr<bool>()[at] = targets.data_ptr<bool>()[at];
+    }
+  }
+  return chosen;
+}
+
 MaskedTokens corrupt_for_training(const torch::Tensor& ids, const torch::Tensor& target_mask, int64_t codebook_size,
                                   int64_t mask_id) {
   const auto float_options = torch::TensorOptions().device(ids.device());
@@ -286,16 +307,20 @@ torch::Tensor decode_base_layer(MaskTransformer& model, const TextContext& text,
   // target, and one layout serves every pass.
   const torch::Tensor padding = positions.ge(m + target_lengths.unsqueeze(1));
   const SequenceLayout layout = model->backbone->layout(memory_lengths_2, torch::cat({padding, padding}));
-  const torch::Tensor lengths = target_lengths.to(torch::kFloat).unsqueeze(1);
+  // MoMask's schedule: at iteration t, round(cos(π p / 2) · n) positions masked, at least
+  // 1, at progress p = t / (M - 1) (its linspace(0, 1, M): 0 for M = 1, all masked).
+  std::vector<float> cosines;
+  for (int64_t t = 0; t < options.iterations; ++t)
+    cosines.push_back(static_cast<float>(
+        std::cos(M_PI / 2 * (options.iterations == 1 ? 0.0 : static_cast<double>(t) / (options.iterations - 1)))));
+  const torch::Tensor counts =
+      torch::round(torch::tensor(cosines).to(ids.device()).view({-1, 1, 1}) * target_lengths.to(torch::kFloat).view({1, b, 1}))
+          .clamp_min(1);  // (M, B, 1)
   // Scores of positions that may be (re-)masked; everything else is pinned high.
   const double pinned = 1e5;
   torch::Tensor scores = torch::zeros({b, length}, torch::TensorOptions().device(ids.device())).masked_fill(~target, pinned);
   for (int64_t t = 0; t < options.iterations; ++t) {
-    // MoMask's schedule: round(cos(π p / 2) · n) positions masked, at least 1, at
-    // progress p = t / (M - 1) (its linspace(0, 1, M): 0 for M = 1, all masked).
-    const double progress = options.iterations == 1 ? 0.0 : static_cast<double>(t) / (options.iterations - 1);
-    const torch::Tensor count = torch::round(std::cos(M_PI / 2 * progress) * lengths).clamp_min(1);
-    const torch::Tensor masked = ranks(scores).lt(count) & target;
+    const torch::Tensor masked = lowest_scored(scores, counts[t], target);
     ids = ids.masked_fill(masked, model->options.mask_id());
     const GuidedDraw draw = draw_guided_codes(model->forward_with_layout(torch::cat({ids, ids}), layout, text), options.mask_guidance,
                                               options.sampling, masked, ids, /*with_confidence=*/true);

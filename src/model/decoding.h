@@ -39,6 +39,14 @@ struct GuidedDraw {
 GuidedDraw draw_guided_codes(const torch::Tensor& both, double scale, const SamplingOptions& options,
                              const torch::Tensor& needed, const torch::Tensor& current, bool with_confidence);
 
+// Of each row of `scores` (B, L), the `count` (B, 1) lowest, and of those the `target`
+// (B, L) ones: the positions a mask-transformer iteration (re-)masks, where the scores of
+// the others are pinned high. Among scores tied at the count-th lowest, the first in the
+// row (on the CPU by a partial sort of each row: the two
+// argsorts of a rank and the operators around them took about 25 µs an iteration at 24
+// positions).
+torch::Tensor lowest_scored(const torch::Tensor& scores, const torch::Tensor& count, const torch::Tensor& target);
+
 // The batch for guided decoding: B conditional then B unconditional contexts.
 TextContext guidance_context(ConditionedTransformer& backbone, const TextFeatures& text);
 

@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "src/model/few_row_block.h"
+#include "src/model/precision.h"
 
 namespace ms::text {
 
@@ -89,7 +90,15 @@ TextFeatures TextTransformerImpl::forward(const torch::Tensor& ids, const torch:
 
   const torch::Tensor rows = torch::arange(ids.size(0), end_positions.options());
   TextFeatures out;
-  out.pooled = torch::matmul(x.index({rows, end_positions}), text_projection);
+  {
+    // A row per caption by the (width, embed) weight, in float32 outside autocast:
+    // bfloat16 autocast cast the weight on every call, and the two took 190 µs of a
+    // streamed instruction at CLIP's 512 × 512 against 115 µs (LibTorch's profile of
+    // bench stream).
+    const c10::impl::ExcludeDispatchKeyGuard float32(c10::DispatchKey::AutocastCPU);
+    out.pooled = torch::matmul(model::at_least_float32(x.index({rows, end_positions})),
+                               model::at_least_float32(text_projection));
+  }
   out.tokens = x;
   out.padding_mask = torch::arange(length, end_positions.options()).unsqueeze(0) > end_positions.unsqueeze(1);
   return out;
