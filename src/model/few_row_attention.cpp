@@ -55,11 +55,13 @@ constexpr int kMixColumns = 4;  // ... by 4 registers of 16 columns: 24 register
 
 MS_AVX512_BF16 void pack_keys(const FewRowAttentionShape& shape, const HeadRows& k, const uint16_t* keys, Scratch& scratch) {
   const int64_t pairs = shape.width / 2, padded = padded_keys(shape);
-  scratch.keys.assign(static_cast<size_t>(pairs * padded), 0);
+  scratch.keys.resize(static_cast<size_t>(pairs * padded));
+  int32_t* packed = scratch.keys.data();
   for (int64_t s = 0; s < shape.keys; ++s) {
     const uint16_t* row = keys + s * k.row_stride;
-    for (int64_t p = 0; p < pairs; ++p) std::memcpy(&scratch.keys[static_cast<size_t>(p * padded + s)], row + 2 * p, 4);
+    for (int64_t p = 0; p < pairs; ++p) std::memcpy(packed + p * padded + s, row + 2 * p, 4);
   }
+  for (int64_t p = 0; p < pairs; ++p) std::fill(packed + p * padded + shape.keys, packed + (p + 1) * padded, 0);  // the padding keys
 }
 
 // scale · q · kᵀ + bias for up to kScoreRows query rows from `first`, -inf past the keys.
