@@ -153,15 +153,16 @@ torch::Tensor ConditionedTransformerImpl::forward(const torch::Tensor& embedding
   return forward_with_layout(embeddings, layout(memory_lengths, padding), text);
 }
 
-torch::Tensor ConditionedTransformerImpl::forward_with_layout(const torch::Tensor& embeddings, const SequenceLayout& layout,
-                                                  const TextContext& text) {
+torch::Tensor ConditionedTransformerImpl::forward_with_layout(const torch::Tensor& embeddings,
+                                                              const SequenceLayout& layout, const TextContext& text) {
   const int64_t b = embeddings.size(0), length = embeddings.size(1), w = options.width(), r = options.compression();
   const int64_t n = layout.added.size(1);
   TORCH_CHECK(length == n * r, "a sequence of ", length, " tokens given the layout of ", n * r);
   torch::Tensor x = (r > 1 ? compress(embeddings.reshape({b, n, r * w})) : embeddings) + layout.added;
   const bool in_context = options.condition() == ConditionMode::kInContext;
   if (in_context) {
-    const torch::Tensor text_position = torch::full({1}, options.max_tokens() / r, torch::TensorOptions(torch::kInt64).device(x.device()));
+    const torch::Tensor text_position =
+        torch::full({1}, options.max_tokens() / r, torch::TensorOptions(torch::kInt64).device(x.device()));
     x = torch::cat({(text.pooled + position_embedding(text_position)).unsqueeze(1), x}, 1);
   }
   for (size_t i = 0; i < blocks->size(); ++i)

@@ -314,7 +314,8 @@ torch::Tensor decode_base_layer(MaskTransformer& model, const TextContext& text,
     cosines.push_back(static_cast<float>(
         std::cos(M_PI / 2 * (options.iterations == 1 ? 0.0 : static_cast<double>(t) / (options.iterations - 1)))));
   const torch::Tensor counts =
-      torch::round(torch::tensor(cosines).to(ids.device()).view({-1, 1, 1}) * target_lengths.to(torch::kFloat).view({1, b, 1}))
+      torch::round(torch::tensor(cosines).to(ids.device()).view({-1, 1, 1}) *
+                   target_lengths.to(torch::kFloat).view({1, b, 1}))
           .clamp_min(1);  // (M, B, 1)
   // Scores of positions that may be (re-)masked; everything else is pinned high.
   const double pinned = 1e5;
@@ -322,8 +323,9 @@ torch::Tensor decode_base_layer(MaskTransformer& model, const TextContext& text,
   for (int64_t t = 0; t < options.iterations; ++t) {
     const torch::Tensor masked = lowest_scored(scores, counts[t], target);
     ids = ids.masked_fill(masked, model->options.mask_id());
-    const GuidedDraw draw = draw_guided_codes(model->forward_with_layout(torch::cat({ids, ids}), layout, text), options.mask_guidance,
-                                              options.sampling, masked, ids, /*with_confidence=*/true);
+    const torch::Tensor both = model->forward_with_layout(torch::cat({ids, ids}), layout, text);
+    const GuidedDraw draw = draw_guided_codes(both, options.mask_guidance, options.sampling, masked, ids,
+                                              /*with_confidence=*/true);
     ids = draw.codes;
     scores = draw.confidence.masked_fill(~masked, pinned);
   }

@@ -61,7 +61,8 @@ MS_AVX512_BF16 void pack_keys(const FewRowAttentionShape& shape, const HeadRows&
     const uint16_t* row = keys + s * k.row_stride;
     for (int64_t p = 0; p < pairs; ++p) std::memcpy(packed + p * padded + s, row + 2 * p, 4);
   }
-  for (int64_t p = 0; p < pairs; ++p) std::fill(packed + p * padded + shape.keys, packed + (p + 1) * padded, 0);  // the padding keys
+  for (int64_t p = 0; p < pairs; ++p)  // the padding keys
+    std::fill(packed + p * padded + shape.keys, packed + (p + 1) * padded, 0);
 }
 
 // scale · q · kᵀ + bias for up to kScoreRows query rows from `first`, -inf past the keys.
