@@ -210,16 +210,23 @@ TEST(Decoding, MemoryTokensAreNeverChangedAndDecodingIsDeterministic) {
   const text::TextFeatures text = random_text(2);
   const torch::Tensor memory = torch::randint(kCodes, {2, 4}, torch::kInt64);
   const torch::Tensor lengths = torch::tensor({7, 10}, torch::kInt64);
-  const auto decode = [&](int64_t seed) {
+  const auto decode = [&](int64_t seed, int64_t iterations) {
     torch::manual_seed(seed);
-    return decode_base_layer(mask, guidance_context(mask->backbone, text), memory, lengths, GenerationOptions{});
+    GenerationOptions options;
+    options.iterations = iterations;
+    return decode_base_layer(mask, guidance_context(mask->backbone, text), memory, lengths, options);
   };
-  const torch::Tensor ids = decode(7);
+  const torch::Tensor ids = decode(7, 10);
   EXPECT_EQ(ids.sizes(), (std::vector<int64_t>{2, 14}));
   EXPECT_TRUE(ids.narrow(1, 0, 4).equal(memory));
   EXPECT_TRUE(ids.lt(kCodes).narrow(1, 4, 7).all().item<bool>());           // no [MASK] left
   EXPECT_TRUE(ids[0].narrow(0, 11, 3).eq(mask->options.pad_id()).all().item<bool>());  // padding stays
-  EXPECT_TRUE(decode(7).equal(ids));
+  EXPECT_TRUE(decode(7, 10).equal(ids));
+  // One iteration masks and fills every target at once (MoMask's schedule at M = 1).
+  const torch::Tensor once = decode(7, 1);
+  EXPECT_TRUE(once.narrow(1, 0, 4).equal(memory));
+  EXPECT_TRUE(once[0].narrow(0, 4, 7).lt(kCodes).all().item<bool>());
+  EXPECT_TRUE(once[1].narrow(0, 4, 10).lt(kCodes).all().item<bool>());
 
   torch::Tensor codes = torch::randint(kCodes, {2, 3, 14}, torch::kInt64);
   const torch::Tensor positions = torch::arange(14).unsqueeze(0);
