@@ -84,7 +84,8 @@ bool LayerNormImpl::normalises_in_one_pass(const torch::Tensor& input) const {
   const bool records_gradient =
       torch::GradMode::is_enabled() &&
       (input.requires_grad() || (affine && (weight.requires_grad() || bias.requires_grad())));
-  return architecture_normalises() && input.is_cpu() && products_in_bfloat16(input) && !records_gradient && options.normalized_shape().size() == 1 &&
+  return architecture_normalises() && input.is_cpu() && products_in_bfloat16(input) && !records_gradient &&
+         options.normalized_shape().size() == 1 &&
          input.dim() >= 1 && options.normalized_shape()[0] > 0 && input.size(-1) == options.normalized_shape()[0] &&
          (input.scalar_type() == at::kFloat || input.scalar_type() == at::kBFloat16) &&
          (!affine || (weight.scalar_type() == at::kFloat && weight.is_contiguous() && bias.scalar_type() == at::kFloat &&

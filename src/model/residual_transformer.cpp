@@ -34,7 +34,7 @@ namespace {
 
 // summed_embeddings on the CPU without gradients: each position's rows added in the bag's
 // order, straight from the table (the bag and the 18 operators around it took 90-100 µs
-// of a 2 × 24-token decoding pass, this 5).
+// of a 2 × 24-token decoding pass; this about 35, most of it reading the rows).
 torch::Tensor summed_rows(const torch::Tensor& table, const torch::Tensor& codes_in, const torch::Tensor& layers_in,
                           const torch::Tensor& memory_lengths_in) {
   const int64_t b = codes_in.size(0), q = codes_in.size(1), length = codes_in.size(2), k = table.size(1), w = table.size(2);
@@ -42,13 +42,15 @@ torch::Tensor summed_rows(const torch::Tensor& table, const torch::Tensor& codes
                       memory_lengths = memory_lengths_in.to(torch::kInt64).contiguous();
   torch::Tensor summed = torch::zeros({b, length, w}, table.options());
   const float* rows = table.data_ptr<float>();
+  const int64_t *code_at = codes.data_ptr<int64_t>(), *layer = layers.data_ptr<int64_t>(),
+                *memory = memory_lengths.data_ptr<int64_t>();
   float* out = summed.data_ptr<float>();
   for (int64_t s = 0; s < b; ++s)
     for (int64_t i = 0; i < length; ++i) {
-      const int64_t limit = layers.data_ptr<int64_t>()[s] + (i < memory_lengths.data_ptr<int64_t>()[s] ? 1 : 0);
+      const int64_t limit = layer[s] + (i < memory[s] ? 1 : 0);
       float* sum = out + (s * length + i) * w;
       for (int64_t j = 0; j < std::min(limit, q); ++j) {
-        const int64_t code = std::clamp<int64_t>(codes.data_ptr<int64_t>()[(s * q + j) * length + i], 0, k - 1);
+        const int64_t code = std::clamp<int64_t>(code_at[(s * q + j) * length + i], 0, k - 1);
         const float* row = rows + (j * k + code) * w;
         for (int64_t c = 0; c < w; ++c) sum[c] += row[c];
       }
