@@ -199,6 +199,9 @@ TEST(Decoding, AGuidedDrawIsGuidanceSamplingAndTheSoftmaxOfTheDrawnCode) {
         torch::manual_seed(41);
         EXPECT_TRUE(draw_guided_codes(both, scale, sampling, needed, current, false).codes.equal(draw.codes)) << where;
       }
+  // Logits without their unconditional half are refused, not read past.
+  const torch::Tensor half = torch::randn({b, length, codes});
+  EXPECT_THROW(draw_guided_codes(half, 4.0, SamplingOptions{}, needed, current, true), c10::Error);
 }
 
 TEST(Decoding, MemoryTokensAreNeverChangedAndDecodingIsDeterministic) {

@@ -192,7 +192,8 @@ torch::Tensor lowest_scored(const torch::Tensor& scores, const torch::Tensor& co
   if (!scores.is_cpu() || scores.scalar_type() != torch::kFloat || !scores.is_contiguous())
     return ranks(scores).lt(count) & target;
   const int64_t b = scores.size(0), length = scores.size(1);
-  const torch::Tensor counts = count.to(torch::kInt64).contiguous(), targets = target.to(torch::kBool).contiguous();
+  const torch::Tensor counts = count.to(torch::kInt64).expand({b, 1}).contiguous(),
+                      targets = target.to(torch::kBool).expand({b, length}).contiguous();
   torch::Tensor chosen = torch::zeros({b, length}, torch::kBool);
   std::vector<int64_t> order(static_cast<size_t>(length));
   for (int64_t r = 0; r < b; ++r) {
@@ -268,6 +269,10 @@ torch::Tensor sample_codes(const torch::Tensor& logits_in, const SamplingOptions
 GuidedDraw draw_guided_codes(const torch::Tensor& both, double scale, const SamplingOptions& options,
                              const torch::Tensor& needed, const torch::Tensor& current, bool with_confidence) {
   const int64_t b = needed.size(0);
+  TORCH_CHECK(both.dim() == 3 && needed.dim() == 2 && both.size(0) == 2 * b && both.size(1) == needed.size(1) &&
+                  current.sizes() == needed.sizes(),
+              "draw_guided_codes: logits (2B, L, K) for positions (B, L), got ", both.sizes(), " for ", needed.sizes(),
+              " and codes ", current.sizes());
 #if defined(__x86_64__)
   if (both.is_cpu() && options.gumbel && both.is_contiguous() && FewRowMatmul::supported()) {
     if (both.scalar_type() == torch::kFloat)
