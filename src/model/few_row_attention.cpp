@@ -161,8 +161,6 @@ MS_AVX512_BF16 void attend(const FewRowAttentionShape& shape, const HeadRows& q,
     for (int64_t column = 0; column < shape.width; column += kMixColumns * kLanes) mix_tile(shape, head, first, column, scratch);
 }
 
-bool architecture_runs_kernels() { return FewRowMatmul::supported(); }
-
 }  // namespace
 }  // namespace ms::model
 
@@ -173,7 +171,6 @@ void attend(const FewRowAttentionShape&, const HeadRows&, const HeadRows&, const
             const Head&, Scratch&) {
   throw std::logic_error("few_row_attention: no kernels on this architecture");
 }
-bool architecture_runs_kernels() { return false; }
 }  // namespace
 }  // namespace ms::model
 #endif
@@ -181,7 +178,7 @@ bool architecture_runs_kernels() { return false; }
 namespace ms::model {
 
 bool few_row_attention_takes(const FewRowAttentionShape& shape) {
-  return architecture_runs_kernels() && shape.batch >= 0 && shape.heads >= 0 && shape.queries >= 0 && shape.keys >= 1 &&
+  return FewRowMatmul::supported() && shape.batch >= 0 && shape.heads >= 0 && shape.queries >= 0 && shape.keys >= 1 &&
          shape.width > 0 && shape.width % kLanes == 0;
 }
 

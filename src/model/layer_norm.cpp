@@ -63,14 +63,11 @@ MS_AVX512_BF16 void normalise_row_range(const In* x, const float* gamma, const f
   }
 }
 
-bool architecture_normalises() { return FewRowMatmul::supported(); }
-
 #else  // elsewhere forward_for_products keeps LibTorch's layer norm
 template <typename In>
 void normalise_row_range(const In*, const float*, const float*, int64_t, int64_t, int64_t, float, uint16_t*) {
   throw std::logic_error("LayerNorm: no one-pass kernel on this architecture");
 }
-bool architecture_normalises() { return false; }
 #endif
 
 }  // namespace
@@ -84,7 +81,7 @@ bool LayerNormImpl::normalises_in_one_pass(const torch::Tensor& input) const {
   const bool records_gradient =
       torch::GradMode::is_enabled() &&
       (input.requires_grad() || (affine && (weight.requires_grad() || bias.requires_grad())));
-  return architecture_normalises() && input.is_cpu() && products_in_bfloat16(input) && !records_gradient &&
+  return FewRowMatmul::supported() && input.is_cpu() && products_in_bfloat16(input) && !records_gradient &&
          options.normalized_shape().size() == 1 &&
          input.dim() >= 1 && options.normalized_shape()[0] > 0 && input.size(-1) == options.normalized_shape()[0] &&
          (input.scalar_type() == at::kFloat || input.scalar_type() == at::kBFloat16) &&
