@@ -54,6 +54,24 @@ TEST(Dropout, SameSeedSameMaskAndGradientsOnlyThroughKeptElements) {
   EXPECT_TRUE(module->parameters().empty() && module->buffers().empty());  // checkpoints unchanged
 }
 
+// Each thread draws its part of the stream by its position in it: the same mask whatever
+// the number of threads, for sizes that do and do not fill the last draw's four values.
+TEST(Dropout, TheMaskDoesNotDependOnTheNumberOfThreads) {
+  const int threads = at::get_num_threads();
+  for (const int64_t n : {int64_t{1} << 18, int64_t{100003}}) {
+    const torch::Tensor x = torch::ones({n});
+    at::set_num_threads(1);
+    torch::manual_seed(13);
+    const torch::Tensor one = fast_dropout(x, 0.2, true);
+    at::set_num_threads(2);
+    torch::manual_seed(13);
+    const torch::Tensor two = fast_dropout(x, 0.2, true);
+    EXPECT_TRUE(torch::equal(one, two)) << n;
+    EXPECT_NEAR(one.eq(0).to(torch::kDouble).mean().item<double>(), 0.2, 0.005) << n;
+  }
+  at::set_num_threads(threads);
+}
+
 TEST(Dropout, KeepsTheInputsTypeIncludingBfloat16) {
   const torch::Tensor x = torch::ones({32, 17}, torch::kBFloat16);
   const torch::Tensor y = fast_dropout(x, 0.2, true);

@@ -41,15 +41,21 @@ void update(torch::Tensor& p, AdamWParamState& state, const AdamWOptions& option
   const float* grad = p.grad().data_ptr<float>();
   float* m = state.exp_avg().data_ptr<float>();
   float* v = state.exp_avg_sq().data_ptr<float>();
-  at::parallel_for(0, p.numel(), 1 << 14, [&](int64_t begin, int64_t end) {
+  // Captured by value and restrict-qualified: with the constants behind references that
+  // the stores might alias, GCC kept the loop scalar (divss, sqrtss).
+  at::parallel_for(0, p.numel(), 1 << 14, [=](int64_t begin, int64_t end) {
+    float* __restrict__ param_out = param;
+    const float* __restrict__ grad_in = grad;
+    float* __restrict__ m_out = m;
+    float* __restrict__ v_out = v;
     for (int64_t i = begin; i < end; ++i) {
-      const float g = grad[i];
-      const float mi = m[i] * b1 + one_minus_b1 * g;
-      const float vi = v[i] * b2 + one_minus_b2 * g * g;
-      m[i] = mi;
-      v[i] = vi;
+      const float g = grad_in[i];
+      const float mi = m_out[i] * b1 + one_minus_b1 * g;
+      const float vi = v_out[i] * b2 + one_minus_b2 * g * g;
+      m_out[i] = mi;
+      v_out[i] = vi;
       const float denominator = std::sqrt(vi) / sqrt_correction2 + eps;
-      param[i] = param[i] * decay + step_size * (mi / denominator);
+      param_out[i] = param_out[i] * decay + step_size * (mi / denominator);
     }
   });
   // As an in-place operation would: autograd's checks and packed inference copies
