@@ -72,6 +72,22 @@ TEST(Dropout, TheMaskDoesNotDependOnTheNumberOfThreads) {
   at::set_num_threads(threads);
 }
 
+// The first 64 values' dropped positions and the count, as the one-thread scalar loop that
+// drew the stream before the parallel and AVX-512 draws drew them for this seed; and the
+// same mask in every type (double always takes the scalar loop, the others the AVX-512 one
+// where the CPU has it), tails included.
+TEST(Dropout, EveryPathDrawsTheSameStream) {
+  std::vector<torch::Tensor> masks;
+  for (const auto type : {torch::kDouble, torch::kFloat, torch::kBFloat16, torch::kHalf}) {
+    torch::manual_seed(13);
+    masks.push_back(fast_dropout(torch::ones({100003}, type), 0.2, true).eq(0));
+  }
+  const torch::Tensor first = masks[0].slice(0, 0, 64).nonzero().flatten();
+  EXPECT_TRUE(torch::equal(first, torch::tensor({2, 8, 13, 21, 27, 46, 52, 58, 61}, torch::kLong))) << first;
+  EXPECT_EQ(masks[0].sum().item<int64_t>(), 19947);
+  for (size_t i = 1; i < masks.size(); ++i) EXPECT_TRUE(torch::equal(masks[i], masks[0])) << i;
+}
+
 TEST(Dropout, KeepsTheInputsTypeIncludingBfloat16) {
   const torch::Tensor x = torch::ones({32, 17}, torch::kBFloat16);
   const torch::Tensor y = fast_dropout(x, 0.2, true);

@@ -1,5 +1,6 @@
-// Vector maths shared by the AVX-512 BF16 kernels (few_row_matmul.cpp,
-// few_row_attention.cpp). x86-64 only: include it inside `#if defined(__x86_64__)`.
+// Vector maths shared by the AVX-512 kernels (few_row_matmul.cpp, few_row_attention.cpp,
+// layer_norm.cpp, decoding.cpp, dropout.cpp). x86-64 only: include it inside
+// `#if defined(__x86_64__)`.
 #pragma once
 #include <immintrin.h>
 
