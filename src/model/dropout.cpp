@@ -69,6 +69,10 @@ __attribute__((target("avx512f,avx512bw,avx512dq"))) void draw_groups_avx512(uin
   const __m512i mix2 = _mm512_set1_epi64(static_cast<long long>(kMix2));
   const __m512i step = _mm512_set1_epi64(static_cast<long long>(8 * kGolden));
   const __m512i threshold = _mm512_set1_epi16(static_cast<short>(drop_below));
+  const __m512i keep = sizeof(T) == 2 ? _mm512_set1_epi16(static_cast<short>(scale_bits))
+                                      : _mm512_set1_epi32(static_cast<int>(scale_bits));
+  const __m512i drop = sizeof(T) == 2 ? _mm512_set1_epi16(static_cast<short>(zero_bits))
+                                      : _mm512_set1_epi32(static_cast<int>(zero_bits));
   const uint64_t first = seed + (static_cast<uint64_t>(begin) + 1) * kGolden;
   __m512i counter = _mm512_add_epi64(_mm512_set1_epi64(static_cast<long long>(first)),
                                      _mm512_mullo_epi64(_mm512_set_epi64(7, 6, 5, 4, 3, 2, 1, 0),
@@ -79,13 +83,12 @@ __attribute__((target("avx512f,avx512bw,avx512dq"))) void draw_groups_avx512(uin
     z = _mm512_mullo_epi64(_mm512_xor_si512(z, _mm512_srli_epi64(z, 27)), mix2);
     z = _mm512_xor_si512(z, _mm512_srli_epi64(z, 31));
     const __mmask32 dropped = _mm512_cmplt_epu16_mask(z, threshold);
+    T* to = out + 4 * group;
     if constexpr (sizeof(T) == 2) {
-      _mm512_storeu_si512(out + 4 * group, _mm512_mask_blend_epi16(dropped, _mm512_set1_epi16(static_cast<short>(scale_bits)),
-                                                                   _mm512_set1_epi16(static_cast<short>(zero_bits))));
+      _mm512_storeu_si512(to, _mm512_mask_blend_epi16(dropped, keep, drop));
     } else {
-      const __m512i keep = _mm512_set1_epi32(static_cast<int>(scale_bits)), drop = _mm512_set1_epi32(static_cast<int>(zero_bits));
-      _mm512_storeu_si512(out + 4 * group, _mm512_mask_blend_epi32(static_cast<__mmask16>(dropped), keep, drop));
-      _mm512_storeu_si512(out + 4 * group + 16, _mm512_mask_blend_epi32(static_cast<__mmask16>(dropped >> 16), keep, drop));
+      _mm512_storeu_si512(to, _mm512_mask_blend_epi32(static_cast<__mmask16>(dropped), keep, drop));
+      _mm512_storeu_si512(to + 16, _mm512_mask_blend_epi32(static_cast<__mmask16>(dropped >> 16), keep, drop));
     }
   }
   draw_groups(seed, group, end, n, drop_below, zero, scale, out);

@@ -7,8 +7,8 @@
 // from the seed (the trainer's per-step seeding covers it) and the mask costs a fraction
 // of a nanosecond an element (0.04 ns with AVX-512: eight draws at a time). SplitMix64 is
 // counter-based: the threads draw their parts of the one stream, and the mask does not
-// depend on their number or on the path. Keep probability is quantised to 1/65536. On CUDA, whose
-// own dropout kernel is parallel already, LibTorch's is used.
+// depend on their number or on the path. Keep probability is quantised to 1/65536. On
+// CUDA, whose own dropout kernel is parallel already, LibTorch's is used.
 #pragma once
 #include <torch/torch.h>
 
