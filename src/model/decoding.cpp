@@ -195,17 +195,18 @@ torch::Tensor lowest_scored(const torch::Tensor& scores, const torch::Tensor& co
   const torch::Tensor counts = count.to(torch::kInt64).expand({b, 1}).contiguous(),
                       targets = target.to(torch::kBool).expand({b, length}).contiguous();
   torch::Tensor chosen = torch::zeros({b, length}, torch::kBool);
+  const float* all_scores = scores.data_ptr<float>();
+  const int64_t* count_of = counts.data_ptr<int64_t>();
+  const bool* is_target = targets.data_ptr<bool>();
+  bool* is_chosen = chosen.data_ptr<bool>();
   std::vector<int64_t> order(static_cast<size_t>(length));
   for (int64_t r = 0; r < b; ++r) {
-    const float* row = scores.data_ptr<float>() + r * length;
-    const int64_t n = std::clamp<int64_t>(counts.data_ptr<int64_t>()[r], 0, length);
+    const float* row = all_scores + r * length;
+    const int64_t n = std::clamp<int64_t>(count_of[r], 0, length);
     for (int64_t i = 0; i < length; ++i) order[i] = i;
     std::nth_element(order.begin(), order.begin() + n, order.end(),
                      [&](int64_t i, int64_t j) { return row[i] < row[j] || (row[i] == row[j] && i < j); });
-    for (int64_t i = 0; i < n; ++i) {
-      const int64_t at = r * length + order[i];
-      chosen.data_ptr<bool>()[at] = targets.data_ptr<bool>()[at];
-    }
+    for (int64_t i = 0; i < n; ++i) is_chosen[r * length + order[i]] = is_target[r * length + order[i]];
   }
   return chosen;
 }
