@@ -122,16 +122,14 @@ ms_layer(ms_pipeline src/pipeline ms_runtime)
 ms_layer(ms_stream src/stream ms_pipeline ms_export)
 ms_layer(ms_eval eval ms_stream)
 ms_layer(ms_train train ms_eval)
-# The optimizer's one-pass update vectorises only where sqrt need not set errno. It, the
-# few-row kernels (products and attention), the one-pass layer norm and dropout's mask
-# split their loops over LibTorch's OpenMP threads (at::parallel_for runs its body on one
-# thread in code compiled without OpenMP). They skip the precompiled header, compiled
-# without these flags.
+# The optimizer's one-pass update vectorises only where sqrt need not set errno. It and
+# dropout's mask split their loops over LibTorch's OpenMP threads (at::parallel_for runs
+# its body on one thread in code compiled without OpenMP), and so do the inference
+# kernels, through the kernel team (src/model/kernel_team.h). They skip the precompiled
+# header, compiled without these flags.
 set_source_files_properties(${PROJECT_SOURCE_DIR}/train/fused_adamw.cpp PROPERTIES
   COMPILE_OPTIONS "-fno-math-errno;${MS_OPENMP_FLAGS}" SKIP_PRECOMPILE_HEADERS ON)
-set_source_files_properties(${PROJECT_SOURCE_DIR}/src/model/few_row_matmul.cpp
-  ${PROJECT_SOURCE_DIR}/src/model/few_row_attention.cpp ${PROJECT_SOURCE_DIR}/src/model/layer_norm.cpp
-  ${PROJECT_SOURCE_DIR}/src/model/dropout.cpp
+set_source_files_properties(${PROJECT_SOURCE_DIR}/src/model/dropout.cpp ${PROJECT_SOURCE_DIR}/src/model/kernel_team.cpp
   PROPERTIES COMPILE_OPTIONS "${MS_OPENMP_FLAGS}" SKIP_PRECOMPILE_HEADERS ON)
 if(MS_OPENMP_FLAGS)
   target_link_libraries(ms_model PUBLIC ${OpenMP_CXX_LIBRARIES})  # the runtime only: no flag on other files

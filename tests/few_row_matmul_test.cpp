@@ -9,6 +9,7 @@
 #include <cstring>
 #include <vector>
 
+#include "src/model/kernel_team.h"
 #include "tests/bfloat16_products.h"
 
 namespace ms::model {
@@ -108,7 +109,7 @@ TEST(FewRowMatmul, GivesTheSameValuesOnTwoThreadsAndKeepsTheWeightExactly) {
   at::set_num_threads(threads);
   EXPECT_TRUE(torch::equal(one, two));  // each column block is one thread's, whole
 #ifndef __clang__  // clang builds compile it without OpenMP (CMakeLists.txt says why)
-  EXPECT_TRUE(FewRowMatmul::splits_over_threads()) << "few_row_matmul.cpp compiled without OpenMP";
+  EXPECT_TRUE(kernels_split_over_threads()) << "kernel_team.cpp compiled without OpenMP";
 #endif
   expect_rounded_exact(one, torch::gelu(p.exact));
   std::vector<uint16_t> out(static_cast<size_t>((FewRowMatmul::kMaxRows + 1) * n));

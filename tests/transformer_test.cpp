@@ -8,8 +8,10 @@
 #include <tuple>
 
 #include "src/model/decoding.h"
+#include "src/model/inference_weights.h"
 #include "src/model/length_estimator.h"
 #include "src/model/mask_transformer.h"
+#include "src/model/precision.h"
 #include "src/model/residual_transformer.h"
 #include "src/text/text_transformer.h"
 #include "train/token_dataset.h"
@@ -239,6 +241,44 @@ TEST(Decoding, MemoryTokensAreNeverChangedAndDecodingIsDeterministic) {
                                  positions.ge(4 + lengths.unsqueeze(1)), target, GenerationOptions{});
   EXPECT_TRUE(codes.narrow(2, 0, 4).equal(before.narrow(2, 0, 4)));  // memory: every layer kept
   EXPECT_TRUE(codes.select(1, 0).equal(before.select(1, 0)));        // layer 0 is the input
+}
+
+// With two threads the conditional and the unconditional half of each guided pass run
+// on a thread each; the codes must be those of the batched passes on one thread, in
+// float32 and in bfloat16 on the packed inference kernels that streaming uses.
+TEST(Decoding, TwoThreadsDecodeTheCodesOfOne) {
+  MaskTransformer mask(MaskTransformerOptions().codebook_size(kCodes).backbone(backbone(ConditionMode::kCrossAttention, 2)));
+  ResidualTransformer residual(ResidualTransformerOptions().codebook_size(kCodes).num_quantizers(3).backbone(backbone(ConditionMode::kCrossAttention, 2)));
+  mask->eval();
+  residual->eval();
+  const text::TextFeatures text = random_text(2);
+  const torch::Tensor memory = torch::randint(kCodes, {2, 3, 4}, torch::kInt64);
+  const torch::Tensor lengths = torch::tensor({7, 10}, torch::kInt64);
+  const torch::Tensor positions = torch::arange(14).unsqueeze(0);
+  const torch::Tensor target = positions.ge(4) & positions.lt(4 + lengths.unsqueeze(1));
+  const auto decode = [&](int threads, Precision precision) {
+    at::set_num_threads(threads);
+    torch::InferenceMode inference;
+    const PrecisionScope scope(precision, c10::Device(c10::kCPU));
+    torch::manual_seed(5);
+    torch::Tensor codes = torch::zeros({2, 3, 14}, torch::kInt64);
+    codes.narrow(2, 0, 4).copy_(memory);
+    codes.select(1, 0).copy_(
+        decode_base_layer(mask, guidance_context(mask->backbone, text), memory.select(1, 0), lengths, GenerationOptions{}));
+    return decode_residual_layers(residual, guidance_context(residual->backbone, text), codes,
+                                  torch::full({2}, 4, torch::kInt64), positions.ge(4 + lengths.unsqueeze(1)), target,
+                                  GenerationOptions{});
+  };
+  const int threads = at::get_num_threads();
+  const torch::Tensor float32 = decode(1, Precision::kFloat32);
+  EXPECT_TRUE(decode(2, Precision::kFloat32).equal(float32));
+  store_matmul_weights_for_inference(*mask, Precision::kBFloat16);
+  store_matmul_weights_for_inference(*residual, Precision::kBFloat16);
+  const torch::Tensor bfloat16 = decode(1, Precision::kBFloat16);
+  EXPECT_TRUE(decode(2, Precision::kBFloat16).equal(bfloat16));
+  at::set_num_threads(threads);
+  // Every layer drawn at every target position: no [MASK] left.
+  EXPECT_TRUE(float32.masked_select(target.unsqueeze(1).expand_as(float32)).lt(kCodes).all().item<bool>());
 }
 
 TEST(ResidualTransformer, OutputProjectionIsTheInputEmbeddingTensor) {

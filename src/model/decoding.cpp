@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "src/model/few_row_matmul.h"
+#include "src/model/kernel_team.h"
 #include "src/model/precision.h"
 #include "src/model/text_features.h"
 
@@ -186,6 +187,17 @@ TextFeatures repeat_twice(const TextFeatures& f) {
           torch::cat({f.padding_mask, f.padding_mask})};
 }
 
+// Runs a decoding's passes, whose products have at most `rows` rows; on one kernel team
+// (kernel_team.h) where all of them take the few-row kernels (`states`: the passes'
+// float32 states on their device), so that those kernels meet their threads without a
+// fork and a join each.
+void run_passes(const torch::Tensor& states, int64_t rows, const std::function<void()>& passes) {
+  if (states.is_cpu() && rows <= FewRowMatmul::kMaxRows && FewRowMatmul::supported() && products_in_bfloat16(states))
+    run_with_kernel_team(passes);
+  else
+    passes();
+}
+
 }  // namespace
 
 torch::Tensor lowest_scored(const torch::Tensor& scores, const torch::Tensor& count, const torch::Tensor& target) {
@@ -326,15 +338,17 @@ torch::Tensor decode_base_layer(MaskTransformer& model, const TextContext& text,
   // Scores of positions that may be (re-)masked; everything else is pinned high.
   const double pinned = 1e5;
   torch::Tensor scores = torch::zeros({b, length}, torch::TensorOptions().device(ids.device())).masked_fill(~target, pinned);
-  for (int64_t t = 0; t < options.iterations; ++t) {
-    const torch::Tensor masked = lowest_scored(scores, counts[t], target);
-    ids = ids.masked_fill(masked, model->options.mask_id());
-    const torch::Tensor both = model->forward_with_layout(torch::cat({ids, ids}), layout, text);
-    const GuidedDraw draw = draw_guided_codes(both, options.mask_guidance, options.sampling, masked, ids,
-                                              /*with_confidence=*/true);
-    ids = draw.codes;
-    scores = draw.confidence.masked_fill(~masked, pinned);
-  }
+  run_passes(layout.added, 2 * b * length, [&] {
+    for (int64_t t = 0; t < options.iterations; ++t) {
+      const torch::Tensor masked = lowest_scored(scores, counts[t], target);
+      ids = ids.masked_fill(masked, model->options.mask_id());
+      const torch::Tensor both = model->forward_with_layout(torch::cat({ids, ids}), layout, text);
+      const GuidedDraw draw = draw_guided_codes(both, options.mask_guidance, options.sampling, masked, ids,
+                                                /*with_confidence=*/true);
+      ids = draw.codes;
+      scores = draw.confidence.masked_fill(~masked, pinned);
+    }
+  });
   return ids;
 }
 
@@ -344,12 +358,15 @@ torch::Tensor decode_residual_layers(ResidualTransformer& model, const TextConte
   const int64_t b = codes.size(0), q = codes.size(1);
   const torch::Tensor memory_lengths_2 = torch::cat({memory_lengths, memory_lengths});
   const SequenceLayout layout = model->backbone->layout(memory_lengths_2, torch::cat({padding, padding}));
-  for (int64_t k = 1; k < q; ++k) {
-    const torch::Tensor layers = torch::full({2 * b}, k, codes.options());
-    const torch::Tensor both = model->forward_with_layout(torch::cat({codes, codes}), layers, memory_lengths_2, layout, text);
-    codes.select(1, k).copy_(
-        draw_guided_codes(both, options.residual_guidance, options.sampling, target, codes.select(1, k), false).codes);
-  }
+  run_passes(layout.added, 2 * b * codes.size(2), [&] {
+    for (int64_t k = 1; k < q; ++k) {
+      const torch::Tensor layers = torch::full({2 * b}, k, codes.options());
+      const torch::Tensor both =
+          model->forward_with_layout(torch::cat({codes, codes}), layers, memory_lengths_2, layout, text);
+      codes.select(1, k).copy_(
+          draw_guided_codes(both, options.residual_guidance, options.sampling, target, codes.select(1, k), false).codes);
+    }
+  });
   return codes;
 }
 

@@ -1,7 +1,5 @@
 #include "src/model/few_row_attention.h"
 
-#include <ATen/Parallel.h>
-
 #include <algorithm>
 #include <cstring>
 #include <limits>
@@ -10,6 +8,7 @@
 #include <vector>
 
 #include "src/model/few_row_matmul.h"
+#include "src/model/kernel_team.h"
 
 namespace ms::model {
 namespace {
@@ -189,7 +188,7 @@ void few_row_attention(const FewRowAttentionShape& shape, const HeadRows& q, con
                                 "multiple of 16, got a width of " + std::to_string(shape.width) + " and " +
                                 std::to_string(shape.keys) + " keys");
   const int64_t work = 4 * shape.queries * shape.keys * shape.width;  // per head
-  at::parallel_for(0, shape.batch * shape.heads, std::max<int64_t>(1, kWorkPerThread / std::max<int64_t>(work, 1)),
+  kernel_parallel_for(0, shape.batch * shape.heads, std::max<int64_t>(1, kWorkPerThread / std::max<int64_t>(work, 1)),
                    [&](int64_t begin, int64_t end) {
                      thread_local Scratch scratch;
                      for (int64_t i = begin; i < end; ++i) {

@@ -1,7 +1,5 @@
 #include "src/model/few_row_matmul.h"
 
-#include <ATen/Parallel.h>
-
 #include <algorithm>
 #include <array>
 #include <cstdint>
@@ -9,6 +7,8 @@
 #include <stdexcept>
 #include <string>
 #include <utility>
+
+#include "src/model/kernel_team.h"
 
 namespace ms::model {
 namespace {
@@ -167,14 +167,6 @@ std::vector<uint16_t> FewRowMatmul::unpacked() const {
   return weight;
 }
 
-bool FewRowMatmul::splits_over_threads() {
-#ifdef _OPENMP
-  return true;
-#else
-  return false;
-#endif
-}
-
 void FewRowMatmul::multiply(const uint16_t* x, int64_t m, Epilogue epilogue, uint16_t* out) const {
   run(x, m, epilogue, nullptr, out);
 }
@@ -191,7 +183,7 @@ void FewRowMatmul::run(const uint16_t* x, int64_t m, Epilogue epilogue, const fl
   // ahead; the later ones reread them from the cache while fetching the next block's, so
   // that memory keeps streaming while they compute.
   const int64_t block_bytes = pairs_ * 2 * kColumns * static_cast<int64_t>(sizeof(uint16_t));
-  at::parallel_for(0, blocks_, /*grain_size=*/2, [&](int64_t begin, int64_t end) {
+  kernel_parallel_for(0, blocks_, /*grain_size=*/2, [&](int64_t begin, int64_t end) {
     for (int64_t block = begin; block < end; ++block)
       for (int64_t row = 0; row < m; row += kRowsPerTile) {
         const int64_t ahead = row == 0 ? kPrefetchBytes : block + 1 < end ? block_bytes : 0;

@@ -23,10 +23,6 @@ class FewRowMatmul {
 
   // Whether this CPU runs the kernels (AVX-512 BF16).
   static bool supported();
-  // Whether the column blocks are split over LibTorch's threads: at::parallel_for runs on
-  // one thread in a file compiled without OpenMP (CMakeLists.txt compiles this one with it
-  // under GCC).
-  static bool splits_over_threads();
 
   // `weight` (N, K) bfloat16 values (row-major, as uint16 bits), `bias` N float32 or null.
   FewRowMatmul(const uint16_t* weight, const float* bias, int64_t n, int64_t k);

@@ -1,12 +1,11 @@
 #include "src/model/layer_norm.h"
 
-#include <ATen/Parallel.h>
-
 #include <cmath>
 #include <cstdint>
 #include <stdexcept>
 
 #include "src/model/few_row_matmul.h"
+#include "src/model/kernel_team.h"
 #include "src/model/precision.h"
 
 #if defined(__x86_64__)
@@ -96,7 +95,7 @@ void LayerNormImpl::run_one_pass(const In* x, int64_t rows, uint16_t* out) const
   const float* beta = affine ? bias.data_ptr<float>() : nullptr;
   const int64_t width = options.normalized_shape()[0];
   const auto eps = static_cast<float>(options.eps());
-  at::parallel_for(0, rows, 16,
+  kernel_parallel_for(0, rows, 16,
                    [&](int64_t begin, int64_t end) { normalise_row_range(x, gamma, beta, begin, end, width, eps, out); });
 }
 

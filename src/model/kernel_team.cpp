@@ -1,0 +1,151 @@
+#include "src/model/kernel_team.h"
+
+#include <ATen/Parallel.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cstdint>
+#include <exception>
+#include <thread>
+
+#if defined(_OPENMP)
+#include <omp.h>
+#endif
+#if defined(__x86_64__)
+#include <immintrin.h>
+#endif
+
+namespace ms::model {
+
+namespace {
+
+void pause() {
+#if defined(__x86_64__)
+  _mm_pause();
+#endif
+}
+
+#if defined(_OPENMP)
+// The region's threads: member 0 (the caller) hands out chunks of a kernel, the others
+// take theirs when `generation` moves. The leader writes a job's fields before moving it
+// (release) and reads them again only after every member has counted itself out of
+// `busy` (acquire), so the fields need no lock.
+class Team {
+ public:
+  void set_members(int members) { members_ = members; }
+
+  void hand_out(int64_t begin, int64_t end, int64_t grain, const std::function<void(int64_t, int64_t)>& f) {
+    const int64_t tasks = std::min<int64_t>(members_, (end - begin + grain - 1) / grain);
+    job_ = &f;
+    begin_ = begin;
+    end_ = end;
+    chunk_ = (end - begin + tasks - 1) / tasks;
+    busy_.store(members_ - 1, std::memory_order_relaxed);
+    generation_.fetch_add(1, std::memory_order_release);
+    run_chunk(0);
+    while (busy_.load(std::memory_order_acquire) != 0) pause();
+    if (error_) {
+      const std::exception_ptr error = error_;
+      error_ = nullptr;
+      failed_.clear();
+      std::rethrow_exception(error);
+    }
+  }
+
+  // Member `member`'s loop until close().
+  void serve(int member) {
+    uint64_t seen = 0;
+    for (;;) {
+      uint64_t now;
+      // Spinning costs nothing while the leader's span runs on another core; past about a
+      // millisecond (a long stretch of LibTorch operators), yield it in case it is shared.
+      for (uint32_t spins = 0; (now = generation_.load(std::memory_order_acquire)) == seen; ++spins)
+        spins < (1u << 15) ? pause() : std::this_thread::yield();
+      seen = now;
+      if (closing_) return;
+      run_chunk(member);
+      busy_.fetch_sub(1, std::memory_order_release);
+    }
+  }
+
+  void close() {
+    closing_ = true;
+    generation_.fetch_add(1, std::memory_order_release);
+  }
+
+ private:
+  void run_chunk(int member) {
+    const int64_t first = begin_ + member * chunk_;
+    if (first >= end_) return;
+    try {
+      (*job_)(first, std::min(end_, first + chunk_));
+    } catch (...) {
+      if (!failed_.test_and_set()) error_ = std::current_exception();
+    }
+  }
+
+  int members_ = 1;
+  std::atomic<uint64_t> generation_{0};
+  std::atomic<int> busy_{0};
+  const std::function<void(int64_t, int64_t)>* job_ = nullptr;
+  int64_t begin_ = 0, end_ = 0, chunk_ = 1;
+  bool closing_ = false;
+  std::atomic_flag failed_ = ATOMIC_FLAG_INIT;  // the first error of a job is kept
+  std::exception_ptr error_;
+};
+
+thread_local Team* open_team = nullptr;  // the team this thread leads, while it runs a span
+#endif
+
+}  // namespace
+
+void run_with_kernel_team(const std::function<void()>& span) {
+#if defined(_OPENMP)
+  if (open_team || at::in_parallel_region() || at::get_num_threads() < 2) return span();
+  // No num_threads clause, as in LibTorch's own regions: the team has its thread count.
+  Team team;
+  std::exception_ptr error;
+#pragma omp parallel
+  {
+    const int member = omp_get_thread_num();
+    if (member == 0) team.set_members(omp_get_num_threads());
+#pragma omp barrier
+    if (member == 0) {
+      open_team = &team;
+      try {
+        span();
+      } catch (...) {
+        error = std::current_exception();
+      }
+      open_team = nullptr;
+      team.close();
+    } else {
+      team.serve(member);
+    }
+  }
+  if (error) std::rethrow_exception(error);
+#else
+  span();
+#endif
+}
+
+void kernel_parallel_for(int64_t begin, int64_t end, int64_t grain, const std::function<void(int64_t, int64_t)>& f) {
+#if defined(_OPENMP)
+  if (open_team) {
+    if (end - begin > std::max<int64_t>(grain, 1)) return open_team->hand_out(begin, end, std::max<int64_t>(grain, 1), f);
+    if (begin < end) f(begin, end);
+    return;
+  }
+#endif
+  at::parallel_for(begin, end, grain, f);
+}
+
+bool kernels_split_over_threads() {
+#if defined(_OPENMP)
+  return true;
+#else
+  return false;
+#endif
+}
+
+}  // namespace ms::model

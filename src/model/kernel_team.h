@@ -1,0 +1,31 @@
+// Threads for a span of small kernels. at::parallel_for opens an OpenMP parallel region
+// for every kernel it splits: 2.8-3.6 µs beyond the work with two threads here (libgomp's
+// fork and join), paid about 1,000 times an instruction of streaming, whose products,
+// attention and layer norms have a few dozen rows each. A KernelTeam opens one region for
+// a whole span of such kernels (one decoding's passes): the calling thread runs the span,
+// the region's other threads wait spinning for the kernels it hands them, 0.3-0.4 µs a
+// hand-off (README "Performance").
+#pragma once
+#include <cstdint>
+#include <functional>
+
+namespace ms::model {
+
+// Runs `span` on the calling thread, with a team of LibTorch's intra-op thread count open
+// to kernel_parallel_for while it runs. Within it every LibTorch operator runs on the
+// calling thread alone (the others are serving the team), so open one only around work
+// made of the project's own kernels (few_row_matmul.h, few_row_attention.h, the one-pass
+// layer norm) and small operators. Just runs `span` with one thread, inside a parallel
+// region, inside another team, or in a build without OpenMP. Exceptions propagate.
+void run_with_kernel_team(const std::function<void()>& span);
+
+// f over chunks of [begin, end), as at::parallel_for splits them (split only beyond
+// `grain` iterations): on the calling thread's open team, else through at::parallel_for.
+void kernel_parallel_for(int64_t begin, int64_t end, int64_t grain, const std::function<void(int64_t, int64_t)>& f);
+
+// Whether kernel_parallel_for splits work over threads at all: at::parallel_for and the
+// team run on one thread in a file compiled without OpenMP (CMakeLists.txt compiles
+// kernel_team.cpp with it under GCC).
+bool kernels_split_over_threads();
+
+}  // namespace ms::model
