@@ -187,17 +187,6 @@ TextFeatures repeat_twice(const TextFeatures& f) {
           torch::cat({f.padding_mask, f.padding_mask})};
 }
 
-// Runs a decoding's passes, whose products have at most `rows` rows; on one kernel team
-// (kernel_team.h) where all of them take the few-row kernels (`states`: the passes'
-// float32 states on their device), so that those kernels meet their threads without a
-// fork and a join each.
-void run_passes(const torch::Tensor& states, int64_t rows, const std::function<void()>& passes) {
-  if (states.is_cpu() && rows <= FewRowMatmul::kMaxRows && FewRowMatmul::supported() && products_in_bfloat16(states))
-    run_with_kernel_team(passes);
-  else
-    passes();
-}
-
 }  // namespace
 
 torch::Tensor lowest_scored(const torch::Tensor& scores, const torch::Tensor& count, const torch::Tensor& target) {
@@ -306,7 +295,9 @@ TextContext guidance_context(ConditionedTransformer& backbone, const TextFeature
   const int64_t b = text.pooled.size(0);
   const torch::Tensor drop =
       torch::cat({torch::zeros({b}, torch::kBool), torch::ones({b}, torch::kBool)}).to(text.pooled.device());
-  return backbone->encode_text(repeat_twice(text), drop);
+  TextContext context;
+  run_few_row_work(text.tokens, 2 * b * text.tokens.size(1), [&] { context = backbone->encode_text(repeat_twice(text), drop); });
+  return context;
 }
 
 torch::Tensor decode_base_layer(MaskTransformer& model, const TextContext& text, const torch::Tensor& memory,
@@ -338,7 +329,7 @@ torch::Tensor decode_base_layer(MaskTransformer& model, const TextContext& text,
   // Scores of positions that may be (re-)masked; everything else is pinned high.
   const double pinned = 1e5;
   torch::Tensor scores = torch::zeros({b, length}, torch::TensorOptions().device(ids.device())).masked_fill(~target, pinned);
-  run_passes(layout.added, 2 * b * length, [&] {
+  run_few_row_work(layout.added, 2 * b * length, [&] {
     for (int64_t t = 0; t < options.iterations; ++t) {
       const torch::Tensor masked = lowest_scored(scores, counts[t], target);
       ids = ids.masked_fill(masked, model->options.mask_id());
@@ -358,7 +349,7 @@ torch::Tensor decode_residual_layers(ResidualTransformer& model, const TextConte
   const int64_t b = codes.size(0), q = codes.size(1);
   const torch::Tensor memory_lengths_2 = torch::cat({memory_lengths, memory_lengths});
   const SequenceLayout layout = model->backbone->layout(memory_lengths_2, torch::cat({padding, padding}));
-  run_passes(layout.added, 2 * b * codes.size(2), [&] {
+  run_few_row_work(layout.added, 2 * b * codes.size(2), [&] {
     for (int64_t k = 1; k < q; ++k) {
       const torch::Tensor layers = torch::full({2 * b}, k, codes.options());
       const torch::Tensor both =

@@ -1,12 +1,17 @@
 #include "src/model/kernel_team.h"
 
 #include <ATen/Parallel.h>
+#include <ATen/core/Tensor.h>
+#include <c10/core/GradMode.h>
 
 #include <algorithm>
 #include <atomic>
 #include <cstdint>
 #include <exception>
 #include <thread>
+
+#include "src/model/few_row_matmul.h"
+#include "src/model/precision.h"
 
 #if defined(_OPENMP)
 #include <omp.h>
@@ -127,6 +132,14 @@ void run_with_kernel_team(const std::function<void()>& span) {
 #else
   span();
 #endif
+}
+
+void run_few_row_work(const at::Tensor& states, int64_t rows, const std::function<void()>& work) {
+  // Packed weights serve forward passes that record no gradient (linear.h).
+  if (!c10::GradMode::is_enabled() && states.is_cpu() && rows <= FewRowMatmul::kMaxRows && FewRowMatmul::supported() && products_in_bfloat16(states))
+    run_with_kernel_team(work);
+  else
+    work();
 }
 
 void kernel_parallel_for(int64_t begin, int64_t end, int64_t grain, const std::function<void(int64_t, int64_t)>& f) {

@@ -9,6 +9,10 @@
 #include <cstdint>
 #include <functional>
 
+namespace at {
+class Tensor;
+}
+
 namespace ms::model {
 
 // Runs `span` on the calling thread, with a team of LibTorch's intra-op thread count open
@@ -18,6 +22,13 @@ namespace ms::model {
 // layer norm) and small operators. Just runs `span` with one thread, inside a parallel
 // region, inside another team, or in a build without OpenMP. Exceptions propagate.
 void run_with_kernel_team(const std::function<void()>& span);
+
+// Runs `work` on a kernel team where every product in it takes the few-row kernels (at
+// most FewRowMatmul::kMaxRows `rows`, on a CPU with AVX-512 BF16, in bfloat16, recording
+// no gradient; `states` is one of the work's float32 tensors, for its device and
+// autocast), else as it is:
+// larger products run on oneDNN or LibTorch, which would take one thread inside a team.
+void run_few_row_work(const at::Tensor& states, int64_t rows, const std::function<void()>& work);
 
 // f over chunks of [begin, end), as at::parallel_for splits them (split only beyond
 // `grain` iterations): on the calling thread's open team, else through at::parallel_for.
