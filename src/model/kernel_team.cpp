@@ -30,6 +30,15 @@ void pause() {
 #endif
 }
 
+// Spins until done(). Spinning costs nothing while the thread waited for runs on a core
+// of its own; past 1,024 pauses (18 µs here) it yields the core between checks, in case
+// that thread waits for it: with two 2-thread streams on 2 cores, yielding after 2^15
+// pauses once left them at 1.4 s an instruction (README "Threads").
+template <typename Done>
+void spin_until(const Done& done) {
+  for (uint32_t spins = 0; !done(); ++spins) spins < (1u << 10) ? pause() : std::this_thread::yield();
+}
+
 #if defined(_OPENMP)
 // The region's threads: member 0 (the caller) hands out chunks of a kernel, the others
 // take theirs when `generation` moves. The leader writes a job's fields before moving it
@@ -48,7 +57,7 @@ class Team {
     busy_.store(members_ - 1, std::memory_order_relaxed);
     generation_.fetch_add(1, std::memory_order_release);
     run_chunk(0);
-    while (busy_.load(std::memory_order_acquire) != 0) pause();
+    spin_until([&] { return busy_.load(std::memory_order_acquire) == 0; });
     if (error_) {
       const std::exception_ptr error = error_;
       error_ = nullptr;
@@ -61,11 +70,8 @@ class Team {
   void serve(int member) {
     uint64_t seen = 0;
     for (;;) {
-      uint64_t now;
-      // Spinning costs nothing while the leader's span runs on another core; past about a
-      // millisecond (a long stretch of LibTorch operators), yield it in case it is shared.
-      for (uint32_t spins = 0; (now = generation_.load(std::memory_order_acquire)) == seen; ++spins)
-        spins < (1u << 15) ? pause() : std::this_thread::yield();
+      uint64_t now = seen;
+      spin_until([&] { return (now = generation_.load(std::memory_order_acquire)) != seen; });
       seen = now;
       if (closing_) return;
       run_chunk(member);
