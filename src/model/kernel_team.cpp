@@ -24,6 +24,7 @@ namespace ms::model {
 
 namespace {
 
+#if defined(_OPENMP)
 void pause() {
 #if defined(__x86_64__)
   _mm_pause();
@@ -39,7 +40,6 @@ void spin_until(const Done& done) {
   for (uint32_t spins = 0; !done(); ++spins) spins < (1u << 10) ? pause() : std::this_thread::yield();
 }
 
-#if defined(_OPENMP)
 // The region's threads: member 0 (the caller) hands out chunks of a kernel, the others
 // take theirs when `generation` moves. The leader writes a job's fields before moving it
 // (release) and reads them again only after every member has counted itself out of
