@@ -14,6 +14,8 @@
 #include <vector>
 
 #include "src/model/attention.h"
+#include "src/model/inference_weights.h"
+#include "src/model/precision.h"
 #include "src/text/clip_weights.h"
 #include "src/text/feature_cache.h"
 #include "src/util/error.h"
@@ -300,6 +302,28 @@ TEST(TextEncoder, SmallFrozenEncoderIsFixedByItsArtifacts) {
   const TextFeatures alone = second->encode({kCaptions[4]});
   EXPECT_LT(max_abs_diff(alone.pooled[0], batch.pooled[4]), 1e-5);
   EXPECT_LT(max_abs_diff(alone.tokens[0], batch.tokens[4].narrow(0, 0, 3)), 1e-5);
+}
+
+// With two threads a bfloat16 encoding of few tokens runs on a kernel team
+// (model/kernel_team.h): the features are those of one thread, bit for bit.
+TEST(TextEncoder, Bfloat16FeaturesAreTheSameOnOneAndTwoThreads) {
+  ms::test::ScratchDir dir("encoder_threads");
+  text::TextEncoderOptions options = small_config();
+  options.width = 64;  // heads 16 wide, as the few-row attention takes them
+  auto encoder = TextEncoder::create(options, dir.path(), kCaptions);
+  model::store_matmul_weights_for_inference(*encoder->model, model::Precision::kBFloat16);
+  const auto encode = [&](int threads) {
+    at::set_num_threads(threads);
+    torch::InferenceMode inference;
+    const model::PrecisionScope scope(model::Precision::kBFloat16, c10::Device(c10::kCPU));
+    return encoder->encode({kCaptions[2], kCaptions[4]});
+  };
+  const int threads = at::get_num_threads();
+  const TextFeatures one = encode(1), two = encode(2);
+  at::set_num_threads(threads);
+  EXPECT_TRUE(two.tokens.equal(one.tokens));
+  EXPECT_TRUE(two.pooled.equal(one.pooled));
+  EXPECT_GT(one.tokens.abs().sum().item<double>(), 0.0);
 }
 
 TEST(TextEncoder, TrainableEncoderPassesGradients) {
