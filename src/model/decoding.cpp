@@ -296,7 +296,8 @@ TextContext guidance_context(ConditionedTransformer& backbone, const TextFeature
   const torch::Tensor drop =
       torch::cat({torch::zeros({b}, torch::kBool), torch::ones({b}, torch::kBool)}).to(text.pooled.device());
   TextContext context;
-  run_few_row_work(text.tokens, 2 * b * text.tokens.size(1), [&] { context = backbone->encode_text(repeat_twice(text), drop); });
+  run_few_row_work(text.tokens, 2 * b * text.tokens.size(1),
+                   [&] { context = backbone->encode_text(repeat_twice(text), drop); });
   return context;
 }
 
@@ -354,8 +355,8 @@ torch::Tensor decode_residual_layers(ResidualTransformer& model, const TextConte
       const torch::Tensor layers = torch::full({2 * b}, k, codes.options());
       const torch::Tensor both =
           model->forward_with_layout(torch::cat({codes, codes}), layers, memory_lengths_2, layout, text);
-      codes.select(1, k).copy_(
-          draw_guided_codes(both, options.residual_guidance, options.sampling, target, codes.select(1, k), false).codes);
+      const torch::Tensor current = codes.select(1, k);
+      current.copy_(draw_guided_codes(both, options.residual_guidance, options.sampling, target, current, false).codes);
     }
   });
   return codes;

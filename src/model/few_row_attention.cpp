@@ -189,18 +189,18 @@ void few_row_attention(const FewRowAttentionShape& shape, const HeadRows& q, con
                                 std::to_string(shape.keys) + " keys");
   const int64_t work = 4 * shape.queries * shape.keys * shape.width;  // per head
   kernel_parallel_for(0, shape.batch * shape.heads, std::max<int64_t>(1, kWorkPerThread / std::max<int64_t>(work, 1)),
-                   [&](int64_t begin, int64_t end) {
-                     thread_local Scratch scratch;
-                     for (int64_t i = begin; i < end; ++i) {
-                       const int64_t b = i / shape.heads, h = i % shape.heads;
-                       const Head head{q.data + b * q.batch_stride + h * q.head_stride,
-                                       k.data + b * k.batch_stride + h * k.head_stride,
-                                       v.data + b * v.batch_stride + h * v.head_stride,
-                                       bias ? bias->data + b * bias->batch_stride + h * bias->head_stride : nullptr,
-                                       out + (b * shape.queries * shape.heads + h) * shape.width};
-                       attend(shape, q, k, v, bias, scale, head, scratch);
-                     }
-                   });
+                      [&](int64_t begin, int64_t end) {
+                        thread_local Scratch scratch;
+                        for (int64_t i = begin; i < end; ++i) {
+                          const int64_t b = i / shape.heads, h = i % shape.heads;
+                          const Head head{q.data + b * q.batch_stride + h * q.head_stride,
+                                          k.data + b * k.batch_stride + h * k.head_stride,
+                                          v.data + b * v.batch_stride + h * v.head_stride,
+                                          bias ? bias->data + b * bias->batch_stride + h * bias->head_stride : nullptr,
+                                          out + (b * shape.queries * shape.heads + h) * shape.width};
+                          attend(shape, q, k, v, bias, scale, head, scratch);
+                        }
+                      });
 }
 
 }  // namespace ms::model

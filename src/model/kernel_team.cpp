@@ -142,7 +142,8 @@ void run_with_kernel_team(const std::function<void()>& span) {
 
 void run_few_row_work(const at::Tensor& states, int64_t rows, const std::function<void()>& work) {
   // Packed weights serve forward passes that record no gradient (linear.h).
-  if (!c10::GradMode::is_enabled() && states.is_cpu() && rows <= FewRowMatmul::kMaxRows && FewRowMatmul::supported() && products_in_bfloat16(states))
+  if (!c10::GradMode::is_enabled() && states.is_cpu() && rows <= FewRowMatmul::kMaxRows && FewRowMatmul::supported() &&
+      products_in_bfloat16(states))
     run_with_kernel_team(work);
   else
     work();
@@ -151,7 +152,8 @@ void run_few_row_work(const at::Tensor& states, int64_t rows, const std::functio
 void kernel_parallel_for(int64_t begin, int64_t end, int64_t grain, const std::function<void(int64_t, int64_t)>& f) {
 #if defined(_OPENMP)
   if (open_team) {
-    if (end - begin > std::max<int64_t>(grain, 1)) return open_team->hand_out(begin, end, std::max<int64_t>(grain, 1), f);
+    const int64_t at_least = std::max<int64_t>(grain, 1);
+    if (end - begin > at_least) return open_team->hand_out(begin, end, at_least, f);
     if (begin < end) f(begin, end);
     return;
   }

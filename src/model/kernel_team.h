@@ -1,10 +1,10 @@
 // Threads for a span of small kernels. at::parallel_for opens an OpenMP parallel region
 // for every kernel it splits: 2.8-3.6 µs beyond the work with two threads here (libgomp's
 // fork and join), paid about 1,000 times an instruction of streaming, whose products,
-// attention and layer norms have a few dozen rows each. A KernelTeam opens one region for
-// a whole span of such kernels (one decoding's passes): the calling thread runs the span,
-// the region's other threads wait spinning for the kernels it hands them, 0.3-0.4 µs a
-// hand-off (README "Performance").
+// attention and layer norms have a few dozen rows each. A kernel team opens one region
+// for a whole span of such kernels (one decoding's passes, one text encoding): the
+// calling thread runs the span, the region's other threads wait spinning for the chunks
+// of kernels it hands them, 0.3-0.4 µs a hand-off (README "Benchmarks").
 #pragma once
 #include <cstdint>
 #include <functional>
@@ -23,11 +23,11 @@ namespace ms::model {
 // region, inside another team, or in a build without OpenMP. Exceptions propagate.
 void run_with_kernel_team(const std::function<void()>& span);
 
-// Runs `work` on a kernel team where every product in it takes the few-row kernels (at
+// Runs `work` on a kernel team where every product in it takes the few-row kernels: at
 // most FewRowMatmul::kMaxRows `rows`, on a CPU with AVX-512 BF16, in bfloat16, recording
-// no gradient; `states` is one of the work's float32 tensors, for its device and
-// autocast), else as it is:
-// larger products run on oneDNN or LibTorch, which would take one thread inside a team.
+// no gradient (`states` is one of the work's float32 tensors, for its device and
+// autocast). Else runs it as it is: larger products run on oneDNN or LibTorch, which
+// would take one thread inside a team.
 void run_few_row_work(const at::Tensor& states, int64_t rows, const std::function<void()>& work);
 
 // f over chunks of [begin, end), as at::parallel_for splits them (split only beyond

@@ -95,8 +95,9 @@ void LayerNormImpl::run_one_pass(const In* x, int64_t rows, uint16_t* out) const
   const float* beta = affine ? bias.data_ptr<float>() : nullptr;
   const int64_t width = options.normalized_shape()[0];
   const auto eps = static_cast<float>(options.eps());
-  kernel_parallel_for(0, rows, 16,
-                   [&](int64_t begin, int64_t end) { normalise_row_range(x, gamma, beta, begin, end, width, eps, out); });
+  kernel_parallel_for(0, rows, 16, [&](int64_t begin, int64_t end) {
+    normalise_row_range(x, gamma, beta, begin, end, width, eps, out);
+  });
 }
 
 torch::Tensor LayerNormImpl::forward_for_products(const torch::Tensor& input) {
