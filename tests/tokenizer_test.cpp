@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "src/model/causal_conv.h"
+#include "src/model/inference_weights.h"
 #include "src/model/precision.h"
 #include "src/model/rvq.h"
 #include "src/util/error.h"
@@ -281,6 +282,31 @@ TEST(TokenizerStreaming, TokenizeAndDetokenizeStreamsMatchWholeSequence) {
     frame_pieces.push_back(tokenizer->detokenize_stream(tokens.narrow(2, start, n), decoder_state));
   }
   EXPECT_LT(max_abs_diff(torch::cat(frame_pieces, 1), tokenizer->detokenize(tokens)), 1e-10);
+}
+
+// With two threads a streamed chunk's bfloat16 convolutions run on a kernel team
+// (model/kernel_team.h): the frames are those of one thread, bit for bit.
+TEST(TokenizerStreaming, Bfloat16ChunksAreTheSameOnOneAndTwoThreads) {
+  Tokenizer tokenizer(small_options(128, 0.0));  // products of 4 column blocks: split in two
+  tokenizer->eval();
+  const torch::Tensor tokens = tokenizer->tokenize(torch::randn({1, 40, 6}));
+  store_matmul_weights_for_inference(*tokenizer, Precision::kBFloat16);
+  const auto decode = [&](int threads) {
+    at::set_num_threads(threads);
+    torch::InferenceMode inference;
+    const PrecisionScope scope(Precision::kBFloat16, torch::kCPU);
+    DecoderState state;
+    std::vector<torch::Tensor> chunks;
+    for (int64_t start = 0; start < tokens.size(2); start += 2)
+      chunks.push_back(tokenizer->detokenize_stream(tokens.narrow(2, start, 2), state));
+    return torch::cat(chunks, 1);
+  };
+  const int threads = at::get_num_threads();
+  const torch::Tensor one = decode(1), two = decode(2);
+  at::set_num_threads(threads);
+  EXPECT_EQ(one.size(1), 40);
+  EXPECT_TRUE(two.equal(one));
+  EXPECT_GT(one.abs().sum().item<double>(), 0.0);
 }
 
 // ----------------------------------------------------------------------------- residual VQ

@@ -2,6 +2,7 @@
 
 #include <string>
 
+#include "src/model/kernel_team.h"
 #include "src/util/error.h"
 
 namespace ms::model {
@@ -91,7 +92,12 @@ torch::Tensor TokenizerImpl::tokenize_stream(const torch::Tensor& chunk, Encoder
 }
 
 torch::Tensor TokenizerImpl::detokenize_stream(const torch::Tensor& indices, DecoderState& state) {
-  return decoder->stream(quantizer->dequantize(indices), state);
+  const torch::Tensor latents = quantizer->dequantize(indices);
+  // A streamed chunk's convolutions are products of a few frames' taps.
+  torch::Tensor frames;
+  run_few_row_work(latents, latents.size(0) * latents.size(1) * options.frames_per_token(),
+                   [&] { frames = decoder->stream(latents, state); });
+  return frames;
 }
 
 }  // namespace ms::model
