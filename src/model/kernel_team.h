@@ -2,9 +2,10 @@
 // for every kernel it splits: 2.8-3.6 µs beyond the work with two threads here (libgomp's
 // fork and join), paid about 1,000 times an instruction of streaming, whose products,
 // attention and layer norms have a few dozen rows each. A kernel team opens one region
-// for a whole span of such kernels (one decoding's passes, one text encoding): the
-// calling thread runs the span, the region's other threads wait spinning for the chunks
-// of kernels it hands them, 0.3-0.4 µs a hand-off (README "Benchmarks").
+// for a whole span of such kernels (a decoding's passes, a text encoding, a streamed
+// chunk's decoder): the calling thread runs the span, the region's other threads wait
+// spinning for the chunks of kernels it hands them, 0.3-0.4 µs a hand-off (README
+// "Benchmarks").
 #pragma once
 #include <cstdint>
 #include <functional>
