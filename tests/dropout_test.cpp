@@ -6,6 +6,7 @@
 #include <cmath>
 
 #include "src/model/dropout.h"
+#include "tests/test_support.h"
 
 namespace ms::model {
 namespace {
@@ -57,19 +58,15 @@ TEST(Dropout, SameSeedSameMaskAndGradientsOnlyThroughKeptElements) {
 // Each thread draws its part of the stream by its position in it: the same mask whatever
 // the number of threads, for sizes that do and do not fill the last draw's four values.
 TEST(Dropout, TheMaskDoesNotDependOnTheNumberOfThreads) {
-  const int threads = at::get_num_threads();
   for (const int64_t n : {int64_t{1} << 18, int64_t{100003}}) {
     const torch::Tensor x = torch::ones({n});
-    at::set_num_threads(1);
-    torch::manual_seed(13);
-    const torch::Tensor one = fast_dropout(x, 0.2, true);
-    at::set_num_threads(2);
-    torch::manual_seed(13);
-    const torch::Tensor two = fast_dropout(x, 0.2, true);
+    const auto [one, two] = test::on_one_then_two_threads([&] {
+      torch::manual_seed(13);
+      return fast_dropout(x, 0.2, true);
+    });
     EXPECT_TRUE(torch::equal(one, two)) << n;
     EXPECT_NEAR(one.eq(0).to(torch::kDouble).mean().item<double>(), 0.2, 0.005) << n;
   }
-  at::set_num_threads(threads);
 }
 
 // The first 64 values' dropped positions and the count, as the one-thread scalar loop that

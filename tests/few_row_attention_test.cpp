@@ -14,6 +14,7 @@
 #include "src/model/few_row_matmul.h"
 #include "src/model/precision.h"
 #include "tests/bfloat16_products.h"
+#include "tests/test_support.h"
 
 namespace ms::model {
 namespace {
@@ -107,12 +108,8 @@ TEST(FewRowAttention, IgnoresMaskedKeysGivesNaNWhereEveryKeyIsMaskedAndSplitsExa
   EXPECT_TRUE(torch::equal(changed.narrow(1, 0, 22).nan_to_num(), out.narrow(1, 0, 22).nan_to_num()));
   EXPECT_FALSE(torch::equal(changed.narrow(1, 22, 1), out.narrow(1, 22, 1)));
 
-  const int threads = at::get_num_threads();
-  at::set_num_threads(1);
-  const torch::Tensor one_thread = run_kernels(p.q, p.k, p.v, bias, 0.125);
-  at::set_num_threads(2);
-  const torch::Tensor two_threads = run_kernels(p.q, p.k, p.v, bias, 0.125);
-  at::set_num_threads(threads);
+  const auto [one_thread, two_threads] =
+      test::on_one_then_two_threads([&] { return run_kernels(p.q, p.k, p.v, bias, 0.125); });
   EXPECT_TRUE(torch::equal(one_thread.nan_to_num(), two_threads.nan_to_num()));
   EXPECT_TRUE(torch::equal(one_thread.nan_to_num(), out.nan_to_num()));
 }

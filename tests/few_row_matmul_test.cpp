@@ -11,6 +11,7 @@
 
 #include "src/model/kernel_team.h"
 #include "tests/bfloat16_products.h"
+#include "tests/test_support.h"
 
 namespace ms::model {
 namespace {
@@ -101,12 +102,7 @@ TEST(FewRowMatmul, GivesTheSameValuesOnTwoThreadsAndKeepsTheWeightExactly) {
   const Problem p = problem(m, n, k, true);
   const FewRowMatmul kernels(p.weight_bits.data(), p.bias.data_ptr<float>(), n, k);
   EXPECT_EQ(kernels.unpacked(), p.weight_bits);
-  const int threads = at::get_num_threads();
-  at::set_num_threads(1);
-  const torch::Tensor one = multiply(kernels, p, Epilogue::kGelu);
-  at::set_num_threads(2);
-  const torch::Tensor two = multiply(kernels, p, Epilogue::kGelu);
-  at::set_num_threads(threads);
+  const auto [one, two] = test::on_one_then_two_threads([&] { return multiply(kernels, p, Epilogue::kGelu); });
   EXPECT_TRUE(torch::equal(one, two));  // each column block is one thread's, whole
 #ifndef __clang__  // clang builds compile it without OpenMP (CMakeLists.txt says why)
   EXPECT_TRUE(kernels_split_over_threads()) << "kernel_team.cpp compiled without OpenMP";

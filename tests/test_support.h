@@ -1,6 +1,7 @@
-// Helpers shared by the tests: where the real sample data lives, scratch folders, and
-// running the CLI binary.
+// Helpers shared by the tests: where the real sample data lives, scratch folders,
+// running the CLI binary, and one computation on one thread and on two.
 #pragma once
+#include <ATen/Parallel.h>
 #include <gtest/gtest.h>
 #include <spawn.h>
 #include <sys/wait.h>
@@ -16,6 +17,21 @@
 #include "src/util/files.h"
 
 namespace ms::test {
+
+// f() with one LibTorch intra-op thread, then with two: both results. The thread count is
+// restored afterwards, also when f throws.
+template <typename F>
+auto on_one_then_two_threads(const F& f) {
+  struct Restore {
+    int threads = at::get_num_threads();
+    ~Restore() { at::set_num_threads(threads); }
+  } restore;
+  at::set_num_threads(1);
+  auto one = f();
+  at::set_num_threads(2);
+  auto two = f();
+  return std::make_pair(std::move(one), std::move(two));
+}
 
 // The folder holding the test binary (the build directory).
 inline std::filesystem::path build_dir() {

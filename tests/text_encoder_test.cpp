@@ -312,15 +312,11 @@ TEST(TextEncoder, Bfloat16FeaturesAreTheSameOnOneAndTwoThreads) {
   options.width = 64;  // heads 16 wide, as the few-row attention takes them
   auto encoder = TextEncoder::create(options, dir.path(), kCaptions);
   model::store_matmul_weights_for_inference(*encoder->model, model::Precision::kBFloat16);
-  const auto encode = [&](int threads) {
-    at::set_num_threads(threads);
+  const auto [one, two] = ms::test::on_one_then_two_threads([&] {
     torch::InferenceMode inference;
     const model::PrecisionScope scope(model::Precision::kBFloat16, c10::Device(c10::kCPU));
     return encoder->encode({kCaptions[2], kCaptions[4]});
-  };
-  const int threads = at::get_num_threads();
-  const TextFeatures one = encode(1), two = encode(2);
-  at::set_num_threads(threads);
+  });
   EXPECT_TRUE(two.tokens.equal(one.tokens));
   EXPECT_TRUE(two.pooled.equal(one.pooled));
   EXPECT_GT(one.tokens.abs().sum().item<double>(), 0.0);

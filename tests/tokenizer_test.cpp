@@ -15,6 +15,7 @@
 #include "src/model/precision.h"
 #include "src/model/rvq.h"
 #include "src/util/error.h"
+#include "tests/test_support.h"
 
 namespace ms::model {
 namespace {
@@ -291,8 +292,7 @@ TEST(TokenizerStreaming, Bfloat16ChunksAreTheSameOnOneAndTwoThreads) {
   tokenizer->eval();
   const torch::Tensor tokens = tokenizer->tokenize(torch::randn({1, 40, 6}));
   store_matmul_weights_for_inference(*tokenizer, Precision::kBFloat16);
-  const auto decode = [&](int threads) {
-    at::set_num_threads(threads);
+  const auto [one, two] = ms::test::on_one_then_two_threads([&] {
     torch::InferenceMode inference;
     const PrecisionScope scope(Precision::kBFloat16, torch::kCPU);
     DecoderState state;
@@ -300,10 +300,7 @@ TEST(TokenizerStreaming, Bfloat16ChunksAreTheSameOnOneAndTwoThreads) {
     for (int64_t start = 0; start < tokens.size(2); start += 2)
       chunks.push_back(tokenizer->detokenize_stream(tokens.narrow(2, start, 2), state));
     return torch::cat(chunks, 1);
-  };
-  const int threads = at::get_num_threads();
-  const torch::Tensor one = decode(1), two = decode(2);
-  at::set_num_threads(threads);
+  });
   EXPECT_EQ(one.size(1), 40);
   EXPECT_TRUE(two.equal(one));
   EXPECT_GT(one.abs().sum().item<double>(), 0.0);

@@ -14,6 +14,7 @@
 #include "src/model/precision.h"
 #include "src/model/residual_transformer.h"
 #include "src/text/text_transformer.h"
+#include "tests/test_support.h"
 #include "train/token_dataset.h"
 
 namespace ms::model {
@@ -256,8 +257,7 @@ TEST(Decoding, TwoThreadsDecodeTheCodesOfOne) {
   const torch::Tensor lengths = torch::tensor({7, 10}, torch::kInt64);
   const torch::Tensor positions = torch::arange(14).unsqueeze(0);
   const torch::Tensor target = positions.ge(4) & positions.lt(4 + lengths.unsqueeze(1));
-  const auto decode = [&](int threads, Precision precision) {
-    at::set_num_threads(threads);
+  const auto decode = [&](Precision precision) {
     torch::InferenceMode inference;
     const PrecisionScope scope(precision, c10::Device(c10::kCPU));
     torch::manual_seed(5);
@@ -269,14 +269,12 @@ TEST(Decoding, TwoThreadsDecodeTheCodesOfOne) {
                                   torch::full({2}, 4, torch::kInt64), positions.ge(4 + lengths.unsqueeze(1)), target,
                                   GenerationOptions{});
   };
-  const int threads = at::get_num_threads();
-  const torch::Tensor float32 = decode(1, Precision::kFloat32);
-  EXPECT_TRUE(decode(2, Precision::kFloat32).equal(float32));
+  const auto [float32, float32_two] = test::on_one_then_two_threads([&] { return decode(Precision::kFloat32); });
+  EXPECT_TRUE(float32_two.equal(float32));
   store_matmul_weights_for_inference(*mask, Precision::kBFloat16);
   store_matmul_weights_for_inference(*residual, Precision::kBFloat16);
-  const torch::Tensor bfloat16 = decode(1, Precision::kBFloat16);
-  EXPECT_TRUE(decode(2, Precision::kBFloat16).equal(bfloat16));
-  at::set_num_threads(threads);
+  const auto [bfloat16, bfloat16_two] = test::on_one_then_two_threads([&] { return decode(Precision::kBFloat16); });
+  EXPECT_TRUE(bfloat16_two.equal(bfloat16));
   // Every layer drawn at every target position: no [MASK] left.
   EXPECT_TRUE(float32.masked_select(target.unsqueeze(1).expand_as(float32)).lt(kCodes).all().item<bool>());
 }
