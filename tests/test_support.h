@@ -7,21 +7,43 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <cstdlib>
 #include <filesystem>
 #include <string>
+#include <thread>
 #include <utility>
 #include <vector>
 
 #include "src/config/config.h"
+#include "src/model/kernel_team.h"
 #include "src/util/files.h"
 
 namespace ms::test {
 
+// Hands tiny kernels to the open kernel team until one runs on a thread other than the
+// caller's; false where none did. The caller runs the chunks of a thread that is off
+// its core (src/model/kernel_team.h), and a thread just woken from OpenMP's sleep can
+// sit on the caller's core for milliseconds.
+inline bool a_second_thread_serves_the_team() {
+  const std::thread::id caller = std::this_thread::get_id();
+  std::atomic<bool> served{false};
+  for (int attempt = 0; attempt < 200000 && !served; ++attempt)
+    model::kernel_parallel_for(0, 2, 1, [&](int64_t, int64_t) {
+      if (std::this_thread::get_id() != caller) served = true;
+    });
+  return served;
+}
+
+// How on_one_then_two_threads runs f the second time: with two threads, or also inside a
+// kernel team whose second thread is running, for work made of few-row kernels (bfloat16
+// inference; LibTorch's own operators then run on the caller alone).
+enum class TwoThreads { kAsTheyCome, kOnARunningKernelTeam };
+
 // f() with one LibTorch intra-op thread, then with two: both results. The thread count is
 // restored afterwards, also when f throws.
 template <typename F>
-auto on_one_then_two_threads(const F& f) {
+auto on_one_then_two_threads(const F& f, TwoThreads how = TwoThreads::kAsTheyCome) {
   struct Restore {
     int threads = at::get_num_threads();
     ~Restore() { at::set_num_threads(threads); }
@@ -29,7 +51,13 @@ auto on_one_then_two_threads(const F& f) {
   at::set_num_threads(1);
   auto one = f();
   at::set_num_threads(2);
-  auto two = f();
+  if (how == TwoThreads::kAsTheyCome || !model::kernels_split_over_threads())
+    return std::make_pair(std::move(one), f());
+  decltype(one) two;
+  model::run_with_kernel_team([&] {
+    EXPECT_TRUE(a_second_thread_serves_the_team());
+    two = f();
+  });
   return std::make_pair(std::move(one), std::move(two));
 }
 

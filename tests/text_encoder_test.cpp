@@ -316,7 +316,7 @@ TEST(TextEncoder, Bfloat16FeaturesAreTheSameOnOneAndTwoThreads) {
     torch::InferenceMode inference;
     const model::PrecisionScope scope(model::Precision::kBFloat16, c10::Device(c10::kCPU));
     return encoder->encode({kCaptions[2], kCaptions[4]});
-  });
+  }, ms::test::TwoThreads::kOnARunningKernelTeam);
   EXPECT_TRUE(two.tokens.equal(one.tokens));
   EXPECT_TRUE(two.pooled.equal(one.pooled));
   EXPECT_GT(one.tokens.abs().sum().item<double>(), 0.0);

@@ -300,7 +300,7 @@ TEST(TokenizerStreaming, Bfloat16ChunksAreTheSameOnOneAndTwoThreads) {
     for (int64_t start = 0; start < tokens.size(2); start += 2)
       chunks.push_back(tokenizer->detokenize_stream(tokens.narrow(2, start, 2), state));
     return torch::cat(chunks, 1);
-  });
+  }, ms::test::TwoThreads::kOnARunningKernelTeam);
   EXPECT_EQ(one.size(1), 40);
   EXPECT_TRUE(two.equal(one));
   EXPECT_GT(one.abs().sum().item<double>(), 0.0);

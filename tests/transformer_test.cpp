@@ -273,7 +273,8 @@ TEST(Decoding, TwoThreadsDecodeTheCodesOfOne) {
   EXPECT_TRUE(float32_two.equal(float32));
   store_matmul_weights_for_inference(*mask, Precision::kBFloat16);
   store_matmul_weights_for_inference(*residual, Precision::kBFloat16);
-  const auto [bfloat16, bfloat16_two] = test::on_one_then_two_threads([&] { return decode(Precision::kBFloat16); });
+  const auto [bfloat16, bfloat16_two] = test::on_one_then_two_threads([&] { return decode(Precision::kBFloat16); },
+                                                                      test::TwoThreads::kOnARunningKernelTeam);
   EXPECT_TRUE(bfloat16_two.equal(bfloat16));
   // Every layer drawn at every target position: no [MASK] left.
   EXPECT_TRUE(float32.masked_select(target.unsqueeze(1).expand_as(float32)).lt(kCodes).all().item<bool>());

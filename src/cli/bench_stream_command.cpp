@@ -12,6 +12,7 @@
 #include "src/cli/command_context.h"
 #include "src/cli/operator_profile.h"
 #include "src/cli/process_policy.h"
+#include "src/model/kernel_team.h"
 #include "src/model/onednn_kernels.h"
 #include "src/runtime/compute_throughput.h"
 #include "src/stream/compute_bound.h"
@@ -55,6 +56,7 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args)
   std::vector<double> first, kernels_s, text_s, base_s, residual_s, chunk_s;
   double motion_s = 0, compute_s = 0;
   OperatorProfile profile(args["profile"].as<std::string>());
+  const model::KernelTeamCounts team_before = model::kernel_team_counts();
   for (int64_t i = 0; i < count; ++i) {
     const double kernel_s_before = model::kernel_seconds_on_this_thread();
     const stream::SegmentTiming t = motion_stream.generate({kPrompts[static_cast<size_t>(i) % kPrompts.size()], seconds});
@@ -68,6 +70,7 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args)
     compute_s += t.to_last_frame_s;
   }
   profile.write("instruction", static_cast<double>(count));
+  const model::KernelTeamCounts team_after = model::kernel_team_counts();
   double text_tokens = 0;
   for (const auto& p : kPrompts) text_tokens += static_cast<double>(generator->mask_text().token_ids(p).size());
   text_tokens /= static_cast<double>(kPrompts.size());
@@ -124,7 +127,11 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args)
                                  {"compute_bound_s", bound},
                                  {"p50_over_bound", p50 / bound},
                                  {"kernels_p50_s", kernels_p50},
-                                 {"kernels_over_bound", kernels_p50 / bound}};
+                                 {"kernels_over_bound", kernels_p50 / bound},
+                                 // Kernels split over a kernel team, and chunks the caller ran
+                                 // for a thread that had no core in time (kernel_team.h).
+                                 {"team_kernels_split", team_after.kernels_split - team_before.kernels_split},
+                                 {"team_chunks_taken_over", team_after.chunks_taken_over - team_before.chunks_taken_over}};
   print_and_save_json(report, args);
   return 0;
 }

@@ -8,6 +8,7 @@
 #include <atomic>
 #include <cstdint>
 #include <exception>
+#include <memory>
 #include <thread>
 
 #include "src/model/few_row_matmul.h"
@@ -23,6 +24,8 @@
 namespace ms::model {
 
 namespace {
+
+std::atomic<int64_t> kernels_handed_out{0}, chunks_taken_over{0};
 
 #if defined(_OPENMP)
 void pause() {
@@ -40,23 +43,43 @@ void spin_until(const Done& done) {
   for (uint32_t spins = 0; !done(); ++spins) spins < (1u << 10) ? pause() : std::this_thread::yield();
 }
 
-// The region's threads: member 0 (the caller) hands out chunks of a kernel, the others
-// take theirs when `generation` moves. The leader writes a job's fields before moving it
-// (release) and reads them again only after every member has counted itself out of
-// `busy` (acquire), so the fields need no lock.
+// The region's threads: member 0 (the leader, the caller) hands out the chunks of a
+// kernel, one a member, by moving `generation`. A chunk runs once, on whoever claims it
+// first for that generation: its member, or the leader after its own chunk where the
+// member has not claimed it within 128 pauses (~2 µs here): its thread is not running,
+// because the threads outnumber the free cores or the scheduler put it on the leader's
+// core. The leader writes a job's fields before moving `generation` (release); a member
+// reads them only after claiming a chunk of that generation, which cannot happen once the
+// leader has moved on, and the leader reads them again only after every claimed chunk is
+// counted out of `busy` (acquire). So the fields need no lock.
 class Team {
  public:
-  void set_members(int members) { members_ = members; }
+  void set_members(int members) {
+    members_ = members;
+    claims_ = std::make_unique<Claim[]>(static_cast<size_t>(members));
+  }
 
   void hand_out(int64_t begin, int64_t end, int64_t grain, const std::function<void(int64_t, int64_t)>& f) {
     const int64_t tasks = std::min<int64_t>(members_, (end - begin + grain - 1) / grain);
+    const uint64_t generation = generation_.load(std::memory_order_relaxed) + 1;
     job_ = &f;
     begin_ = begin;
     end_ = end;
     chunk_ = (end - begin + tasks - 1) / tasks;
-    busy_.store(members_ - 1, std::memory_order_relaxed);
-    generation_.fetch_add(1, std::memory_order_release);
+    for (int64_t member = tasks; member < members_; ++member)  // no chunk this time
+      claims_[member].generation.store(generation, std::memory_order_relaxed);
+    busy_.store(static_cast<int>(tasks) - 1, std::memory_order_relaxed);
+    generation_.store(generation, std::memory_order_release);
+    ++handed_out_;
     run_chunk(0);
+    for (int member = 1; member < tasks; ++member) {
+      for (int spins = 0; spins < 128 && !claimed(member, generation); ++spins) pause();
+      if (claim(member, generation)) {
+        run_chunk(member);
+        busy_.fetch_sub(1, std::memory_order_relaxed);
+        ++taken_over_;
+      }
+    }
     spin_until([&] { return busy_.load(std::memory_order_acquire) == 0; });
     if (error_) {
       const std::exception_ptr error = error_;
@@ -73,18 +96,39 @@ class Team {
       uint64_t now = seen;
       spin_until([&] { return (now = generation_.load(std::memory_order_acquire)) != seen; });
       seen = now;
-      if (closing_) return;
+      if (closing_.load(std::memory_order_relaxed)) return;
+      if (!claim(member, seen)) continue;  // the leader ran it, or `seen` is already past
       run_chunk(member);
       busy_.fetch_sub(1, std::memory_order_release);
     }
   }
 
   void close() {
-    closing_ = true;
+    closing_.store(true, std::memory_order_relaxed);
     generation_.fetch_add(1, std::memory_order_release);
+    kernels_handed_out.fetch_add(handed_out_, std::memory_order_relaxed);
+    chunks_taken_over.fetch_add(taken_over_, std::memory_order_relaxed);
   }
 
  private:
+  // The last generation whose chunk of this member someone claimed; it only grows.
+  struct alignas(64) Claim {
+    std::atomic<uint64_t> generation{0};
+  };
+
+  bool claimed(int member, uint64_t generation) const {
+    return claims_[member].generation.load(std::memory_order_relaxed) >= generation;
+  }
+
+  // Whether this call claimed member `member`'s chunk of `generation`, the current one
+  // or, for a member that woke late, an earlier one, which every chunk already has.
+  bool claim(int member, uint64_t generation) {
+    uint64_t last = claims_[member].generation.load(std::memory_order_relaxed);
+    while (last < generation)
+      if (claims_[member].generation.compare_exchange_weak(last, generation, std::memory_order_relaxed)) return true;
+    return false;
+  }
+
   void run_chunk(int member) {
     const int64_t first = begin_ + member * chunk_;
     if (first >= end_) return;
@@ -96,11 +140,13 @@ class Team {
   }
 
   int members_ = 1;
+  std::unique_ptr<Claim[]> claims_;
   std::atomic<uint64_t> generation_{0};
   std::atomic<int> busy_{0};
   const std::function<void(int64_t, int64_t)>* job_ = nullptr;
   int64_t begin_ = 0, end_ = 0, chunk_ = 1;
-  bool closing_ = false;
+  int64_t handed_out_ = 0, taken_over_ = 0;  // the leader's counts, published at close()
+  std::atomic<bool> closing_{false};
   std::atomic_flag failed_ = ATOMIC_FLAG_INIT;  // the first error of a job is kept
   std::exception_ptr error_;
 };
@@ -167,6 +213,10 @@ bool kernels_split_over_threads() {
 #else
   return false;
 #endif
+}
+
+KernelTeamCounts kernel_team_counts() {
+  return {kernels_handed_out.load(std::memory_order_relaxed), chunks_taken_over.load(std::memory_order_relaxed)};
 }
 
 }  // namespace ms::model

@@ -5,7 +5,9 @@
 // for a whole span of such kernels (a decoding's passes, a text encoding, a streamed
 // chunk's decoder): the calling thread runs the span, the region's other threads wait
 // spinning for the chunks of kernels it hands them, 0.3-0.4 µs a hand-off (README
-// "Benchmarks").
+// "Benchmarks"). The caller runs a chunk itself where its thread has not claimed it
+// within ~2 µs, so a thread that is not running (more threads than free cores) delays a
+// kernel by that much, not by the scheduler's time slice (README "Threads").
 #pragma once
 #include <cstdint>
 #include <functional>
@@ -39,5 +41,14 @@ void kernel_parallel_for(int64_t begin, int64_t end, int64_t grain, const std::f
 // team run on one thread in a file compiled without OpenMP (CMakeLists.txt compiles
 // kernel_team.cpp with it under GCC).
 bool kernels_split_over_threads();
+
+// Counted over the process, for the teams closed so far: the kernels they split, and the
+// chunks a caller ran for a thread that had not claimed them in time. Many taken over
+// means the team's threads do not have cores of their own.
+struct KernelTeamCounts {
+  int64_t kernels_split = 0;
+  int64_t chunks_taken_over = 0;
+};
+KernelTeamCounts kernel_team_counts();
 
 }  // namespace ms::model
