@@ -2,6 +2,8 @@
 // directory of their own and remove it. `bench stream` reports every latency, their
 // medians and its kernels' time, and runs with its precision's thread policy; `bench eval`
 // runs the whole protocol and counts what it generated.
+#include <dlfcn.h>
+
 #include <algorithm>
 #include <fstream>
 #include <limits>
@@ -84,7 +86,8 @@ TEST_F(BenchCli, StreamReportsEachLatencyWindowMediansAndTheKernelsShare) {
 }
 
 // More than one thread: the binary restarts itself with OMP_WAIT_POLICY=PASSIVE, and in
-// bfloat16 with a short spin (GOMP_SPINCOUNT), where they are unset; a user's value stands.
+// bfloat16, or where OpenBLAS runs on OpenMP, with a short spin (GOMP_SPINCOUNT), where
+// they are unset; a user's value stands.
 TEST_F(BenchCli, StreamRunsWithTheThreadPolicyOfItsPrecision) {
   const auto run_with = [&](const std::string& precision, const std::string& launcher) {
     const fs::path json = dir / "environment.json";
@@ -97,12 +100,17 @@ TEST_F(BenchCli, StreamRunsWithTheThreadPolicyOfItsPrecision) {
     return nlohmann::json::parse(read_file(json));
   };
   const std::string unset = "env -u OMP_WAIT_POLICY -u GOMP_SPINCOUNT";
+  // The OpenBLAS this process and the binary load (scripts/setup.sh picks its OpenMP
+  // build): on OpenMP's threads its float32 products spin too.
+  using GetParallel = int (*)();
+  const auto blas_parallel = reinterpret_cast<GetParallel>(dlsym(RTLD_DEFAULT, "openblas_get_parallel"));
+  const bool blas_on_openmp = blas_parallel && blas_parallel() == 2;
   for (const std::string precision : {"float32", "bfloat16"}) {
     SCOPED_TRACE(precision);
     const nlohmann::json result = run_with(precision, unset);
     EXPECT_EQ(result["thread_environment"]["OMP_WAIT_POLICY"], "PASSIVE");
     // The precision it ran in: bfloat16 falls back to float32 where the CPU has no fast one.
-    if (result["precision"] == "bfloat16")
+    if (result["precision"] == "bfloat16" || blas_on_openmp)
       EXPECT_EQ(result["thread_environment"]["GOMP_SPINCOUNT"], "10000");
     else
       EXPECT_TRUE(result["thread_environment"]["GOMP_SPINCOUNT"].is_null());

@@ -1,5 +1,6 @@
 #include "src/cli/process_policy.h"
 
+#include <dlfcn.h>
 #include <unistd.h>
 
 #include <cstdlib>
@@ -15,9 +16,11 @@
 // instruction against 59-60 ms with 1. In bfloat16 the products run on oneDNN inside
 // libgomp's threads and OpenBLAS's pool has little to do, so there the workers first spin
 // for GOMP_SPINCOUNT rounds (about 0.1 ms): 2 threads then stream in 52 ms, and the
-// paper mask step went from 0.35-0.37 s to 0.32-0.34 s (README "Threads"). In float32,
-// OpenBLAS's threads need the cores: a spin there slowed the paper mask step from
-// 0.95-0.97 s to 1.04-1.07 s.
+// paper mask step went from 0.35-0.37 s to 0.32-0.34 s (README "Threads"). In float32
+// the spin pays only where OpenBLAS runs on libgomp's threads too (its OpenMP build, which
+// scripts/setup.sh selects): with OpenBLAS's own pthread pool the spinning workers took
+// its cores, and the paper mask step went from 0.95-0.97 s to 1.04-1.07 s; on the OpenMP
+// build the float32 paper mask step went from 0.814-0.824 s to 0.747-0.757 s.
 //
 // Memory: LibTorch's CPU tensors come from malloc. glibc serves blocks above 32 MiB (a
 // paper-size tokenizer activation, 256 x 512 x 64 floats, is one) with fresh mmaps and
@@ -36,6 +39,14 @@ namespace ms::cli {
 
 namespace {
 char** command_line = nullptr;
+
+// Whether the loaded OpenBLAS runs its products on OpenMP's threads (openblas_get_parallel:
+// 0 single-threaded, 1 its own pthreads, 2 OpenMP). False without OpenBLAS.
+bool blas_runs_on_openmp() {
+  using GetParallel = int (*)();
+  const auto get = reinterpret_cast<GetParallel>(dlsym(RTLD_DEFAULT, "openblas_get_parallel"));
+  return get && get() == 2;
+}
 }  // namespace
 
 void remember_command_line(char** argv) { command_line = argv; }
@@ -45,7 +56,8 @@ void configure_command_threads(int64_t threads, int64_t blas_threads, model::Pre
   // can exist at all, and only for a variable the user left unset.
   if ((threads > 1 || blas_threads > 1) && command_line) {
     const bool set_policy = !std::getenv("OMP_WAIT_POLICY");
-    const bool set_spin = precision == model::Precision::kBFloat16 && !std::getenv("GOMP_SPINCOUNT");
+    const bool set_spin =
+        (precision == model::Precision::kBFloat16 || blas_runs_on_openmp()) && !std::getenv("GOMP_SPINCOUNT");
     if (set_policy) ::setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
     if (set_spin) ::setenv("GOMP_SPINCOUNT", "10000", 1);
     if (set_policy || set_spin) ::execv("/proc/self/exe", command_line);  // the same process, reloaded

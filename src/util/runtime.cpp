@@ -28,11 +28,12 @@ c10::Device resolve_device(const std::string& spec) {
 void configure_threads(int64_t threads) { configure_threads(threads, threads); }
 
 void configure_threads(int64_t threads, int64_t blas_threads) {
-  torch::set_num_threads(static_cast<int>(threads));
-  // OpenBLAS keeps its own pool; Debian's libopenblas0-pthread exports this symbol.
+  // OpenBLAS's products use blas_threads, on its own pool or (its OpenMP build) on
+  // OpenMP's threads; there it also sets OpenMP's thread count, so LibTorch's comes after.
   using SetThreads = void (*)(int);
   if (auto set = reinterpret_cast<SetThreads>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads")))
     set(static_cast<int>(blas_threads));
+  torch::set_num_threads(static_cast<int>(threads));
 }
 
 void seed_everything(int64_t seed) { torch::manual_seed(static_cast<uint64_t>(seed)); }
