@@ -143,7 +143,7 @@ int run_bench_stream(int argc, char** argv) {
   add_config_options(options);
   options.add_options()("instructions", "Instructions streamed", cxxopts::value<int64_t>()->default_value("50"))(
       "seconds", "Motion per instruction", cxxopts::value<double>()->default_value("3"))(
-      "blas-threads", "OpenBLAS threads (default: the config's threads)", cxxopts::value<int64_t>())(
+      "blas-threads", "OpenBLAS threads (default: the config's threads; OpenBLAS's OpenMP build follows threads)", cxxopts::value<int64_t>())(
       "json", "Also write the result as JSON to this file", cxxopts::value<std::string>())(
       "profile", "Also write LibTorch's operator profile of the timed instructions to this file",
       cxxopts::value<std::string>()->default_value(""));

@@ -28,8 +28,9 @@ c10::Device resolve_device(const std::string& spec) {
 void configure_threads(int64_t threads) { configure_threads(threads, threads); }
 
 void configure_threads(int64_t threads, int64_t blas_threads) {
-  // OpenBLAS's products use blas_threads, on its own pool or (its OpenMP build) on
-  // OpenMP's threads; there it also sets OpenMP's thread count, so LibTorch's comes after.
+  // OpenBLAS's pthread build runs blas_threads of its own. Its OpenMP build runs on
+  // OpenMP's threads, as many as OpenMP's count, which this call sets too: so LibTorch's
+  // comes after, and there blas_threads has no effect.
   using SetThreads = void (*)(int);
   if (auto set = reinterpret_cast<SetThreads>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads")))
     set(static_cast<int>(blas_threads));
