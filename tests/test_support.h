@@ -51,13 +51,14 @@ auto on_one_then_two_threads(const F& f, TwoThreads how = TwoThreads::kAsTheyCom
   at::set_num_threads(1);
   auto one = f();
   at::set_num_threads(2);
-  if (how == TwoThreads::kAsTheyCome || !model::kernels_split_over_threads())
-    return std::make_pair(std::move(one), f());
   decltype(one) two;
-  model::run_with_kernel_team([&] {
-    EXPECT_TRUE(a_second_thread_serves_the_team());
+  if (how == TwoThreads::kOnARunningKernelTeam && model::kernels_split_over_threads())
+    model::run_with_kernel_team([&] {
+      EXPECT_TRUE(a_second_thread_serves_the_team());
+      two = f();
+    });
+  else
     two = f();
-  });
   return std::make_pair(std::move(one), std::move(two));
 }
 

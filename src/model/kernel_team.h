@@ -6,8 +6,9 @@
 // chunk's decoder): the calling thread runs the span, the region's other threads wait
 // spinning for the chunks of kernels it hands them, 0.3-0.4 µs a hand-off (README
 // "Benchmarks"). The caller runs a chunk itself where its thread has not claimed it
-// within ~2 µs, so a thread that is not running (more threads than free cores) delays a
-// kernel by that much, not by the scheduler's time slice (README "Threads").
+// within ~2 µs, so a thread that is not running (more threads than free cores, or one the
+// scheduler woke on the caller's core) delays a kernel by that much, not by a time slice
+// (README "Threads").
 #pragma once
 #include <cstdint>
 #include <functional>
