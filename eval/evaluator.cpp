@@ -11,6 +11,7 @@
 #include "src/util/error.h"
 #include "src/util/files.h"
 #include "src/util/npy.h"
+#include "src/util/stopwatch.h"
 #include "src/runtime/checkpoint.h"
 
 namespace ms::eval {
@@ -19,7 +20,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-constexpr int64_t kEmbedBatch = 64;
+constexpr int64_t kEmbedBatch = 256;
 constexpr int64_t kT2mMaxMotionLength = 196;  // HumanML3D's max_motion_length
 
 void write_words(const fs::path& path, const std::vector<std::string>& words) {
@@ -170,6 +171,7 @@ TextMotionEvaluator::MotionBatch TextMotionEvaluator::motion_batch(const std::ve
 }
 
 Eigen::MatrixXd TextMotionEvaluator::embed_texts(const std::vector<std::vector<std::string>>& tokens) {
+  const auto start = std::chrono::steady_clock::now();
   torch::InferenceMode inference;
   model->eval();
   std::vector<torch::Tensor> parts;
@@ -179,10 +181,13 @@ Eigen::MatrixXd TextMotionEvaluator::embed_texts(const std::vector<std::vector<s
     const TextBatch b = text_batch(chunk);
     parts.push_back(model->text_embedding(b.word_ids, b.pos_ids, b.lengths));
   }
-  return to_embeddings(torch::cat(parts));
+  Eigen::MatrixXd embeddings = to_embeddings(torch::cat(parts));
+  embedding_s_ += seconds_since(start);
+  return embeddings;
 }
 
 Eigen::MatrixXd TextMotionEvaluator::embed_motions(const std::vector<motion::FeatureMatrix>& motions) {
+  const auto start = std::chrono::steady_clock::now();
   torch::InferenceMode inference;
   model->eval();
   std::vector<torch::Tensor> parts;
@@ -192,7 +197,9 @@ Eigen::MatrixXd TextMotionEvaluator::embed_motions(const std::vector<motion::Fea
     const MotionBatch b = motion_batch(chunk);
     parts.push_back(model->motion_embedding(b.features, b.lengths));
   }
-  return to_embeddings(torch::cat(parts));
+  Eigen::MatrixXd embeddings = to_embeddings(torch::cat(parts));
+  embedding_s_ += seconds_since(start);
+  return embeddings;
 }
 
 }  // namespace ms::eval

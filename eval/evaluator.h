@@ -47,6 +47,9 @@ class TextMotionEvaluator {
   // De-normalised features, each at least 4 frames (trimmed to a multiple of 4).
   Eigen::MatrixXd embed_motions(const std::vector<motion::FeatureMatrix>& motions);
 
+  // Wall-clock seconds spent in embed_texts and embed_motions so far: a protocol's scoring.
+  double embedding_seconds() const { return embedding_s_; }
+
   // Batch tensors for training, on the model's device.
   struct TextBatch {
     torch::Tensor word_ids, pos_ids, lengths;
@@ -65,6 +68,7 @@ class TextMotionEvaluator {
   WordVectorizer vectorizer_;
   data::Normalizer normalizer_;
   int64_t padded_frames_ = 196;
+  double embedding_s_ = 0;
 };
 
 // Row-major copy of a (N, d) tensor.

@@ -5,6 +5,7 @@
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
+#include <numeric>
 
 #include "src/util/error.h"
 #include "src/util/files.h"
@@ -13,19 +14,6 @@
 namespace ms::eval {
 
 namespace {
-
-// Generated motions for `captions` with the given token counts, in batches.
-std::vector<motion::FeatureMatrix> generate_all(pipeline::TextToMotion& generator, const std::vector<std::string>& captions,
-                                                const std::vector<int64_t>& tokens, int64_t batch) {
-  std::vector<motion::FeatureMatrix> motions;
-  for (size_t first = 0; first < captions.size(); first += static_cast<size_t>(batch)) {
-    const size_t last = std::min(captions.size(), first + static_cast<size_t>(batch));
-    const std::vector<std::string> chunk(captions.begin() + first, captions.begin() + last);
-    const std::vector<int64_t> lengths(tokens.begin() + first, tokens.begin() + last);
-    for (auto& motion : generator.generate(chunk, torch::tensor(lengths))) motions.push_back(std::move(motion));
-  }
-  return motions;
-}
 
 std::vector<motion::FeatureMatrix> real_crops(const EvaluationSet& set, const std::vector<motion::FeatureMatrix>& features) {
   std::vector<motion::FeatureMatrix> crops;
@@ -56,6 +44,26 @@ DrawnItems drawn_items(const EvaluationSet& set, const std::vector<motion::Featu
 }
 
 }  // namespace
+
+std::vector<motion::FeatureMatrix> generate_motions(pipeline::TextToMotion& generator, const std::vector<std::string>& captions,
+                                                    const std::vector<int64_t>& tokens, int64_t batch) {
+  std::vector<size_t> order(captions.size());
+  std::iota(order.begin(), order.end(), size_t{0});
+  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) { return tokens[a] > tokens[b]; });
+  std::vector<motion::FeatureMatrix> motions(captions.size());
+  for (size_t first = 0; first < order.size(); first += static_cast<size_t>(batch)) {
+    const size_t last = std::min(order.size(), first + static_cast<size_t>(batch));
+    std::vector<std::string> chunk;
+    std::vector<int64_t> lengths;
+    for (size_t i = first; i < last; ++i) {
+      chunk.push_back(captions[order[i]]);
+      lengths.push_back(tokens[order[i]]);
+    }
+    std::vector<motion::FeatureMatrix> generated = generator.generate(chunk, torch::tensor(lengths));
+    for (size_t i = first; i < last; ++i) motions[order[i]] = std::move(generated[i - first]);
+  }
+  return motions;
+}
 
 Crop draw_crop(int64_t frames, int64_t unit, std::mt19937_64& rng) {
   if (frames < unit)
@@ -130,7 +138,7 @@ ProtocolReport evaluate_text_to_motion(const config::Config& c, pipeline::TextTo
     const Eigen::MatrixXd text = evaluator.embed_texts(drawn.caption_tokens);
     const Eigen::MatrixXd real = evaluator.embed_motions(drawn.real);
     const Eigen::MatrixXd generated =
-        evaluator.embed_motions(generate_all(generator, drawn.captions, drawn.tokens, batch));
+        evaluator.embed_motions(generate_motions(generator, drawn.captions, drawn.tokens, batch));
     std::map<std::string, double> g = matching_scores(text, generated, batch, pairs, seed);
     std::map<std::string, double> r = matching_scores(text, real, batch, pairs, seed);
     g["fid"] = frechet_distance(generated, real);
@@ -143,7 +151,7 @@ ProtocolReport evaluate_text_to_motion(const config::Config& c, pipeline::TextTo
         const size_t at = static_cast<size_t>(i);
         const std::vector<std::string> same(static_cast<size_t>(c.eval.mm_repeats), drawn.captions[at]);
         const std::vector<int64_t> lengths(same.size(), drawn.tokens[at]);
-        per_text.push_back(evaluator.embed_motions(generate_all(generator, same, lengths, batch)));
+        per_text.push_back(evaluator.embed_motions(generate_motions(generator, same, lengths, batch)));
       }
       g["multimodality"] =
           multimodality(per_text, static_cast<int>(std::min(c.eval.mm_pairs, c.eval.mm_repeats)), seed);

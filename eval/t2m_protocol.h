@@ -65,6 +65,15 @@ std::map<std::string, double> matching_scores(const Eigen::MatrixXd& text, const
                                               const std::vector<std::string>* captions = nullptr,
                                               const std::string& prefix = "");
 
+// A motion for each of `captions`, of `tokens[i]` tokens, returned in the captions' order.
+// They are generated longest first, in batches of `batch` neighbours in that order: a
+// batch's transformer passes cost its longest motion's tokens in every row, and the
+// protocol's own batches mix lengths (HumanML3D's 40 to 196 frames), so about a third of
+// their products would go to padding. A motion's draw does not depend on its batch mates:
+// the order changes which random numbers each motion gets, not how it is distributed.
+std::vector<motion::FeatureMatrix> generate_motions(pipeline::TextToMotion& generator, const std::vector<std::string>& captions,
+                                                    const std::vector<int64_t>& tokens, int64_t batch);
+
 ProtocolReport evaluate_text_to_motion(const config::Config& config, pipeline::TextToMotion& generator,
                                        TextMotionEvaluator& evaluator, const data::MotionDataset& dataset,
                                        const std::vector<data::TrainingItem>& items);

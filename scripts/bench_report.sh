@@ -87,9 +87,9 @@ echo "bench_report: data" >&2
   echo
   echo "## Text-to-motion protocol (\`bench eval --motions 640 --repeats 1\`, no MultiModality, paper-size models, random weights)"
   echo
-  echo "| motions | seconds | motions/s | GFLOP a motion | compute bound | time / bound |"
-  echo "|---|---|---|---|---|---|"
-  echo "| $(field "$j" motions_generated) | $(field "$j" protocol_s) | $(field "$j" motions_per_s) | $(field "$j" gflop_per_motion) | $(field "$j" compute_bound_s) s | $(field "$j" protocol_over_bound) |"
+  echo "| motions | seconds | motions/s | evaluator (float32) | generation | GFLOP a motion | compute bound of generation | generation / bound | time / bound |"
+  echo "|---|---|---|---|---|---|---|---|---|"
+  echo "| $(field "$j" motions_generated) | $(field "$j" protocol_s) | $(field "$j" motions_per_s) | $(field "$j" evaluator_s) s | $(field "$j" generation_s) s | $(field "$j" gflop_per_motion) | $(field "$j" compute_bound_s) s | $(field "$j" generation_over_bound) | $(field "$j" protocol_over_bound) |"
   echo
   echo "## Data loading (\`bench data --clips 2000\`)"
   echo

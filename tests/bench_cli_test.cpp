@@ -172,7 +172,17 @@ TEST_F(BenchCli, EvalRunsTheWholeProtocolOnTheAskedTestSize) {
   EXPECT_EQ(result["motions_generated"], 2 * (64 + std::min<int64_t>(tiny.eval.mm_samples, 64) * tiny.eval.mm_repeats));
   EXPECT_GT(result["protocol_s"].get<double>(), 0.0);
   EXPECT_DOUBLE_EQ(result["projected_20_repeats_s"].get<double>(), result["protocol_s"].get<double>() * 10.0);
+  // Every repetition scores texts and motions: some of the time, never all of it.
+  EXPECT_GT(result["evaluator_s"].get<double>(), 0.0);
+  EXPECT_LT(result["evaluator_s"].get<double>(), result["protocol_s"].get<double>());
+  EXPECT_NEAR(result["generation_s"].get<double>() + result["evaluator_s"].get<double>(), result["protocol_s"].get<double>(), 1e-9);
+  EXPECT_NEAR(result["generation_over_bound"].get<double>(),
+              result["generation_s"].get<double>() / result["compute_bound_s"].get<double>(), 1e-9);
   EXPECT_EQ(test::run_cli("bench eval --config " + tiny_config() + " --motions 8").exit_code, 2);  // < one batch
+  const auto nowhere = test::run_cli("bench eval --config " + tiny_config() + " --motions 32 --profile " +
+                                     (dir / "missing" / "profile.tsv").string());
+  EXPECT_EQ(nowhere.exit_code, 2);
+  EXPECT_NE(nowhere.output.find((dir / "missing").string()), std::string::npos) << nowhere.output;
 }
 
 }  // namespace

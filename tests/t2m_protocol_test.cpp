@@ -1,5 +1,6 @@
 // The text-to-motion protocol's draws and batch metrics (eval/t2m_protocol.h): the
-// crop rule and shuffled drop-last sets of T2M's evaluation loader, and the batch
+// crop rule and shuffled drop-last sets of T2M's evaluation loader, the order motions are
+// generated in, and the batch
 // metrics against values the reference formulas computed (scripts/make_protocol_reference.py).
 #include "eval/t2m_protocol.h"
 
@@ -10,6 +11,7 @@
 #include <nlohmann/json.hpp>
 #include <set>
 
+#include "src/config/config.h"
 #include "src/util/error.h"
 #include "tests/test_support.h"
 
@@ -57,6 +59,29 @@ TEST(T2mProtocolSet, ShuffledWholeBatchesDifferEachRepetition) {
   std::mt19937_64 same(11);
   EXPECT_EQ(draw_evaluation_set(frames, captions, 32, 4, same).items, a.items);
   EXPECT_THROW(draw_evaluation_set(std::vector<int64_t>(31, 120), std::vector<int64_t>(31, 1), 32, 4, rng), DataError);
+}
+
+// Batches of neighbours in longest-first order, each motion handed back at its caption's
+// place: the same draws as generating those batches one after the other.
+TEST(T2mProtocolGeneration, GeneratesLongestFirstAndReturnsTheCaptionsOrder) {
+  test::ScratchDir dir("t2m_generate_order");
+  const std::vector<std::string> captions = {"a", "b", "c", "d", "e", "f"};
+  auto generator = pipeline::TextToMotion::untrained(test::tiny_config(dir.path()), c10::Device(c10::kCPU), captions);
+  const std::vector<int64_t> tokens = {3, 9, 2, 12, 5, 7};
+  torch::manual_seed(5);
+  const std::vector<motion::FeatureMatrix> motions = generate_motions(*generator, captions, tokens, 2);
+  torch::manual_seed(5);
+  std::vector<motion::FeatureMatrix> expected(captions.size());
+  for (const auto& [first, second] : std::vector<std::pair<size_t, size_t>>{{3, 1}, {5, 4}, {0, 2}}) {
+    auto pair = generator->generate({captions[first], captions[second]}, torch::tensor({tokens[first], tokens[second]}));
+    expected[first] = pair[0];
+    expected[second] = pair[1];
+  }
+  ASSERT_EQ(motions.size(), captions.size());
+  for (size_t i = 0; i < captions.size(); ++i) {
+    EXPECT_EQ(motions[i].rows(), tokens[i] * generator->frames_per_token()) << i;
+    EXPECT_TRUE(motions[i] == expected[i]) << i;
+  }
 }
 
 TEST(T2mProtocolScores, MatchTheReferenceBatchingOfAShuffledDropLastLoader) {

@@ -15,6 +15,7 @@
 #include "eval/t2m_protocol.h"
 #include "src/cli/bench_output.h"
 #include "src/cli/command_context.h"
+#include "src/cli/operator_profile.h"
 #include "src/cli/process_policy.h"
 #include "src/data/packed.h"
 #include "src/data/random_humanml3d.h"
@@ -78,11 +79,13 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args,
   auto generator = pipeline::TextToMotion::untrained(c, device, captions);
   const double models_s = seconds_since(start);
 
+  OperatorProfile profile(args["profile"].as<std::string>());
   start = std::chrono::steady_clock::now();
   const eval::ProtocolReport report = eval::evaluate_text_to_motion(c, *generator, evaluator, dataset, items);
   const double protocol_s = seconds_since(start);
   const int64_t mm_items = std::min<int64_t>(c.eval.mm_samples, report.samples);
   const int64_t generated = repeats * (report.samples + mm_items * c.eval.mm_repeats);
+  profile.write("motion", static_cast<double>(generated));
 
   // The compute bound: every generated motion's work counted from the model sizes (as
   // `bench stream` counts a segment's: text encoder, guided mask and residual passes, the
@@ -102,6 +105,9 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args,
   const double gflops = runtime::matmul_gflops(2 * c.eval.batch_size * motion_tokens / mask.compression(), mask.width(),
                                               mask.ffn_width(), c.precision, device, runtime::Products::kInference);
   const double bound_s = flop_per_motion * static_cast<double>(generated) / (gflops * 1e9);
+  // The rest of the protocol beside the evaluator is generation (the metrics' arithmetic
+  // takes well under a second); the evaluator scores in float32 whatever the precision.
+  const double evaluator_s = evaluator.embedding_seconds();
 
   const nlohmann::json result = {{"config", resolved.source},
                                  {"precision", model::precision_name(c.precision)},
@@ -112,6 +118,8 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args,
                                  {"repeats", repeats},
                                  {"motions_generated", generated},
                                  {"protocol_s", protocol_s},
+                                 {"evaluator_s", evaluator_s},
+                                 {"generation_s", protocol_s - evaluator_s},
                                  {"seconds_per_repeat", protocol_s / static_cast<double>(repeats)},
                                  {"projected_20_repeats_s", protocol_s / static_cast<double>(repeats) * 20.0},
                                  {"motions_per_s", static_cast<double>(generated) / protocol_s},
@@ -119,6 +127,7 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args,
                                  {"matmul_gflops_per_s", gflops},
                                  {"compute_bound_s", bound_s},
                                  {"protocol_over_bound", protocol_s / bound_s},
+                                 {"generation_over_bound", (protocol_s - evaluator_s) / bound_s},
                                  {"compute_bound_20_repeats_s", bound_s / static_cast<double>(repeats) * 20.0},
                                  {"write_and_load_data_s", data_s},
                                  {"build_models_s", models_s},
@@ -136,7 +145,9 @@ int run_bench_eval(int argc, char** argv) {
   add_config_options(options);
   options.add_options()("motions", "Test motions", cxxopts::value<int>()->default_value(std::to_string(kHumanMl3dTestMotions)))(
       "repeats", "Repetitions (default: the config's eval.repeats); the report projects 20", cxxopts::value<int64_t>())(
-      "json", "Also write the result as JSON to this file", cxxopts::value<std::string>());
+      "json", "Also write the result as JSON to this file", cxxopts::value<std::string>())(
+      "profile", "Also write LibTorch's operator profile of the protocol to this file",
+      cxxopts::value<std::string>()->default_value(""));
   const auto args = parse_or_throw(options, argc, argv);
   // The random folder (about 0.5 GB at 4,384 motions) and the text artifacts go to a
   // scratch directory, removed afterwards.
