@@ -4,7 +4,7 @@
 // evaluation set: the test items shuffled and cut into batches of eval.batch_size with
 // the incomplete last batch dropped, each item with a random caption and a random crop
 // (draw_evaluation_set). For that set: a generated motion per item, at the crop's
-// length; FID of the generated against the same repetition's real crops (as MoMask);
+// length (generate_motions); FID of the generated against the same repetition's real crops (as MoMask);
 // R-precision top 1-3 and MM-Dist per batch; Diversity; MultiModality on
 // eval.mm_samples items drawn at random, eval.mm_repeats generations each. The real
 // crops are scored the same way as a reference row, their FID against an independent
