@@ -1,7 +1,7 @@
-// The text-to-motion protocol's draws and batch metrics (eval/t2m_protocol.h): the
-// crop rule and shuffled drop-last sets of T2M's evaluation loader, the order motions are
-// generated in, and the batch
-// metrics against values the reference formulas computed (scripts/make_protocol_reference.py).
+// The text-to-motion protocol's draws, generation and batch metrics (eval/t2m_protocol.h):
+// the crop rule and shuffled drop-last sets of T2M's evaluation loader, the order motions
+// are generated in, and the batch metrics against values the reference formulas computed
+// (scripts/make_protocol_reference.py).
 #include "eval/t2m_protocol.h"
 
 #include <gtest/gtest.h>
