@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <numeric>
+#include <stdexcept>
 
 #include "src/util/error.h"
 #include "src/util/files.h"
@@ -47,6 +48,9 @@ DrawnItems drawn_items(const EvaluationSet& set, const std::vector<motion::Featu
 
 std::vector<motion::FeatureMatrix> generate_motions(pipeline::TextToMotion& generator, const std::vector<std::string>& captions,
                                                     const std::vector<int64_t>& tokens, int64_t batch) {
+  if (tokens.size() != captions.size() || batch < 1)
+    throw std::invalid_argument("generate_motions: " + std::to_string(captions.size()) + " captions, " +
+                                std::to_string(tokens.size()) + " token counts, batches of " + std::to_string(batch));
   std::vector<size_t> order(captions.size());
   std::iota(order.begin(), order.end(), size_t{0});
   std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) { return tokens[a] > tokens[b]; });

@@ -82,6 +82,8 @@ TEST(T2mProtocolGeneration, GeneratesLongestFirstAndReturnsTheCaptionsOrder) {
     EXPECT_EQ(motions[i].rows(), tokens[i] * generator->frames_per_token()) << i;
     EXPECT_TRUE(motions[i] == expected[i]) << i;
   }
+  EXPECT_THROW(generate_motions(*generator, captions, {3, 9}, 2), std::invalid_argument);
+  EXPECT_THROW(generate_motions(*generator, captions, tokens, 0), std::invalid_argument);
 }
 
 TEST(T2mProtocolScores, MatchTheReferenceBatchingOfAShuffledDropLastLoader) {

@@ -102,9 +102,10 @@ SegmentTiming MotionStream::generate(const Instruction& instruction) {
     chunk.segment_end = first + n >= tokens;
     frames_emitted_ += chunk.features.rows();
     timing.frames += chunk.features.rows();
-    if (first == 0) {
-      timing.to_first_frame_s = seconds_since(start);
-      timing.first_chunk_s = seconds_since(decoding);
+    if (first == 0) {  // one reading of the clock for both, so the parts never add up to more
+      const auto now = std::chrono::steady_clock::now();
+      timing.to_first_frame_s = std::chrono::duration<double>(now - start).count();
+      timing.first_chunk_s = std::chrono::duration<double>(now - decoding).count();
     }
     on_frames_(chunk);
   }
