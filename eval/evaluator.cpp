@@ -26,6 +26,22 @@ namespace {
 constexpr int64_t kEmbedBatch = 256;
 constexpr int64_t kT2mMaxMotionLength = 196;  // HumanML3D's max_motion_length
 
+// `embed` (a batch of items -> its embeddings) over consecutive batches of kEmbedBatch
+// items, in eval mode without autograd; the seconds it took are added to `seconds`.
+template <typename Item, typename EmbedBatch>
+Eigen::MatrixXd embed_in_batches(Evaluator& model, const std::vector<Item>& items, double& seconds,
+                                 const EmbedBatch& embed) {
+  const auto start = std::chrono::steady_clock::now();
+  torch::InferenceMode inference;
+  model->eval();
+  std::vector<torch::Tensor> parts;
+  for (size_t first = 0; first < items.size(); first += kEmbedBatch)
+    parts.push_back(embed(std::vector<Item>(items.begin() + first, items.begin() + std::min(items.size(), first + kEmbedBatch))));
+  Eigen::MatrixXd embeddings = to_embeddings(torch::cat(parts));
+  seconds += seconds_since(start);
+  return embeddings;
+}
+
 void write_words(const fs::path& path, const std::vector<std::string>& words) {
   write_file_atomic(path, [&](std::ostream& out) { out << nlohmann::json(words).dump() << "\n"; });
 }
@@ -174,35 +190,17 @@ TextMotionEvaluator::MotionBatch TextMotionEvaluator::motion_batch(const std::ve
 }
 
 Eigen::MatrixXd TextMotionEvaluator::embed_texts(const std::vector<std::vector<std::string>>& tokens) {
-  const auto start = std::chrono::steady_clock::now();
-  torch::InferenceMode inference;
-  model->eval();
-  std::vector<torch::Tensor> parts;
-  for (size_t first = 0; first < tokens.size(); first += kEmbedBatch) {
-    const std::vector<std::vector<std::string>> chunk(tokens.begin() + first,
-                                                      tokens.begin() + std::min(tokens.size(), first + kEmbedBatch));
+  return embed_in_batches(model, tokens, embedding_s_, [&](const auto& chunk) {
     const TextBatch b = text_batch(chunk);
-    parts.push_back(model->text_embedding(b.word_ids, b.pos_ids, b.lengths));
-  }
-  Eigen::MatrixXd embeddings = to_embeddings(torch::cat(parts));
-  embedding_s_ += seconds_since(start);
-  return embeddings;
+    return model->text_embedding(b.word_ids, b.pos_ids, b.lengths);
+  });
 }
 
 Eigen::MatrixXd TextMotionEvaluator::embed_motions(const std::vector<motion::FeatureMatrix>& motions) {
-  const auto start = std::chrono::steady_clock::now();
-  torch::InferenceMode inference;
-  model->eval();
-  std::vector<torch::Tensor> parts;
-  for (size_t first = 0; first < motions.size(); first += kEmbedBatch) {
-    const std::vector<motion::FeatureMatrix> chunk(motions.begin() + first,
-                                                   motions.begin() + std::min(motions.size(), first + kEmbedBatch));
+  return embed_in_batches(model, motions, embedding_s_, [&](const auto& chunk) {
     const MotionBatch b = motion_batch(chunk);
-    parts.push_back(model->motion_embedding(b.features, b.lengths));
-  }
-  Eigen::MatrixXd embeddings = to_embeddings(torch::cat(parts));
-  embedding_s_ += seconds_since(start);
-  return embeddings;
+    return model->motion_embedding(b.features, b.lengths);
+  });
 }
 
 }  // namespace ms::eval

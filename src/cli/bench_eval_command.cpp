@@ -107,7 +107,7 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args,
   const double bound_s = flop_per_motion * static_cast<double>(generated) / (gflops * 1e9);
   // The rest of the protocol beside the evaluator is generation (the metrics' arithmetic
   // takes well under a second); the evaluator scores in float32 whatever the precision.
-  const double evaluator_s = evaluator.embedding_seconds();
+  const double evaluator_s = evaluator.embedding_seconds(), generation_s = protocol_s - evaluator_s;
 
   const nlohmann::json result = {{"config", resolved.source},
                                  {"precision", model::precision_name(c.precision)},
@@ -119,7 +119,7 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args,
                                  {"motions_generated", generated},
                                  {"protocol_s", protocol_s},
                                  {"evaluator_s", evaluator_s},
-                                 {"generation_s", protocol_s - evaluator_s},
+                                 {"generation_s", generation_s},
                                  {"seconds_per_repeat", protocol_s / static_cast<double>(repeats)},
                                  {"projected_20_repeats_s", protocol_s / static_cast<double>(repeats) * 20.0},
                                  {"motions_per_s", static_cast<double>(generated) / protocol_s},
@@ -127,7 +127,7 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args,
                                  {"matmul_gflops_per_s", gflops},
                                  {"compute_bound_s", bound_s},
                                  {"protocol_over_bound", protocol_s / bound_s},
-                                 {"generation_over_bound", (protocol_s - evaluator_s) / bound_s},
+                                 {"generation_over_bound", generation_s / bound_s},
                                  {"compute_bound_20_repeats_s", bound_s / static_cast<double>(repeats) * 20.0},
                                  {"write_and_load_data_s", data_s},
                                  {"build_models_s", models_s},

@@ -104,8 +104,8 @@ SegmentTiming MotionStream::generate(const Instruction& instruction) {
     timing.frames += chunk.features.rows();
     if (first == 0) {  // one reading of the clock for both, so the parts never add up to more
       const auto now = std::chrono::steady_clock::now();
-      timing.to_first_frame_s = std::chrono::duration<double>(now - start).count();
-      timing.first_chunk_s = std::chrono::duration<double>(now - decoding).count();
+      timing.to_first_frame_s = seconds_between(start, now);
+      timing.first_chunk_s = seconds_between(decoding, now);
     }
     on_frames_(chunk);
   }
