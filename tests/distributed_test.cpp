@@ -1,9 +1,9 @@
 // Multi-process jobs (train/distributed.h, `motionstream launch`): where a process stands
-// from the launcher's environment, averaging over c10d's Gloo process group in real
-// processes (this test binary started again as the ranks), a dead and a hung rank,
-// launch, and data-parallel training through the CLI: 2 ranks against 1 rank
-// accumulating 2 micro-batches (tokenizer and mask transformer), a killed rank, and a
-// resume on another number of ranks.
+// from the launcher's environment, the choice of process group, averaging over c10d's
+// Gloo process group in real processes (this test binary started again as the ranks), a
+// dead and a hung rank, launch, and data-parallel training through the CLI: 2 ranks
+// against 1 rank accumulating 2 micro-batches (tokenizer and mask transformer), a killed
+// rank, and a resume on another number of ranks.
 #include "train/distributed.h"
 
 #include <sys/wait.h>
@@ -84,6 +84,48 @@ TEST(Distributed, RendezvousFromTorchrunOrSlurmVariables) {
   EXPECT_EQ(first_slurm_host("node17"), "node17");
   EXPECT_EQ(first_slurm_host("a-b[1-2]"), "a-b1");
   EXPECT_NE(test::error_of<UsageError>([] { first_slurm_host(""); }).find("no host"), std::string::npos);
+}
+
+// distributed.backend: NCCL only for CUDA devices and only where the build has it, Gloo
+// everywhere else; a wrong choice says why before any process group is made.
+TEST(Distributed, TheBackendFollowsTheDeviceAndTheBuild) {
+  const c10::Device cpu(c10::kCPU), gpu(c10::kCUDA, 1);
+  EXPECT_EQ(resolve_backend("auto", cpu), "gloo");
+  EXPECT_EQ(resolve_backend("gloo", gpu), "gloo");
+  EXPECT_EQ(resolve_backend("auto", gpu), nccl_built() ? "nccl" : "gloo");
+  const std::string on_cpu = test::error_of<UsageError>([&] { resolve_backend("nccl", cpu); });
+  EXPECT_NE(on_cpu.find(nccl_built() ? "the device is cpu, and NCCL reduces CUDA tensors only" : "this build has no NCCL"),
+            std::string::npos) << on_cpu;
+  if (nccl_built()) EXPECT_EQ(resolve_backend("nccl", gpu), "nccl");
+  else EXPECT_NE(test::error_of<UsageError>([&] { resolve_backend("nccl", gpu); }).find("no NCCL"), std::string::npos);
+  EXPECT_NE(test::error_of<UsageError>([&] { resolve_backend("mpi", cpu); }).find("expected auto, gloo or nccl, got 'mpi'"),
+            std::string::npos);
+}
+
+// A process group of one rank (a file store) sums in place and leaves each tensor on its
+// device: Gloo on the CPU here, and NCCL on the GPU where the build and the machine have them.
+void expect_one_rank_group_keeps_sums(const std::string& backend, const c10::Device& device) {
+  test::ScratchDir dir("group_of_one_" + backend);
+  Rendezvous alone;
+  alone.store_file = (dir / "store").string();
+  const auto collective = make_process_group_collective(alone, std::chrono::seconds(30), backend, device);
+  std::vector<torch::Tensor> tensors = {torch::arange(6, torch::TensorOptions().device(device)).to(torch::kFloat),
+                                        torch::full({2, 2}, 3.5, torch::TensorOptions().dtype(torch::kDouble).device(device))};
+  collective->all_reduce_sum(tensors);
+  collective->broadcast_from_first(tensors);
+  EXPECT_EQ(collective->world_size(), 1);
+  EXPECT_EQ(tensors[0].device(), device);
+  EXPECT_TRUE(tensors[0].cpu().equal(torch::arange(6).to(torch::kFloat)));
+  EXPECT_TRUE(tensors[1].cpu().equal(torch::full({2, 2}, 3.5, torch::kDouble)));
+  EXPECT_EQ(collective->bytes_communicated(), 2 * (6 + 4) * 4);  // two calls, float32 buckets
+}
+
+TEST(Distributed, AGlooGroupOfOneRankSumsInPlace) { expect_one_rank_group_keeps_sums("gloo", c10::Device(c10::kCPU)); }
+
+TEST(Distributed, ANcclGroupOfOneRankSumsOnTheGpu) {
+  if (!nccl_built()) GTEST_SKIP() << "this build's LibTorch has no NCCL";
+  if (!torch::cuda::is_available()) GTEST_SKIP() << "no CUDA device";
+  expect_one_rank_group_keeps_sums("nccl", c10::Device(c10::kCUDA, 0));
 }
 
 // This test binary started again as one rank of `world`, running only the test named

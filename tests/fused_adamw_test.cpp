@@ -7,6 +7,7 @@
 #include <cmath>
 #include <sstream>
 
+#include "src/util/libtorch_compat.h"
 #include "train/fused_adamw.h"
 
 namespace ms::train {
@@ -46,7 +47,7 @@ std::vector<torch::optim::OptimizerParamGroup> two_groups(const std::vector<torc
 }
 
 const AdamWParamState& state_of(const torch::optim::Optimizer& o, const torch::Tensor& p) {
-  return static_cast<const AdamWParamState&>(*o.state().at(c10::guts::to_string(p.unsafeGetTensorImpl())));
+  return static_cast<const AdamWParamState&>(*o.state().at(compat::optimizer_state_key(p)));
 }
 
 double relative_difference(const torch::Tensor& x, const torch::Tensor& y) {
@@ -57,8 +58,8 @@ void expect_same_optimizers(const torch::optim::Optimizer& stock, const Twins& t
                             double tolerance) {
   for (size_t i = 0; i < t.a.size(); ++i) {
     EXPECT_LE(relative_difference(t.b[i], t.a[i]), tolerance) << "parameter " << i;
-    const bool has_state = stock.state().count(c10::guts::to_string(t.a[i].unsafeGetTensorImpl())) > 0;
-    ASSERT_EQ(fused.state().count(c10::guts::to_string(t.b[i].unsafeGetTensorImpl())) > 0, has_state) << i;
+    const bool has_state = stock.state().count(compat::optimizer_state_key(t.a[i])) > 0;
+    ASSERT_EQ(fused.state().count(compat::optimizer_state_key(t.b[i])) > 0, has_state) << i;
     if (!has_state) continue;
     const AdamWParamState &s = state_of(stock, t.a[i]), &f = state_of(fused, t.b[i]);
     EXPECT_EQ(f.step(), s.step()) << i;

@@ -1,7 +1,7 @@
 // How the ranks of a data-parallel run agree. The trainer sums gradients (with the step's
 // loss weight and stop flag) through this interface in one place per step; a stage whose
 // buffers derive from batch statistics (EMA codebooks) reduces those statistics and takes
-// rank 0's random choices through the same object in Stage::finish_step. The c10d (Gloo)
+// rank 0's random choices through the same object in Stage::finish_step. The c10d (Gloo, NCCL)
 // implementation is in train/distributed.h; every rank makes the same calls in the same
 // order with tensors of the same shapes.
 #pragma once

@@ -5,6 +5,9 @@
 #include <torch/csrc/distributed/c10d/PrefixStore.hpp>
 #include <torch/csrc/distributed/c10d/ProcessGroupGloo.hpp>
 #include <torch/csrc/distributed/c10d/TCPStore.hpp>
+#ifdef MS_HAVE_NCCL
+#include <torch/csrc/distributed/c10d/ProcessGroupNCCL.hpp>
+#endif
 
 #include <cstdlib>
 #include <functional>
@@ -13,6 +16,7 @@
 #include <thread>
 
 #include "src/util/error.h"
+#include "src/util/libtorch_compat.h"
 
 namespace ms::train {
 
@@ -39,30 +43,42 @@ int64_t integer_variable(const char* name, int64_t low, int64_t high) {
   return value;
 }
 
-// Gloo's collectives in buckets of at most this many floats: fewer, larger messages
-// than one per parameter, without a copy of the whole model at once.
+// Collectives in buckets of at most this many floats: fewer, larger messages than one per
+// parameter, without a copy of the whole model at once.
 constexpr int64_t kBucketElements = int64_t(1) << 22;  // 16 MiB of float32
 
-class GlooCollective final : public Collective {
- public:
-  GlooCollective(const Rendezvous& where, std::chrono::milliseconds timeout)
-      : rank_(where.rank), world_size_(where.world_size), timeout_(timeout) {
-    if (!where.store_file.empty()) {
-      store_ = c10::make_intrusive<c10d::FileStore>(where.store_file, static_cast<int>(where.world_size));
-    } else {
-      c10d::TCPStoreOptions options;
-      options.port = static_cast<std::uint16_t>(where.port);
-      options.isServer = where.rank == 0;
-      options.numWorkers = static_cast<std::size_t>(where.world_size);
-      options.timeout = timeout;
-      store_ = c10::make_intrusive<c10d::TCPStore>(where.master_addr, options);
-    }
-    auto options = c10d::ProcessGroupGloo::Options::create(timeout);
-    options->devices.push_back(c10d::ProcessGroupGloo::createDefaultDevice());
-    // The group gets its own view of the store: its keys never meet the call counters.
-    group_ = c10::make_intrusive<c10d::ProcessGroupGloo>(c10::make_intrusive<c10d::PrefixStore>("group", store_),
-                                                        static_cast<int>(rank_), static_cast<int>(world_size_), options);
+// The rendezvous: a file on a shared filesystem, or rank 0's TCP store.
+c10::intrusive_ptr<c10d::Store> make_store(const Rendezvous& where, std::chrono::milliseconds timeout) {
+  if (!where.store_file.empty())
+    return c10::make_intrusive<c10d::FileStore>(where.store_file, static_cast<int>(where.world_size));
+  c10d::TCPStoreOptions options;
+  options.port = static_cast<std::uint16_t>(where.port);
+  options.isServer = where.rank == 0;
+  options.numWorkers = static_cast<std::size_t>(where.world_size);
+  options.timeout = timeout;
+  try {
+    return c10::make_intrusive<c10d::TCPStore>(where.master_addr, options);
+  } catch (const c10::Error& e) {
+    // LibTorch 2.x asks for its libuv server by default; builds without libuv (Debian's)
+    // refuse that request, and their classic server is the one they have.
+    if (std::string(e.what()).find("libuv") == std::string::npos || !compat::request_libuv(options, false)) throw;
+    return c10::make_intrusive<c10d::TCPStore>(where.master_addr, options);
   }
+}
+
+// A Collective over one of c10d's process groups (Gloo's or NCCL's). Gradients travel in
+// buckets on `bucket_device`: the CPU for Gloo, the rank's GPU for NCCL.
+template <typename Group>
+class ProcessGroupCollective final : public Collective {
+ public:
+  ProcessGroupCollective(const Rendezvous& where, std::chrono::milliseconds timeout,
+                         c10::intrusive_ptr<c10d::Store> store, c10::intrusive_ptr<Group> group, c10::Device bucket_device)
+      : rank_(where.rank),
+        world_size_(where.world_size),
+        timeout_(timeout),
+        store_(std::move(store)),
+        group_(std::move(group)),
+        bucket_device_(bucket_device) {}
 
   int64_t rank() const override { return rank_; }
   int64_t world_size() const override { return world_size_; }
@@ -79,7 +95,8 @@ class GlooCollective final : public Collective {
  private:
   using Operation = std::function<c10::intrusive_ptr<c10d::Work>(std::vector<at::Tensor>&)>;
 
-  // Flattens into float32 CPU buckets, runs the operation on each, copies back.
+  // Flattens into float32 buckets on the group's device, runs the operation on each,
+  // copies back.
   void in_buckets(std::vector<torch::Tensor>& tensors, const char* what, const Operation& operation) {
     torch::NoGradGuard no_grad;  // parameters are written in place
     size_t first = 0;
@@ -89,7 +106,8 @@ class GlooCollective final : public Collective {
       while (last < tensors.size() && (last == first || elements + tensors[last].numel() <= kBucketElements))
         elements += tensors[last++].numel();
       std::vector<torch::Tensor> flat;
-      for (size_t i = first; i < last; ++i) flat.push_back(tensors[i].detach().to(torch::kCPU, torch::kFloat).reshape(-1));
+      for (size_t i = first; i < last; ++i)
+        flat.push_back(tensors[i].detach().to(bucket_device_, torch::kFloat).reshape(-1));
       std::vector<at::Tensor> bucket = {torch::cat(flat)};
       bytes_ += bucket[0].numel() * static_cast<int64_t>(sizeof(float));
       run(what, bucket, operation);
@@ -150,8 +168,38 @@ class GlooCollective final : public Collective {
   std::chrono::milliseconds timeout_;
   int64_t calls_ = 0, bytes_ = 0;
   c10::intrusive_ptr<c10d::Store> store_;
-  c10::intrusive_ptr<c10d::ProcessGroupGloo> group_;
+  c10::intrusive_ptr<Group> group_;
+  c10::Device bucket_device_;
 };
+
+std::shared_ptr<Collective> make_gloo_collective(const Rendezvous& where, std::chrono::milliseconds timeout) {
+  auto store = make_store(where, timeout);
+  auto options = c10d::ProcessGroupGloo::Options::create(timeout);
+  options->devices.push_back(c10d::ProcessGroupGloo::createDefaultDevice());
+  // The group gets its own view of the store: its keys never meet the call counters.
+  auto group = c10::make_intrusive<c10d::ProcessGroupGloo>(c10::make_intrusive<c10d::PrefixStore>("group", store),
+                                                          static_cast<int>(where.rank),
+                                                          static_cast<int>(where.world_size), options);
+  return std::make_shared<ProcessGroupCollective<c10d::ProcessGroupGloo>>(where, timeout, store, group, torch::kCPU);
+}
+
+#ifdef MS_HAVE_NCCL
+std::shared_ptr<Collective> make_nccl_collective(const Rendezvous& where, std::chrono::milliseconds timeout,
+                                                 c10::Device device) {
+  // A collective that outlasts the timeout then throws from wait() (and this rank names the
+  // silent ones, as with Gloo) instead of NCCL's watchdog ending the process. The variable
+  // is LibTorch 2.x's name and 1.13's; a value the user set is kept.
+  setenv("TORCH_NCCL_BLOCKING_WAIT", "1", 0);
+  setenv("NCCL_BLOCKING_WAIT", "1", 0);
+  auto store = make_store(where, timeout);
+  auto options = c10d::ProcessGroupNCCL::Options::create();
+  options->timeout = timeout;
+  auto group = c10::make_intrusive<c10d::ProcessGroupNCCL>(c10::make_intrusive<c10d::PrefixStore>("group", store),
+                                                          static_cast<int>(where.rank),
+                                                          static_cast<int>(where.world_size), options);
+  return std::make_shared<ProcessGroupCollective<c10d::ProcessGroupNCCL>>(where, timeout, store, group, device);
+}
+#endif
 
 }  // namespace
 
@@ -191,9 +239,42 @@ Rendezvous rendezvous_from_environment() {
   return where;
 }
 
-std::shared_ptr<Collective> make_collective(const Rendezvous& where, std::chrono::milliseconds timeout) {
+bool nccl_built() {
+#ifdef MS_HAVE_NCCL
+  return true;
+#else
+  return false;
+#endif
+}
+
+std::string resolve_backend(const std::string& backend, const c10::Device& device) {
+  if (backend == "auto") return device.is_cuda() && nccl_built() ? "nccl" : "gloo";
+  if (backend == "gloo") return backend;
+  if (backend != "nccl") throw UsageError("distributed.backend: expected auto, gloo or nccl, got '" + backend + "'");
+  if (!nccl_built())
+    throw UsageError("distributed.backend nccl: this build has no NCCL (it needs a CUDA LibTorch built with NCCL; "
+                     "gloo works on every build)");
+  if (!device.is_cuda())
+    throw UsageError("distributed.backend nccl: the device is " + device.str() + ", and NCCL reduces CUDA tensors only "
+                     "(use gloo or auto)");
+  return backend;
+}
+
+std::shared_ptr<Collective> make_process_group_collective(const Rendezvous& where, std::chrono::milliseconds timeout,
+                                                          const std::string& backend, const c10::Device& device) {
+#ifdef MS_HAVE_NCCL
+  if (resolve_backend(backend, device) == "nccl") return make_nccl_collective(where, timeout, device);
+#else
+  resolve_backend(backend, device);
+#endif
+  return make_gloo_collective(where, timeout);
+}
+
+std::shared_ptr<Collective> make_collective(const Rendezvous& where, std::chrono::milliseconds timeout,
+                                            const std::string& backend, const c10::Device& device) {
+  resolve_backend(backend, device);  // a wrong choice fails in a world of one too
   if (where.world_size == 1) return single_process();
-  return std::make_shared<GlooCollective>(where, timeout);
+  return make_process_group_collective(where, timeout, backend, device);
 }
 
 }  // namespace ms::train

@@ -1,5 +1,5 @@
 // Data-parallel jobs of several processes on torch's c10d: where this process stands
-// (from the launcher's environment) and a Collective over c10d's Gloo process group.
+// (from the launcher's environment) and a Collective over c10d's Gloo or NCCL process group.
 #pragma once
 #include <chrono>
 #include <memory>
@@ -27,10 +27,27 @@ Rendezvous rendezvous_from_environment();
 // The first host of a SLURM node list: "gpu[03-05,09],cpu1" -> "gpu03".
 std::string first_slurm_host(const std::string& nodelist);
 
-// The job's Collective: the single process for a world of one, else c10d's Gloo process
-// group (tensors on another device travel through the CPU), whose operations fail with
-// an error after `timeout` when a rank has died or hangs (at once when its connection
-// closes), naming the ranks that did not answer.
-std::shared_ptr<Collective> make_collective(const Rendezvous& where, std::chrono::milliseconds timeout);
+// Whether this build has c10d's NCCL process group (a CUDA LibTorch built with NCCL).
+bool nccl_built();
+
+// The process group `backend` (config distributed.backend: auto, gloo or nccl) means for
+// parameters on `device`: auto is NCCL for CUDA devices where the build has it, Gloo
+// otherwise. NCCL asked for on a build without it, or for a device other than CUDA, is a
+// UsageError saying so.
+std::string resolve_backend(const std::string& backend, const c10::Device& device);
+
+// The job's Collective: the single process for a world of one, else a c10d process group
+// (resolve_backend's): Gloo reduces on the CPU (tensors on another device travel through
+// it), NCCL on `device`'s GPU. Its operations fail with an error after `timeout` when a
+// rank has died or hangs (with Gloo at once when its connection closes), naming the ranks
+// that did not answer.
+std::shared_ptr<Collective> make_collective(const Rendezvous& where, std::chrono::milliseconds timeout,
+                                            const std::string& backend = "gloo",
+                                            const c10::Device& device = c10::Device(c10::kCPU));
+
+// make_collective's process group, made even for a world of one (which make_collective
+// serves without one): for tests of a backend on a single device.
+std::shared_ptr<Collective> make_process_group_collective(const Rendezvous& where, std::chrono::milliseconds timeout,
+                                                          const std::string& backend, const c10::Device& device);
 
 }  // namespace ms::train

@@ -4,8 +4,9 @@
 
 #include <cmath>
 #include <memory>
-#include <string>
 #include <vector>
+
+#include "src/util/libtorch_compat.h"
 
 namespace ms::train {
 
@@ -77,7 +78,7 @@ torch::Tensor FusedAdamW::step(LossClosure closure) {
   struct Update {
     torch::Tensor* p;
     const AdamWOptions* options;
-    std::string key;  // AdamW's, so that its archives hold these moments
+    compat::OptimizerStateKey key;  // AdamW's, so that its archives hold these moments
     AdamWParamState* state;
   };
   std::vector<Update> updates;
@@ -85,14 +86,14 @@ torch::Tensor FusedAdamW::step(LossClosure closure) {
     const auto& options = static_cast<const AdamWOptions&>(group.options());
     for (auto& p : group.params()) {
       if (!p.grad().defined()) continue;
-      std::string key = c10::guts::to_string(p.unsafeGetTensorImpl());
+      compat::OptimizerStateKey key = compat::optimizer_state_key(p);
       const auto found = state_.find(key);
       auto* state = found == state_.end() ? nullptr : static_cast<AdamWParamState*>(found->second.get());
       if (!fusable(p, options, state)) {
         torch::optim::AdamW::step();
         return loss;
       }
-      updates.push_back({&p, &options, std::move(key), state});
+      updates.push_back({&p, &options, key, state});
     }
   }
   for (Update& u : updates) {

@@ -51,13 +51,14 @@ int run_training(int argc, char** argv, const std::string& stage_name, const std
   const CommandContext context(args);
   const config::Config& c = context.config();
   const train::Rendezvous where = train::rendezvous_from_environment();
-  const auto collective = train::make_collective(where, std::chrono::seconds(c.distributed.timeout));
   // Several processes on CUDA without a device index in the config: one GPU per process
   // of a node, as torchrun and srun place them.
   const bool one_gpu_each = where.world_size > 1 && (c.device == "auto" || c.device == "cuda");
   const c10::Device device = one_gpu_each && context.device().is_cuda()
                                  ? c10::Device(c10::kCUDA, static_cast<c10::DeviceIndex>(where.local_rank))
                                  : context.device();
+  const auto collective =
+      train::make_collective(where, std::chrono::seconds(c.distributed.timeout), c.distributed.backend, device);
   const std::filesystem::path run_dir = std::filesystem::path(c.run_dir) / stage_name;
   std::unique_ptr<train::Stage> stage = make_stage(c, device);
   train::Trainer trainer(*stage, trainer_options(settings, c, device), run_dir, collective);

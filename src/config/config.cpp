@@ -207,6 +207,10 @@ void declare(Config& c, Schema& s) {
   s.add<int64_t>("distributed.timeout", &c.distributed.timeout,
                  "Seconds a rank waits in a collective for the others (rank 0 writing a checkpoint included) "
                  "before the run stops with an error naming the ranks behind.", {{1}, {}});
+  s.add<std::string>("distributed.backend", &c.distributed.backend,
+                     "c10d's process group: nccl reduces on the GPUs (CUDA devices, a LibTorch built with NCCL), gloo "
+                     "on the CPU (any device), auto nccl where it can.",
+                     {{}, {}, {}, "auto|gloo|nccl", "auto, gloo or nccl"});
   s.add<bool>("log.tensorboard", &c.log.tensorboard,
               "Also write TensorBoard event files (RUN_DIR/<stage>/tensorboard) beside metrics.jsonl.");
 }

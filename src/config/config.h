@@ -44,6 +44,7 @@ struct Log {
 // Data-parallel jobs of several processes (train/distributed.h).
 struct Distributed {
   int64_t timeout = 600;  // seconds
+  std::string backend = "auto";
 };
 
 struct Train {

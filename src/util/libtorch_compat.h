@@ -1,0 +1,52 @@
+// The few places where LibTorch's C++ API differs between the versions the project builds
+// with (Debian 12's 1.13, Debian 13's 2.6, the official 2.x builds). Each shim tests the
+// feature itself (a member's presence, a key's type), never a version number, so a
+// release that changes one of them again is caught at compile time here and nowhere else.
+#pragma once
+#include <torch/optim/optimizer.h>
+
+#include <sstream>
+#include <string>
+#include <type_traits>
+#include <utility>
+
+namespace ms::compat {
+
+// The key of an optimizer's per-parameter state: the parameter's TensorImpl address as a
+// string up to PyTorch 2.1, the address itself (void*) from 2.2 on. Optimizers of either
+// kind key their state as torch::optim's own do, so archives hold the same moments.
+using OptimizerStateKey =
+    typename std::decay_t<decltype(std::declval<torch::optim::Optimizer&>().state())>::key_type;
+
+template <typename Key = OptimizerStateKey>
+Key optimizer_state_key(const at::Tensor& parameter) {
+  if constexpr (std::is_same_v<Key, std::string>) {
+    std::ostringstream text;  // c10::guts::to_string of the pointer, as 1.13's optimizers write it
+    text << parameter.unsafeGetTensorImpl();
+    return text.str();
+  } else {
+    return static_cast<Key>(parameter.unsafeGetTensorImpl());
+  }
+}
+
+namespace detail {
+template <typename Options>
+auto request_libuv(Options& options, bool wanted, int) -> decltype(options.useLibUV = wanted, true) {
+  options.useLibUV = wanted;
+  return true;
+}
+template <typename Options>
+bool request_libuv(Options&, bool, long) {
+  return false;
+}
+}  // namespace detail
+
+// c10d's TCPStore gained a libuv server (TCPStoreOptions::useLibUV, on by default) in 2.2;
+// builds without libuv (Debian's) refuse that default. Sets the choice where the option
+// exists; false where it does not (the only server such a build has).
+template <typename TcpStoreOptions>
+bool request_libuv(TcpStoreOptions& options, bool wanted) {
+  return detail::request_libuv(options, wanted, 0);
+}
+
+}  // namespace ms::compat
