@@ -16,15 +16,7 @@ export OMP_WAIT_POLICY=PASSIVE   # libgomp reads it at load time (README "Thread
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 
-# A number of the binary's pretty-printed JSON (one "key": value per line): whole from
-# 100 up, else 3 significant digits; "-" for 0 (a stage that counts no frames).
-field() {
-  local value
-  value=$(sed -n "s/^  \"$2\": \([^,]*\),\{0,1\}$/\1/p" "$1")
-  if [ "$value" = 0.0 ] || [ "$value" = 0 ]; then echo "-"
-  elif awk "BEGIN { exit !($value >= 100) }"; then printf "%.0f" "$value"
-  else printf "%.3g" "$value"; fi
-}
+source scripts/lib/bench_json.sh
 
 echo "bench_report: synthetic data in $work" >&2
 "$ms" synth --out "$work/synthetic" --clips 200 --sequences 0 --seed 3 > /dev/null

@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 #include <nlohmann/json.hpp>
+#include <torch/version.h>
 
 #include "src/config/config.h"
 #include "src/model/onednn_kernels.h"
@@ -47,7 +48,12 @@ TEST_F(BenchCli, StreamNeverTouchesTheRunDirectory) {
                              " --instructions 2 --seconds 1 --json " + (dir / "bench.json").string());
   ASSERT_EQ(bench.exit_code, 0) << bench.output;
   expect_run_directory_untouched();
-  EXPECT_NE(read_file(dir / "bench.json").find("latency_p50_s"), std::string::npos);
+  const auto result = nlohmann::json::parse(read_file(dir / "bench.json"));
+  EXPECT_TRUE(result.contains("latency_p50_s"));
+  // What the numbers were measured with: this LibTorch, and its kernels as the test sees them.
+  EXPECT_EQ(result["build"]["libtorch"], TORCH_VERSION);
+  EXPECT_EQ(result["build"]["onednn_kernels"], model::PackedMatmul::available());
+  EXPECT_EQ(result["build"]["cuda_devices"], torch::cuda::device_count());
 }
 
 // Every instruction's latency, the medians of nine around the 1st and the 10th (the window

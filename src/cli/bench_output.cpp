@@ -6,7 +6,12 @@
 #include <cstdlib>
 #include <iostream>
 
+#include <torch/version.h>
+
+#include "src/model/few_row_matmul.h"
+#include "src/model/onednn_kernels.h"
 #include "src/util/files.h"
+#include "train/distributed.h"
 
 namespace ms::cli {
 
@@ -38,9 +43,19 @@ void save_json_if_asked(const nlohmann::json& result, const cxxopts::ParseResult
   write_file_atomic(args["json"].as<std::string>(), [&](std::ostream& out) { out << text; });
 }
 
+nlohmann::json build_facts() {
+  return {{"libtorch", TORCH_VERSION},
+          {"onednn_kernels", model::PackedMatmul::available()},
+          {"few_row_kernels", model::FewRowMatmul::supported()},
+          {"nccl", train::nccl_built()},
+          {"cuda_devices", torch::cuda::device_count()}};
+}
+
 void print_and_save_json(const nlohmann::json& result, const cxxopts::ParseResult& args) {
-  std::cout << result.dump(2) << "\n";
-  save_json_if_asked(result, args);
+  nlohmann::json with_build = result;
+  with_build["build"] = build_facts();
+  std::cout << with_build.dump(2) << "\n";
+  save_json_if_asked(with_build, args);
 }
 
 }  // namespace ms::cli

@@ -21,7 +21,12 @@ nlohmann::json thread_environment();
 // Writes `result` to the file `--json` names, when it names one (atomically).
 void save_json_if_asked(const nlohmann::json& result, const cxxopts::ParseResult& args);
 
-// Prints `result` (indented) and saves it as save_json_if_asked does.
+// What the binary was built with: LibTorch's version, whether the oneDNN and few-row CPU
+// kernels are compiled in and usable on this CPU, NCCL, CUDA devices seen.
+nlohmann::json build_facts();
+
+// Prints `result` (indented) with build_facts() under "build", and saves that as
+// save_json_if_asked does.
 void print_and_save_json(const nlohmann::json& result, const cxxopts::ParseResult& args);
 
 }  // namespace ms::cli
