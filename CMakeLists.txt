@@ -1,7 +1,11 @@
 cmake_minimum_required(VERSION 3.18)
 project(motionstream LANGUAGES CXX)
 
-set(CMAKE_CXX_STANDARD 17)
+# C++17, or the standard given with -DCMAKE_CXX_STANDARD: 20 builds too, and LibTorch's
+# newest headers need it (its CMake package does not say so: docs/install.md).
+if(NOT CMAKE_CXX_STANDARD)
+  set(CMAKE_CXX_STANDARD 17)
+endif()
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 if(NOT CMAKE_BUILD_TYPE)
@@ -42,7 +46,6 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(RE2 REQUIRED IMPORTED_TARGET re2)
 pkg_check_modules(UTF8PROC REQUIRED IMPORTED_TARGET libutf8proc)
 pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
-pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 
 # Sanitizer and fuzzing builds live in their own build tree (scripts/sanitize.sh,
 # scripts/fuzz.sh): every target is instrumented, so the flags are set before any.
@@ -92,6 +95,17 @@ target_include_directories(ms_util PUBLIC ${PROJECT_SOURCE_DIR} ${CXXOPTS_INCLUD
 target_link_libraries(ms_util PUBLIC ${TORCH_LIBRARIES} Eigen3::Eigen yaml-cpp nlohmann_json::nlohmann_json
   spdlog::spdlog fmt::fmt ${HDF5_CXX_LIBRARIES} ${HDF5_LIBRARIES} ZLIB::ZLIB PkgConfig::RE2 PkgConfig::UTF8PROC PkgConfig::LIBZIP)
 target_compile_definitions(ms_util PUBLIC ${HDF5_CXX_DEFINITIONS} SPDLOG_FMT_EXTERNAL)
+# Debian's LibTorch multiplies through libblas.so.3, which the system's alternatives point at
+# one BLAS. OpenBLAS's OpenMP build runs on LibTorch's own OpenMP threads, one pool instead of
+# two fighting over the cores (README "Threads"): every binary finds it first through an RPATH
+# (which, unlike a RUNPATH, also serves the libraries LibTorch loads), whatever the system chose.
+set(MS_OPENBLAS_OPENMP_DIR /usr/lib/${CMAKE_LIBRARY_ARCHITECTURE}/openblas-openmp)
+if(Torch_DIR MATCHES "^/usr/lib/" AND EXISTS ${MS_OPENBLAS_OPENMP_DIR}/libblas.so.3)
+  target_link_options(ms_util INTERFACE -Wl,--disable-new-dtags -Wl,-rpath,${MS_OPENBLAS_OPENMP_DIR})
+  message(STATUS "BLAS: OpenBLAS's OpenMP build (${MS_OPENBLAS_OPENMP_DIR}, by RPATH)")
+else()
+  message(STATUS "BLAS: the system's libblas.so.3 (libopenblas0-openmp puts LibTorch's products on its OpenMP threads)")
+endif()
 ms_layer(ms_motion src/motion ms_util)
 ms_layer(ms_data src/data ms_motion)
 ms_layer(ms_synth src/synth ms_data)
@@ -99,20 +113,33 @@ ms_layer(ms_export src/export ms_motion)
 ms_layer(ms_model src/model ms_util)
 # oneDNN's C++ API (Debian's libdnnl-dev: the library Debian's LibTorch itself runs on)
 # packs inference weights once (src/model/onednn_kernels.h). Only with the system LibTorch,
-# which links that same library: an official LibTorch carries its own oneDNN. Without
-# it, products go through LibTorch as before.
+# which links that same library (an official LibTorch carries its own oneDNN), and only
+# oneDNN 2's API (Debian 12's 2.7; Debian 13's 3.x changed it). Without it, products go
+# through LibTorch: -DMS_ONEDNN=OFF chooses that path anywhere.
+option(MS_ONEDNN "Inference products on oneDNN-packed weights where oneDNN 2's C++ API is found" ON)
 find_path(MS_DNNL_INCLUDE_DIR oneapi/dnnl/dnnl.hpp)
 find_library(MS_DNNL_LIBRARY dnnl)
-if(MS_DNNL_INCLUDE_DIR AND MS_DNNL_LIBRARY AND Torch_DIR MATCHES "^/usr/lib/")
+set(MS_DNNL_MAJOR "")
+if(MS_DNNL_INCLUDE_DIR AND EXISTS ${MS_DNNL_INCLUDE_DIR}/oneapi/dnnl/dnnl_version.h)
+  file(STRINGS ${MS_DNNL_INCLUDE_DIR}/oneapi/dnnl/dnnl_version.h MS_DNNL_MAJOR REGEX "#define DNNL_VERSION_MAJOR ")
+  string(REGEX REPLACE ".*DNNL_VERSION_MAJOR ([0-9]+).*" "\\1" MS_DNNL_MAJOR "${MS_DNNL_MAJOR}")
+endif()
+if(NOT MS_ONEDNN)
+  message(STATUS "oneDNN kernels off (MS_ONEDNN=OFF): inference products through LibTorch")
+elseif(NOT (MS_DNNL_INCLUDE_DIR AND MS_DNNL_LIBRARY))
+  message(STATUS "oneDNN's C++ API not found (libdnnl-dev): inference products through LibTorch")
+elseif(NOT Torch_DIR MATCHES "^/usr/lib/")
+  message(STATUS "oneDNN kernels off: LibTorch at ${Torch_DIR} carries its own oneDNN; inference products through LibTorch")
+elseif(NOT MS_DNNL_MAJOR STREQUAL "2")
+  message(STATUS "oneDNN kernels off: they are written for oneDNN 2's API, found ${MS_DNNL_MAJOR}; inference products through LibTorch")
+else()
   set_source_files_properties(${PROJECT_SOURCE_DIR}/src/model/onednn_kernels.cpp PROPERTIES
     COMPILE_DEFINITIONS MS_HAVE_ONEDNN=1 SKIP_PRECOMPILE_HEADERS ON)
   if(NOT MS_DNNL_INCLUDE_DIR STREQUAL "/usr/include")
     set_property(SOURCE ${PROJECT_SOURCE_DIR}/src/model/onednn_kernels.cpp APPEND PROPERTY INCLUDE_DIRECTORIES ${MS_DNNL_INCLUDE_DIR})
   endif()
   target_link_libraries(ms_model PUBLIC ${MS_DNNL_LIBRARY})
-  message(STATUS "oneDNN ${MS_DNNL_LIBRARY}: inference products on packed weights")
-else()
-  message(STATUS "oneDNN's C++ API not found (libdnnl-dev): inference products through LibTorch")
+  message(STATUS "oneDNN ${MS_DNNL_MAJOR} ${MS_DNNL_LIBRARY}: inference products on packed weights")
 endif()
 ms_layer(ms_text src/text ms_model ms_data)
 ms_layer(ms_config src/config ms_util)
@@ -135,16 +162,70 @@ if(MS_OPENMP_FLAGS)
   target_link_libraries(ms_model PUBLIC ${OpenMP_CXX_LIBRARIES})  # the runtime only: no flag on other files
 endif()
 target_link_libraries(ms_train PUBLIC protobuf::libprotobuf)
+# c10d's NCCL process group (distributed.backend nccl): only a CUDA LibTorch has it, and
+# only one built with NCCL, which the test program's link tells. Its header declares the
+# class under USE_C10D_NCCL, which LibTorch's package exports where it has NCCL; defined
+# here too for a package that does not.
+option(MS_NCCL "The NCCL process group for data-parallel runs on CUDA, where the LibTorch has it" ON)
+if(MS_NCCL AND TORCH_CUDA_LIBRARIES)
+  include(CheckCXXSourceCompiles)
+  set(CMAKE_REQUIRED_INCLUDES ${TORCH_INCLUDE_DIRS})
+  set(CMAKE_REQUIRED_LIBRARIES ${TORCH_LIBRARIES})
+  set(CMAKE_REQUIRED_DEFINITIONS -DUSE_C10D_NCCL ${TORCH_CXX_FLAGS})
+  check_cxx_source_compiles("#include <torch/csrc/distributed/c10d/ProcessGroupNCCL.hpp>
+    int main() { return c10d::ProcessGroupNCCL::Options::create() ? 0 : 1; }" MS_TORCH_HAS_NCCL)
+  unset(CMAKE_REQUIRED_INCLUDES)
+  unset(CMAKE_REQUIRED_LIBRARIES)
+  unset(CMAKE_REQUIRED_DEFINITIONS)
+endif()
+if(MS_TORCH_HAS_NCCL)
+  set_source_files_properties(${PROJECT_SOURCE_DIR}/train/distributed.cpp PROPERTIES
+    COMPILE_DEFINITIONS "MS_HAVE_NCCL=1;USE_C10D_NCCL")
+  message(STATUS "NCCL: distributed.backend nccl available")
+else()
+  message(STATUS "NCCL: not in this LibTorch (a CUDA build with NCCL has it); data-parallel runs use Gloo")
+endif()
 ms_layer(ms_experiment src/experiment ms_eval)
-ms_layer(ms_serve src/serve ms_stream)
-target_link_libraries(ms_serve PUBLIC PkgConfig::HTTPLIB)
+# The live studio (src/serve, `motionstream serve`) is the one layer that needs cpp-httplib,
+# so a machine without it still builds everything else. Debian's libcpp-httplib-dev ships a
+# pkg-config module; cpp-httplib's own CMake install, the package httplib.
+option(MS_STUDIO "The live studio (motionstream serve): needs cpp-httplib" ON)
+set(MS_HAVE_STUDIO OFF)
+if(MS_STUDIO)
+  pkg_check_modules(HTTPLIB QUIET IMPORTED_TARGET cpp-httplib)
+  if(HTTPLIB_FOUND)
+    set(MS_HAVE_STUDIO ON)
+    set(MS_HTTPLIB PkgConfig::HTTPLIB)
+    message(STATUS "studio: cpp-httplib ${HTTPLIB_VERSION} (pkg-config)")
+  else()
+    find_package(httplib CONFIG QUIET)
+    if(httplib_FOUND)
+      set(MS_HAVE_STUDIO ON)
+      set(MS_HTTPLIB httplib::httplib)
+      message(STATUS "studio: cpp-httplib ${httplib_VERSION} (${httplib_DIR})")
+    else()
+      message(STATUS "studio off: cpp-httplib not found (neither the pkg-config module cpp-httplib nor the CMake "
+                     "package httplib), so no `motionstream serve`; install libcpp-httplib-dev (Debian; "
+                     "scripts/setup.sh does) or cpp-httplib under CMAKE_PREFIX_PATH and configure again")
+    endif()
+  endif()
+else()
+  message(STATUS "studio off: MS_STUDIO=OFF, so no `motionstream serve`")
+endif()
+if(MS_HAVE_STUDIO)
+  ms_layer(ms_serve src/serve ms_stream)
+  target_link_libraries(ms_serve PUBLIC ${MS_HTTPLIB})
+endif()
 
 # One binary, git-style subcommands; commands register themselves (src/cli/command.h).
 file(GLOB MS_CLI_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/cli/*.cpp)
+if(NOT MS_HAVE_STUDIO)
+  list(REMOVE_ITEM MS_CLI_SOURCES ${PROJECT_SOURCE_DIR}/src/cli/serve_command.cpp)
+endif()
 add_executable(motionstream ${MS_CLI_SOURCES})
 # jemalloc replaces malloc in the binary (src/cli/process_policy.cpp says why); under
 # AddressSanitizer its own allocator must serve malloc.
-target_link_libraries(motionstream PRIVATE ms_train ms_synth ms_experiment ms_serve)
+target_link_libraries(motionstream PRIVATE ms_train ms_synth ms_experiment $<TARGET_NAME_IF_EXISTS:ms_serve>)
 if(NOT MS_SANITIZE)
   find_library(MS_JEMALLOC jemalloc REQUIRED)
   target_link_libraries(motionstream PRIVATE ${MS_JEMALLOC})
@@ -156,13 +237,23 @@ include(CTest)
 if(BUILD_TESTING)
   find_package(GTest REQUIRED)
   include(GoogleTest)
-  set(MS_TEST_ENV "OMP_WAIT_POLICY=PASSIVE;MS_SHARED_DATA=${MS_SHARED_DATA};MS_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
+  # The tests' sample data: -DMS_SHARED_DATA=DIR where given, else the caller's
+  # $MS_SHARED_DATA (ctest passes its environment on, MS_REQUIRE_SAMPLE_DATA too); an
+  # empty MS_SHARED_DATA= entry here would set it to "" and hide the caller's.
+  set(MS_TEST_ENV "OMP_WAIT_POLICY=PASSIVE;MS_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
+  if(NOT "${MS_SHARED_DATA}" STREQUAL "")
+    list(APPEND MS_TEST_ENV "MS_SHARED_DATA=${MS_SHARED_DATA}")
+  endif()
   file(GLOB MS_TEST_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tests/*_test.cpp)
   list(REMOVE_ITEM MS_TEST_SOURCES ${PROJECT_SOURCE_DIR}/tests/pipeline_smoke_test.cpp)
+  if(NOT MS_HAVE_STUDIO)
+    list(REMOVE_ITEM MS_TEST_SOURCES ${PROJECT_SOURCE_DIR}/tests/serve_test.cpp)
+  endif()
   # The fuzz targets too: tests/fuzz_corpus_test.cpp runs them on their committed corpora.
   file(GLOB MS_FUZZ_TARGET_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tests/fuzz/*_fuzz.cpp)
   add_executable(motionstream_tests ${MS_TEST_SOURCES} ${MS_FUZZ_TARGET_SOURCES})
-  target_link_libraries(motionstream_tests PRIVATE ms_train ms_synth ms_experiment ms_serve GTest::gtest_main)
+  target_link_libraries(motionstream_tests PRIVATE ms_train ms_synth ms_experiment $<TARGET_NAME_IF_EXISTS:ms_serve>
+    GTest::gtest_main)
   target_precompile_headers(motionstream_tests REUSE_FROM ms_util)
   add_dependencies(motionstream_tests motionstream)
   # Labels (ctest -L unit | -L integration): `integration` runs the motionstream binary
@@ -175,7 +266,11 @@ if(BUILD_TESTING)
   # The smoke run of the whole pipeline: its stages share one run directory and run in
   # order in one process, so it is one ctest test.
   add_executable(motionstream_smoke ${PROJECT_SOURCE_DIR}/tests/pipeline_smoke_test.cpp)
-  target_link_libraries(motionstream_smoke PRIVATE ms_util PkgConfig::HTTPLIB GTest::gtest_main)
+  target_link_libraries(motionstream_smoke PRIVATE ms_util GTest::gtest_main)
+  if(MS_HAVE_STUDIO)  # its Serve stage drives the studio over HTTP
+    target_link_libraries(motionstream_smoke PRIVATE ${MS_HTTPLIB})
+    target_compile_definitions(motionstream_smoke PRIVATE MS_HAVE_STUDIO)
+  endif()
   target_precompile_headers(motionstream_smoke REUSE_FROM ms_util)
   add_dependencies(motionstream_smoke motionstream)
   add_test(NAME PipelineSmoke COMMAND motionstream_smoke)

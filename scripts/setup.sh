@@ -18,7 +18,7 @@ done
 
 packages=(
   cmake ninja-build g++ ccache pkg-config
-  libtorch-dev libgloo-dev libopenblas0-openmp    # LibTorch 1.13 (CPU), c10d headers, fast BLAS on OpenMP's threads
+  libtorch-dev libgloo-dev libopenblas0-openmp    # LibTorch 1.13 (CPU), c10d headers, BLAS on OpenMP's threads (found by RPATH)
   libdnnl-dev                                     # oneDNN, LibTorch's own: inference products on weights packed once
   libeigen3-dev libyaml-cpp-dev libcxxopts-dev libhdf5-dev nlohmann-json3-dev
   libspdlog-dev libfmt-dev zlib1g-dev libgtest-dev
@@ -42,18 +42,6 @@ if ((${#missing[@]})); then
   "${sudo_cmd[@]}" apt-get update -qq
   DEBIAN_FRONTEND=noninteractive "${sudo_cmd[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"
 fi
-
-# The OpenMP build of OpenBLAS: its products then run on LibTorch's own OpenMP threads, one
-# pool instead of two fighting over the cores (README "Threads"). Debian ranks the pthread
-# build higher, so where both are installed the choice is made here.
-multiarch=$(gcc -print-multiarch)
-for lib in libblas.so.3 liblapack.so.3 libopenblas.so.0; do
-  chosen=/usr/lib/$multiarch/openblas-openmp/$lib
-  if [ "$(readlink -f "/usr/lib/$multiarch/$lib")" != "$(readlink -f "$chosen")" ]; then
-    echo "setup: $lib -> $chosen (update-alternatives)"
-    "${sudo_cmd[@]}" update-alternatives --quiet --set "$lib-$multiarch" "$chosen"
-  fi
-done
 
 # playwright-core from npm, pinned by tests/browser/package-lock.json.
 [ -d tests/browser/node_modules/playwright-core ] || npm ci --prefix tests/browser --no-audit --no-fund --silent
