@@ -21,7 +21,9 @@ namespace {
 namespace fs = std::filesystem;
 
 fs::path fixtures() { return test::source_dir() / "tests" / "fixtures" / "amass"; }
-fs::path sample() { return test::shared_data() / "amass/support_data/github_data/amass_sample.npz"; }
+constexpr const char* kAmassSample = "amass/support_data/github_data/amass_sample.npz";
+
+fs::path sample() { return test::sample_data_dir() / kAmassSample; }
 
 // The reference row of scripts/make_amass_fixture.py (no dataset trim applies).
 const IndexRow kRow{"./pose_data/FIXTURE/amass_sample_poses.npy", 10, 80, "fixture.npy"};
@@ -41,6 +43,7 @@ JointFrames pose_data() {
 }
 
 TEST(Amass, CropFlipAndMirrorMatchHumanML3D) {
+  MS_SAMPLE_DATA_OR_SKIP(kAmassSample);
   const JointFrames joints = humanml3d_crop(pose_data(), kRow);
   EXPECT_EQ(joints.rows(), 70);
   EXPECT_LT(max_difference(joints, read_npy<double>(fixtures() / "reference_joints.npy")), 1e-7);
@@ -48,6 +51,7 @@ TEST(Amass, CropFlipAndMirrorMatchHumanML3D) {
 }
 
 TEST(Amass, FeaturesMatchHumanML3DsMotionRepresentation) {
+  MS_SAMPLE_DATA_OR_SKIP(kAmassSample);
   const JointFrames joints = humanml3d_crop(pose_data(), kRow);
   const motion::JointMatrix body = joints.leftCols(motion::kJoints * 3).cast<float>();
   const motion::FeatureMatrix features = motion::joints_to_features(body).features;
@@ -101,7 +105,8 @@ TEST(Amass, IndexFileErrorsNameTheLine) {
   test::write_text(dir / "b.csv", "path,start,end,name\n");
   EXPECT_NE(test::error_of([&] { read_humanml3d_index(dir / "b.csv"); }).find("b.csv:1: expected the header"), std::string::npos);
   // The real index: 14,616 rows, the first one KIT's kick.
-  const auto rows = read_humanml3d_index(test::shared_data() / "humanml3d/index.csv");
+  MS_SAMPLE_DATA_OR_SKIP("humanml3d/index.csv");
+  const auto rows = read_humanml3d_index(test::sample_data_dir() / "humanml3d/index.csv");
   ASSERT_EQ(rows.size(), 14616u);
   EXPECT_EQ(rows[0].source_path, "./pose_data/KIT/3/kick_high_left02_poses.npy");
   EXPECT_EQ(rows[0].end_frame, 117);
@@ -109,6 +114,7 @@ TEST(Amass, IndexFileErrorsNameTheLine) {
 }
 
 TEST(Amass, BadSequencesNameTheFileAndKey) {
+  MS_SAMPLE_DATA_OR_SKIP(kAmassSample);
   test::ScratchDir dir("amass_bad");
   auto members = test::npz_members(sample());
   members.erase("trans");
@@ -144,6 +150,7 @@ void set_source(ConversionSource& source, const test::ScratchDir& dir, const fs:
 }
 
 TEST(Amass, FromAmassWithTheIndexWritesHumanML3DAndContinuesWhereItStopped) {
+  MS_SAMPLE_DATA_OR_SKIP(kAmassSample, "humanml3d_ericguoict/HumanML3D/texts/000000.txt");
   test::ScratchDir dir("amass_convert");
   AmassConversion c;
   set_source(c.source, dir, dir / "HumanML3D");
@@ -195,7 +202,7 @@ TEST(Amass, FromAmassWithTheIndexWritesHumanML3DAndContinuesWhereItStopped) {
   EXPECT_NE(test::error_of([&] { convert_amass(c); }).find("absent_poses.npz: no such file"), std::string::npos);
 
   // The folder passes data check once captions and splits are beside it.
-  const fs::path data = test::shared_data();
+  const fs::path data = test::sample_data_dir();
   fs::create_directories(c.source.out / "texts");
   for (const char* id : {"000000", "M000000"})
     fs::copy_file(data / "humanml3d_ericguoict/HumanML3D/texts/000000.txt", c.source.out / "texts" / (std::string(id) + ".txt"));
@@ -206,6 +213,7 @@ TEST(Amass, FromAmassWithTheIndexWritesHumanML3DAndContinuesWhereItStopped) {
 }
 
 TEST(Amass, FromAmassWithoutAnIndexTakesEverySequenceWhole) {
+  MS_SAMPLE_DATA_OR_SKIP(kAmassSample);
   test::ScratchDir dir("amass_whole");
   AmassConversion c;
   set_source(c.source, dir, dir / "out");
@@ -216,6 +224,7 @@ TEST(Amass, FromAmassWithoutAnIndexTakesEverySequenceWhole) {
 }
 
 TEST(Amass, BabelFeaturesAtThirtyFpsInTheLayoutDataSequencesReads) {
+  MS_SAMPLE_DATA_OR_SKIP(kAmassSample);
   test::ScratchDir dir("amass_babel");
   BabelConversion c;
   set_source(c.source, dir, dir / "babel");
@@ -236,6 +245,7 @@ TEST(Amass, BabelFeaturesAtThirtyFpsInTheLayoutDataSequencesReads) {
 }
 
 TEST(AmassCli, FromAmassReportsCountsAndBadArgumentsExitNonZero) {
+  MS_SAMPLE_DATA_OR_SKIP(kAmassSample);
   test::ScratchDir dir("amass_cli");
   const fs::path amass = make_amass_root(dir);
   const std::string common = "--amass " + amass.string() + " --body-models " + (fixtures() / "smplh").string();

@@ -10,7 +10,9 @@ namespace {
 
 namespace fs = std::filesystem;
 
-fs::path babel_val_json() { return test::shared_data() / "priormdm_babel_teach/data_loaders/babel-teach/val.json"; }
+constexpr const char* kBabelValJson = "priormdm_babel_teach/data_loaders/babel-teach/val.json";
+
+fs::path babel_val_json() { return test::sample_data_dir() / kBabelValJson; }
 
 void write_features(const fs::path& path, int64_t frames, int64_t width = 263) {
   std::vector<float> values(static_cast<size_t>(frames * width));
@@ -37,6 +39,7 @@ TEST(Babel, LaterStartedLabelOwnsOverlapsAndEqualNeighboursMerge) {
 }
 
 TEST(Babel, RealValAnnotationsJoinWithFeatureFiles) {
+  MS_SAMPLE_DATA_OR_SKIP(kBabelValJson);
   test::ScratchDir dir("babel_val");
   write_features(dir / "8778.npy", 750);    // dur 25.0 s at 30 fps
   write_features(dir / "11364.npy", 162);   // dur 5.4 s
@@ -81,6 +84,7 @@ TEST(Babel, RealValAnnotationsJoinWithFeatureFiles) {
 }
 
 TEST(Babel, DroppingTransitionsLeavesGapsOrGivesFramesToEnclosingLabels) {
+  MS_SAMPLE_DATA_OR_SKIP(kBabelValJson);
   test::ScratchDir dir("babel_notrans");
   write_features(dir / "8778.npy", 750);
   BabelOptions options;
@@ -96,6 +100,7 @@ TEST(Babel, DroppingTransitionsLeavesGapsOrGivesFramesToEnclosingLabels) {
 }
 
 TEST(Babel, BadFeatureFilesFollowThePolicy) {
+  MS_SAMPLE_DATA_OR_SKIP(kBabelValJson);
   test::ScratchDir dir("babel_bad");
   write_features(dir / "11364.npy", 162, 251);
   BabelOptions options;

@@ -16,7 +16,9 @@ namespace {
 namespace fs = std::filesystem;
 
 fs::path fixtures() { return test::source_dir() / "tests" / "fixtures" / "amass"; }
-fs::path sample() { return test::shared_data() / "amass/support_data/github_data/amass_sample.npz"; }
+constexpr const char* kAmassSample = "amass/support_data/github_data/amass_sample.npz";
+
+fs::path sample() { return test::sample_data_dir() / kAmassSample; }
 
 // Max |a - b| of a T x 3J frame matrix and a (T, J, 3) reference, the reference's
 // axes taken in `axes` order.
@@ -46,6 +48,7 @@ TEST(BodyModel, ReadsTheModelInAmassLayout) {
 }
 
 TEST(BodyModel, PosedJointsMatchHumanBodyPriorOnTheRealSample) {
+  MS_SAMPLE_DATA_OR_SKIP(kAmassSample);
   data::BodyModels models(fixtures() / "smplh");
   const data::AmassSequence sequence = data::read_amass_sequence(sample());
   EXPECT_EQ(sequence.gender, "male");

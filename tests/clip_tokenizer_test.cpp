@@ -23,7 +23,10 @@ namespace {
 using ms::text::ClipTokenizer;
 using Ids = std::vector<int64_t>;
 
-std::string merges_path() { return (ms::test::shared_data() / "clip/clip/bpe_simple_vocab_16e6.txt.gz").string(); }
+// CLIP's merges file, in the sample data.
+constexpr const char* kMerges = "clip/clip/bpe_simple_vocab_16e6.txt.gz";
+
+std::string merges_path() { return (ms::test::sample_data_dir() / kMerges).string(); }
 
 const ClipTokenizer& clip() {
   static const ClipTokenizer tokenizer = ClipTokenizer::load(merges_path());
@@ -62,6 +65,7 @@ std::string synthetic_merges(int line_number, const std::string& line) {
 }
 
 TEST(ClipTokenizer, VocabularyLayoutMatchesClip) {
+  MS_SAMPLE_DATA_OR_SKIP(kMerges);
   EXPECT_EQ(clip().vocab_size(), 49408);
   EXPECT_EQ(ClipTokenizer::kStartToken, 49406);
   EXPECT_EQ(ClipTokenizer::kEndToken, 49407);
@@ -75,6 +79,7 @@ TEST(ClipTokenizer, VocabularyLayoutMatchesClip) {
 }
 
 TEST(ClipTokenizer, PublishedExample) {
+  MS_SAMPLE_DATA_OR_SKIP(kMerges);
   // Hugging Face CLIP docs: tokenizer("a photo of a cat") -> these input_ids.
   EXPECT_EQ(clip().tokenize("a photo of a cat"), (Ids{49406, 320, 1125, 539, 320, 2368, 49407}));
   EXPECT_EQ(clip().tokenize("A Photo Of A CAT"), (Ids{49406, 320, 1125, 539, 320, 2368, 49407}));
@@ -82,6 +87,7 @@ TEST(ClipTokenizer, PublishedExample) {
 }
 
 TEST(ClipTokenizer, MatchesReferenceImplementation) {
+  MS_SAMPLE_DATA_OR_SKIP(kMerges);
   // Ids from scripts/clip_reference_tokenize.py.
   const std::vector<std::pair<std::string, Ids>> cases = {
       {"walks forward, then stops!", {49406, 8192, 2342, 267, 1594, 9822, 256, 49407}},
@@ -112,6 +118,7 @@ TEST(ClipTokenizer, MatchesReferenceImplementation) {
 }
 
 TEST(ClipTokenizer, TruncatesToContextLengthKeepingTheEndToken) {
+  MS_SAMPLE_DATA_OR_SKIP(kMerges);
   const std::string s =
       "a person walks forward then turns around and walks back to where they started, then jumps up and down "
       "three times, waves with the right hand";
@@ -131,6 +138,7 @@ TEST(ClipTokenizer, TruncatesToContextLengthKeepingTheEndToken) {
 }
 
 TEST(ClipTokenizer, FtfyStandIn) {
+  MS_SAMPLE_DATA_OR_SKIP(kMerges);
   // What ftfy.fix_text does before CLIP sees the text; the reference script cannot run it.
   auto same = [](const std::string& a, const std::string& b) { EXPECT_EQ(clip().encode(a), clip().encode(b)) << a; };
   same("the person’s arm", "the person's arm");  // uncurl_quotes
@@ -150,6 +158,7 @@ TEST(ClipTokenizer, CleaningCollapsesUnicodeWhitespaceAndLowerCases) {
 }
 
 TEST(ClipTokenizer, DecodeInvertsEncodeOnCleanedText) {
+  MS_SAMPLE_DATA_OR_SKIP(kMerges);
   for (const std::string text : {"a photo of a cat", "A Person  WALKS\tforward", "naïve café über 動作"}) {
     EXPECT_EQ(clip().decode(clip().encode(text)), ClipTokenizer::clean_text(text) + " ") << text;
   }
@@ -161,6 +170,7 @@ TEST(ClipTokenizer, DecodeInvertsEncodeOnCleanedText) {
 }
 
 TEST(ClipTokenizer, CopiesShareTheVocabularyOutliveTheOriginalAndEncodeConcurrently) {
+  MS_SAMPLE_DATA_OR_SKIP(kMerges);
   auto original = std::make_unique<ClipTokenizer>(ClipTokenizer::load(merges_path()));
   const ClipTokenizer copy = *original;
   original.reset();  // the copy holds the vocabulary (and cache) on its own
@@ -183,6 +193,7 @@ TEST(ClipTokenizer, CopiesShareTheVocabularyOutliveTheOriginalAndEncodeConcurren
 }
 
 TEST(ClipTokenizer, BadMergesFilesAreDataErrorsNamingTheFile) {
+  MS_SAMPLE_DATA_OR_SKIP(kMerges);
   ms::test::ScratchDir dir("clip_merges");
   const std::string missing = (dir / "missing.txt.gz").string();
   EXPECT_NE(load_error(missing).find(missing), std::string::npos);
@@ -219,6 +230,7 @@ TEST(ClipTokenizer, BadMergesFilesAreDataErrorsNamingTheFile) {
 }
 
 TEST(ClipTokenizerCli, TokenizesEachLine) {
+  MS_SAMPLE_DATA_OR_SKIP(kMerges);
   ms::test::ScratchDir dir("clip_cli");
   const std::string input = (dir / "captions.txt").string();
   write_bytes(input, "a photo of a cat\nwalks forward, then stops!\n\n");
@@ -231,6 +243,7 @@ TEST(ClipTokenizerCli, TokenizesEachLine) {
 }
 
 TEST(ClipTokenizerCli, Errors) {
+  MS_SAMPLE_DATA_OR_SKIP(kMerges);
   ms::test::ScratchDir dir("clip_cli_errors");
   const std::string input = (dir / "captions.txt").string();
   write_bytes(input, "a photo of a cat\n");

@@ -9,6 +9,7 @@ namespace ms {
 namespace {
 
 TEST(DataCli, CheckPrintsEveryProblemAndExitsOne) {
+  MS_SAMPLE_DATA_OR_SKIP(test::kRealSampleFolderFiles);
   test::ScratchDir dir("cli_check");
   test::write_real_sample_folder(dir.path());
   test::write_text(dir / "texts/000000.txt",
@@ -26,6 +27,7 @@ TEST(DataCli, CheckPrintsEveryProblemAndExitsOne) {
 }
 
 TEST(DataCli, CheckOfACleanFolderExitsZero) {
+  MS_SAMPLE_DATA_OR_SKIP(test::kRealSampleFolderFiles);
   test::ScratchDir dir("cli_clean");
   test::write_real_sample_folder(dir.path());
   const auto result = test::run_cli("data check --root " + dir.path().string());
@@ -35,6 +37,7 @@ TEST(DataCli, CheckOfACleanFolderExitsZero) {
 }
 
 TEST(DataCli, PackWritesALoadableFileAndReportsCounts) {
+  MS_SAMPLE_DATA_OR_SKIP(test::kRealSampleFolderFiles);
   test::ScratchDir dir("cli_pack");
   test::write_real_sample_folder(dir / "HumanML3D");
   const auto result =

@@ -15,12 +15,15 @@
 namespace ms::exporter {
 namespace {
 
+constexpr const char* kDatasetJoints = "humanml3d/HumanML3D/new_joints/012314.npy";
+
 motion::JointMatrix dataset_joints() {
-  const auto array = read_npy<float>(test::shared_data() / "humanml3d/HumanML3D/new_joints/012314.npy");
+  const auto array = read_npy<float>(test::sample_data_dir() / kDatasetJoints);
   return Eigen::Map<const motion::JointMatrix>(array.data.data(), array.shape[0], motion::kJoints * 3);
 }
 
 TEST(Bvh, ReadsBackTheJointPositions) {
+  MS_SAMPLE_DATA_OR_SKIP(kDatasetJoints);
   test::ScratchDir dir("bvh");
   const motion::JointMatrix joints = dataset_joints();  // HumanML3D's retargeted, fixed-length skeleton
   write_bvh(dir / "m.bvh", joints, 20.0);
@@ -75,6 +78,7 @@ TEST(Bvh, OutOfRangeCountsUnknownChannelsAndDeepNestingAreRefused) {
 }
 
 TEST(HtmlViewer, EmbedsTheMotionAndCaptionsSafely) {
+  MS_SAMPLE_DATA_OR_SKIP(kDatasetJoints);
   test::ScratchDir dir("html");
   const motion::JointMatrix joints = dataset_joints().topRows(10);
   write_html_viewer(dir / "v.html", joints, 20.0, {{"walk </script><b>", 0, 5}, {"jump & turn", 5, 10}}, "a <test>");
@@ -90,6 +94,7 @@ TEST(HtmlViewer, EmbedsTheMotionAndCaptionsSafely) {
 
 
 TEST(HtmlViewer, DrawsAndPlaysInABrowserWithoutErrors) {
+  MS_SAMPLE_DATA_OR_SKIP(kDatasetJoints);
   // Skipped, naming what is absent, only where no browser could be installed:
   // scripts/setup.sh installs chromium and playwright-core, so CI always runs it.
   if (const std::string why = test::browser_missing(); !why.empty()) GTEST_SKIP() << why;

@@ -1,4 +1,4 @@
-// A small real HumanML3D folder built in a scratch directory from shared/data: clips
+// A small real HumanML3D folder built in a scratch directory from the sample data: clips
 // 012314 (train, 170 frames, float32) and 000000 (test, 116 frames, float64) with
 // their real captions, the official Mean/Std and an empty val split. 012314.txt gets
 // three extra sub-clip captions (HumanML3D's own sub-clip lines are not available
@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <string>
+#include <vector>
 
 #include "tests/test_support.h"
 
@@ -29,9 +30,16 @@ inline std::string read_text(const std::filesystem::path& path) {
   return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
 }
 
+// The sample-data files write_real_sample_folder copies: a test calling it starts with
+// MS_SAMPLE_DATA_OR_SKIP(test::kRealSampleFolderFiles).
+inline const std::vector<std::string> kRealSampleFolderFiles = {
+    "humanml3d/HumanML3D/new_joint_vecs/012314.npy", "humanml3d_ericguoict/HumanML3D/new_joint_vecs/000000.npy",
+    "humanml3d_ericguoict/HumanML3D/texts/000000.txt", "transcribed/humanml3d_texts/012314.txt",
+    "humanml3d/HumanML3D/Mean.npy",                  "humanml3d/HumanML3D/Std.npy"};
+
 inline void write_real_sample_folder(const std::filesystem::path& root) {
   namespace fs = std::filesystem;
-  const fs::path data = shared_data();
+  const fs::path data = sample_data_dir();
   fs::create_directories(root / "new_joint_vecs");
   fs::create_directories(root / "texts");
   fs::copy_file(data / "humanml3d/HumanML3D/new_joint_vecs/012314.npy", root / "new_joint_vecs/012314.npy");

@@ -29,6 +29,7 @@ void write_features(const std::filesystem::path& path, int64_t frames, int64_t w
 }
 
 TEST(HumanML3D, LoadsRealClipsWithCaptionsTokensAndStatistics) {
+  MS_SAMPLE_DATA_OR_SKIP(test::kRealSampleFolderFiles);
   test::ScratchDir dir("h3d_load");
   test::write_real_sample_folder(dir.path());
   const MotionDataset dataset = load_humanml3d(dir.path());
@@ -74,6 +75,7 @@ TEST(HumanML3D, LoadsRealClipsWithCaptionsTokensAndStatistics) {
 }
 
 TEST(HumanML3D, TrainingItemsCropSubClipsAndFilterLengthsLikeTheOfficialLoader) {
+  MS_SAMPLE_DATA_OR_SKIP(test::kRealSampleFolderFiles);
   test::ScratchDir dir("h3d_items");
   test::write_real_sample_folder(dir.path());
   const MotionDataset dataset = load_humanml3d(dir.path());
@@ -183,6 +185,7 @@ void write_broken_folder(const std::filesystem::path& root) {
 }
 
 TEST(HumanML3D, CheckReportsEveryKindOfProblemWithFileAndLine) {
+  MS_SAMPLE_DATA_OR_SKIP(test::kRealSampleFolderFiles);
   test::ScratchDir dir("h3d_check");
   write_broken_folder(dir.path());
   const auto lines = problem_lines(check_humanml3d(dir.path()), dir.path());
@@ -202,6 +205,7 @@ TEST(HumanML3D, CheckReportsEveryKindOfProblemWithFileAndLine) {
 }
 
 TEST(HumanML3D, CleanFolderHasNoProblemsAndMissingSplitFileIsOne) {
+  MS_SAMPLE_DATA_OR_SKIP(test::kRealSampleFolderFiles);
   test::ScratchDir dir("h3d_clean");
   test::write_real_sample_folder(dir.path());
   EXPECT_TRUE(check_humanml3d(dir.path()).empty());
@@ -211,6 +215,7 @@ TEST(HumanML3D, CleanFolderHasNoProblemsAndMissingSplitFileIsOne) {
 }
 
 TEST(HumanML3D, FailPolicyThrowsNamingTheFirstBadFile) {
+  MS_SAMPLE_DATA_OR_SKIP(test::kRealSampleFolderFiles);
   test::ScratchDir dir("h3d_fail");
   test::write_real_sample_folder(dir.path());
   write_features(dir / "new_joint_vecs/100001.npy", 50, 251);
@@ -226,9 +231,10 @@ TEST(HumanML3D, FailPolicyThrowsNamingTheFirstBadFile) {
 }
 
 TEST(HumanML3D, SkipPolicyLeavesBadClipsOutAndCountsThem) {
+  MS_SAMPLE_DATA_OR_SKIP(test::kRealSampleFolderFiles);
   test::ScratchDir dir("h3d_skip");
   write_broken_folder(dir.path());
-  std::filesystem::copy_file(test::shared_data() / "humanml3d/HumanML3D/Mean.npy", dir / "Mean.npy",
+  std::filesystem::copy_file(test::sample_data_dir() / "humanml3d/HumanML3D/Mean.npy", dir / "Mean.npy",
                              std::filesystem::copy_options::overwrite_existing);
   test::write_text(dir / "train.txt", "012314\n999999\n100001\n100002\n");
   DataOptions options;
@@ -248,6 +254,7 @@ TEST(HumanML3D, SkipPolicyLeavesBadClipsOutAndCountsThem) {
 }
 
 TEST(HumanML3D, FolderLevelProblemsAreErrorsEvenWhenSkipping) {
+  MS_SAMPLE_DATA_OR_SKIP(test::kRealSampleFolderFiles);
   test::ScratchDir dir("h3d_folder");
   test::write_real_sample_folder(dir.path());
   std::vector<float> std_values(263, 1.0f);

@@ -1,5 +1,5 @@
 // HumanML3D skeleton, features <-> joints, checked against the dataset's own files
-// (shared/data, SOURCES.md §1) and against properties the official pipeline has.
+// (the sample data, docs/install.md) and against properties the official pipeline has.
 #include "src/motion/features.h"
 
 #include <cmath>
@@ -47,9 +47,17 @@ std::vector<DatasetClip> dataset_clips() {
            "humanml3d_ericguoict/HumanML3D/new_joints/000000.npy"}};
 }
 
+// Every file of dataset_clips().
+std::vector<std::string> dataset_clip_files() {
+  std::vector<std::string> files;
+  for (const auto& clip : dataset_clips()) files.insert(files.end(), {clip.features, clip.joints});
+  return files;
+}
+
 // Raw pre-processing joints of HumanML3D clip 000021 (180 frames, AMASS skeleton, not
 // grounded, not facing +Z): input the official process_file would take.
-JointMatrix raw_joints_000021() { return load_joints(test::shared_data() / "humanml3d_mikittt/joints/000021.npy"); }
+constexpr const char* kRawJoints000021 = "humanml3d_mikittt/joints/000021.npy";
+JointMatrix raw_joints_000021() { return load_joints(test::sample_data_dir() / kRawJoints000021); }
 
 std::array<double, kJoints> bone_lengths(const JointPositions& frame) {
   std::array<double, kJoints> lengths{};
@@ -72,7 +80,8 @@ JointMatrix with_other_proportions(const JointMatrix& joints) {
 }
 
 TEST(MotionSkeleton, TargetBoneLengthsAreThoseOfTheDatasetJoints) {
-  const auto frames = to_joint_positions(load_joints(test::shared_data() / dataset_clips()[0].joints));
+  MS_SAMPLE_DATA_OR_SKIP(dataset_clips()[0].joints);
+  const auto frames = to_joint_positions(load_joints(test::sample_data_dir() / dataset_clips()[0].joints));
   double worst = 0;
   for (const auto& frame : frames) {
     const auto lengths = bone_lengths(frame);
@@ -106,7 +115,8 @@ TEST(MotionSkeleton, ForwardKinematicsOfIdentityRotationsIsTheRestPose) {
 }
 
 TEST(MotionSkeleton, InverseThenForwardKinematicsGivesTheJointsBack) {
-  const auto frames = to_joint_positions(load_joints(test::shared_data() / dataset_clips()[0].joints));
+  MS_SAMPLE_DATA_OR_SKIP(dataset_clips()[0].joints);
+  const auto frames = to_joint_positions(load_joints(test::sample_data_dir() / dataset_clips()[0].joints));
   std::vector<Eigen::Vector3d> roots;
   for (const auto& f : frames) roots.push_back(f[0]);
   for (bool smooth : {false, true}) {
@@ -120,16 +130,18 @@ TEST(MotionSkeleton, InverseThenForwardKinematicsGivesTheJointsBack) {
 }
 
 TEST(MotionFeatures, RecoversTheDatasetsJointsFromItsFeatures) {
+  MS_SAMPLE_DATA_OR_SKIP(dataset_clip_files());
   for (const auto& clip : dataset_clips()) {
-    const JointMatrix expected = load_joints(test::shared_data() / clip.joints);
-    const JointMatrix recovered = recover_joints(load_features(test::shared_data() / clip.features));
+    const JointMatrix expected = load_joints(test::sample_data_dir() / clip.joints);
+    const JointMatrix recovered = recover_joints(load_features(test::sample_data_dir() / clip.features));
     ASSERT_EQ(recovered.rows(), expected.rows()) << clip.features;
     EXPECT_LT(max_abs_diff(recovered, expected), 1e-4) << clip.features;  // measured 2.4e-7, 1.2e-7
   }
 }
 
 TEST(MotionFeatures, RecoveringChunkByChunkEqualsTheWholeSequence) {
-  const FeatureMatrix features = load_features(test::shared_data() / dataset_clips().front().features);
+  MS_SAMPLE_DATA_OR_SKIP(dataset_clips().front().features);
+  const FeatureMatrix features = load_features(test::sample_data_dir() / dataset_clips().front().features);
   const JointMatrix whole = recover_joints(features);
   RootState state;
   JointMatrix chunked(features.rows(), kJoints * 3);
@@ -171,9 +183,10 @@ bool depends_on_facing(int dim) {
 }
 
 TEST(MotionFeatures, ReproducesTheDatasetsFeaturesFromItsJoints) {
+  MS_SAMPLE_DATA_OR_SKIP(dataset_clip_files());
   for (const auto& clip : dataset_clips()) {
-    const FeatureMatrix expected = load_features(test::shared_data() / clip.features);
-    const JointMatrix joints = load_joints(test::shared_data() / clip.joints);
+    const FeatureMatrix expected = load_features(test::sample_data_dir() / clip.features);
+    const JointMatrix joints = load_joints(test::sample_data_dir() / clip.joints);
     const FeatureMatrix features = joints_to_features(joints).features;
     const Eigen::Index T = joints.rows();
     ASSERT_EQ(features.rows(), T - 1);
@@ -196,6 +209,7 @@ TEST(MotionFeatures, ReproducesTheDatasetsFeaturesFromItsJoints) {
 }
 
 TEST(MotionFeatures, CanonicalJointsAreTheInputRetargetedGroundedAndFacingZ) {
+  MS_SAMPLE_DATA_OR_SKIP(kRawJoints000021);
   const JointMatrix input = with_other_proportions(raw_joints_000021());
   const FeatureExtraction extraction = joints_to_features(input);
   const auto canonical = to_joint_positions(extraction.canonical_joints);
@@ -240,6 +254,7 @@ TEST(MotionFeatures, CanonicalJointsAreTheInputRetargetedGroundedAndFacingZ) {
 // this path) stores a yaw step of the wrong sign. The dataset has this in every clip
 // that turns that far, so it is kept; the round trip is exact up to that frame.
 TEST(MotionFeatures, JointsToFeaturesToJointsGivesTheCanonicalJointsUntilAHalfTurn) {
+  MS_SAMPLE_DATA_OR_SKIP(kRawJoints000021);
   const FeatureExtraction extraction = joints_to_features(raw_joints_000021());
   const JointMatrix recovered = recover_joints(extraction.features);
   ASSERT_EQ(recovered.rows(), extraction.canonical_joints.rows() - 1);
@@ -267,6 +282,7 @@ JointMatrix scaled_turned_moved(const JointMatrix& joints, double scale, double 
 }
 
 TEST(MotionFeatures, ScaledTurnedMovedSkeletonGivesTheSameFeatures) {
+  MS_SAMPLE_DATA_OR_SKIP(kRawJoints000021);
   const JointMatrix joints = raw_joints_000021();
   const JointMatrix other = scaled_turned_moved(joints, 1.3, 1.2, Eigen::Vector3d(5, 0.4, -3));
   // Retargeting rescales the root path by the leg-length ratio, the floor and origin
@@ -290,6 +306,7 @@ TEST(MotionFeatures, ScaledTurnedMovedSkeletonGivesTheSameFeatures) {
 }
 
 TEST(MotionFeatures, OtherBodyProportionsGiveTheSameFeatures) {
+  MS_SAMPLE_DATA_OR_SKIP(kRawJoints000021);
   const JointMatrix joints = raw_joints_000021();
   const JointMatrix other = with_other_proportions(joints);
   const FeatureMatrix a = joints_to_features(joints).features, b = joints_to_features(other).features;
@@ -302,6 +319,7 @@ TEST(MotionFeatures, OtherBodyProportionsGiveTheSameFeatures) {
 }
 
 TEST(MotionFeatures, RejectsTooFewFramesAndNonFiniteValues) {
+  MS_SAMPLE_DATA_OR_SKIP(kRawJoints000021);
   const JointMatrix joints = raw_joints_000021();
   EXPECT_THROW(joints_to_features(joints.topRows(1)), DataError);
   JointMatrix broken = joints;
@@ -321,7 +339,8 @@ TEST(MotionFeatures, RejectsTooFewFramesAndNonFiniteValues) {
 }
 
 TEST(MotionCli, ConvertsRealFilesBothWays) {
-  const path data = test::shared_data();
+  MS_SAMPLE_DATA_OR_SKIP(dataset_clips()[0].features, dataset_clips()[0].joints);
+  const path data = test::sample_data_dir();
   const DatasetClip clip = dataset_clips()[0];
   test::ScratchDir dir("motion_cli");
 

@@ -12,12 +12,14 @@ namespace {
 
 namespace fs = std::filesystem;
 
-fs::path dataset_dir() { return test::shared_data() / "humanml3d/HumanML3D"; }
-fs::path evaluator_dir() { return test::shared_data() / "mdm/dataset"; }
+fs::path dataset_dir() { return test::sample_data_dir() / "humanml3d/HumanML3D"; }
+fs::path evaluator_dir() { return test::sample_data_dir() / "mdm/dataset"; }
 
 bool is_biased_dim(int d) { return d < 4 || d >= 259; }
 
 TEST(Normalization, EvaluatorStdIsDatasetStdWithFeatBias25) {
+  MS_SAMPLE_DATA_OR_SKIP("humanml3d/HumanML3D/Mean.npy", "humanml3d/HumanML3D/Std.npy", "mdm/dataset/t2m_mean.npy",
+                         "mdm/dataset/t2m_std.npy");
   const Normalizer dataset = load_normalizer(dataset_dir() / "Mean.npy", dataset_dir() / "Std.npy");
   const Normalizer evaluator = load_normalizer(evaluator_dir() / "t2m_mean.npy", evaluator_dir() / "t2m_std.npy");
   for (int d = 0; d < motion::kFeatureDim; ++d) {
@@ -35,6 +37,8 @@ TEST(Normalization, EvaluatorStdIsDatasetStdWithFeatBias25) {
 }
 
 TEST(Normalization, NormalizeThenDenormalizeIsIdentity) {
+  MS_SAMPLE_DATA_OR_SKIP("humanml3d/HumanML3D/Mean.npy", "humanml3d/HumanML3D/Std.npy",
+                         "humanml3d/HumanML3D/new_joint_vecs/012314.npy");
   const Normalizer normalizer = load_normalizer(dataset_dir() / "Mean.npy", dataset_dir() / "Std.npy").with_feat_bias(5);
   DataProblems problems;
   const auto features = read_feature_file(dataset_dir() / "new_joint_vecs/012314.npy", problems);
@@ -48,6 +52,7 @@ TEST(Normalization, NormalizeThenDenormalizeIsIdentity) {
 }
 
 TEST(Normalization, WrongLengthOrMissingFileIsDataErrorNamingIt) {
+  MS_SAMPLE_DATA_OR_SKIP("humanml3d/HumanML3D/Mean.npy", "humanml3d/HumanML3D/Std.npy");
   test::ScratchDir dir("norm");
   std::vector<float> short_std(251, 1.0f);
   write_npy(dir / "kit_std.npy", {251}, short_std.data());

@@ -12,7 +12,9 @@ namespace ms {
 namespace {
 
 TEST(Npy, ReadsRealFloat64AndFloat32Files) {
-  auto data = test::shared_data();
+  MS_SAMPLE_DATA_OR_SKIP("humanml3d_ericguoict/HumanML3D/new_joint_vecs/000000.npy",
+                         "humanml3d/HumanML3D/new_joints/012314.npy", "humanml3d/HumanML3D/Mean.npy");
+  auto data = test::sample_data_dir();
   auto f64 = read_npy<float>(data / "humanml3d_ericguoict/HumanML3D/new_joint_vecs/000000.npy");
   EXPECT_EQ(f64.shape, (std::vector<int64_t>{116, 263}));
   auto f32 = read_npy<float>(data / "humanml3d/HumanML3D/new_joints/012314.npy");

@@ -17,7 +17,9 @@ namespace fs = std::filesystem;
 const fs::path kModels = "tests/fixtures/amass/smplh";
 
 TEST(Npz, ReadsTheRealAmassSample) {
-  const NpzFile npz(test::shared_data() / "amass/support_data/github_data/amass_sample.npz");
+  const char* const sample = "amass/support_data/github_data/amass_sample.npz";
+  MS_SAMPLE_DATA_OR_SKIP(sample);
+  const NpzFile npz(test::sample_data_dir() / sample);
   for (const char* key : {"poses", "trans", "betas", "gender", "mocap_framerate"}) EXPECT_TRUE(npz.contains(key)) << key;
   const Array<double> poses = npz.array<double>("poses");
   EXPECT_EQ(poses.shape, (std::vector<int64_t>{601, 156}));

@@ -16,6 +16,7 @@ namespace {
 namespace fs = std::filesystem;
 
 TEST(Packed, RealFolderAndPackedFileLoadIdentically) {
+  MS_SAMPLE_DATA_OR_SKIP(test::kRealSampleFolderFiles);
   test::ScratchDir dir("packed_real");
   test::write_real_sample_folder(dir / "HumanML3D");
   const MotionDataset from_folder = load_dataset(dir / "HumanML3D");
@@ -42,6 +43,7 @@ TEST(Packed, RealFolderAndPackedFileLoadIdentically) {
 }
 
 TEST(Packed, FirstDifferenceSeesOneFlippedBit) {
+  MS_SAMPLE_DATA_OR_SKIP(test::kRealSampleFolderFiles);
   test::ScratchDir dir("packed_diff");
   test::write_real_sample_folder(dir.path());
   const MotionDataset a = load_humanml3d(dir.path());
@@ -96,6 +98,7 @@ TEST(Packed, RandomFolderWithSkippedClipsAndSplitSubsetsRoundTrips) {
 }
 
 TEST(Packed, PackingReplacesAnExistingFile) {
+  MS_SAMPLE_DATA_OR_SKIP(test::kRealSampleFolderFiles);
   test::ScratchDir dir("packed_replace");
   test::write_real_sample_folder(dir / "HumanML3D");
   test::write_text(dir / "humanml3d.h5", "old contents");
@@ -108,6 +111,7 @@ TEST(Packed, PackingReplacesAnExistingFile) {
 }
 
 TEST(Packed, CorruptOrForeignFilesAreDataErrorsNamingTheFile) {
+  MS_SAMPLE_DATA_OR_SKIP(test::kRealSampleFolderFiles);
   test::ScratchDir dir("packed_corrupt");
   test::write_real_sample_folder(dir / "HumanML3D");
   pack_dataset(load_humanml3d(dir / "HumanML3D"), dir / "good.h5");

@@ -1,5 +1,5 @@
-// Helpers shared by the tests: where the real sample data lives, scratch folders,
-// running the CLI binary, and one computation on one thread and on two.
+// Helpers shared by the tests: the real sample data (where it is, skipping without it),
+// scratch folders, running the CLI binary, and one computation on one thread and on two.
 #pragma once
 #include <ATen/Parallel.h>
 #include <gtest/gtest.h>
@@ -80,16 +80,52 @@ inline std::string binary_path() {
   return (build_dir() / "motionstream").string();
 }
 
-// ../shared/data (SOURCES.md), or $MS_SHARED_DATA. Tests that need it fail loudly
-// when it is missing instead of passing silently.
-inline std::filesystem::path shared_data() {
-  namespace fs = std::filesystem;
+// The real sample data (docs/install.md, "Sample data for the tests"): the folder
+// $MS_SHARED_DATA names, else shared/data beside the clone; it holds SOURCES.md. A test
+// reading it starts with MS_SAMPLE_DATA_OR_SKIP, naming the files it reads.
+inline std::filesystem::path sample_data_dir() {
   if (const char* env = std::getenv("MS_SHARED_DATA"); env && *env) return env;
-  for (fs::path p : {source_dir() / ".." / "shared" / "data", fs::path("/work/shared/data")})
-    if (fs::exists(p / "SOURCES.md")) return fs::canonical(p);
-  ADD_FAILURE() << "real sample data not found: set MS_SHARED_DATA to the shared/data folder";
-  return {};
+  return (source_dir() / ".." / "shared" / "data").lexically_normal();
 }
+
+// What is missing for a test reading `files` (paths inside sample_data_dir()) and how to
+// get it; "" when nothing is.
+inline std::string missing_sample_data(const std::vector<std::string>& files) {
+  namespace fs = std::filesystem;
+  const fs::path dir = sample_data_dir();
+  const std::string how_to_get_it =
+      "; get it with scripts/fetch_sample_data.sh, or set MS_SHARED_DATA to a folder holding it (docs/install.md)";
+  if (!fs::exists(dir / "SOURCES.md")) {
+    const char* env = std::getenv("MS_SHARED_DATA");
+    return "no sample data: " + dir.string() + (env && *env ? " ($MS_SHARED_DATA)" : " (shared/data beside the clone)") +
+           (fs::is_directory(dir) ? " holds no SOURCES.md" : " does not exist") + how_to_get_it;
+  }
+  std::string missing;
+  for (const auto& file : files)
+    if (!fs::exists(dir / file)) missing += (missing.empty() ? "" : ", ") + file;
+  if (missing.empty()) return "";
+  return "sample data incomplete: " + dir.string() + " lacks " + missing + how_to_get_it;
+}
+
+// MS_REQUIRE_SAMPLE_DATA=1 (CI sets it): missing sample data fails the tests reading it
+// instead of skipping them, so a run without the data cannot pass unnoticed.
+inline bool sample_data_required() {
+  const char* env = std::getenv("MS_REQUIRE_SAMPLE_DATA");
+  return env && std::string(env) == "1";
+}
+
+// In a test (or a fixture's SetUp), before it reads the sample-data files named: unless
+// they are all there, skips the test, or fails it where sample data is required, saying
+// what is missing. Skipping returns from the current function, so this cannot sit in a
+// helper the test calls.
+#define MS_SAMPLE_DATA_OR_SKIP(...)                                                       \
+  do {                                                                                    \
+    if (const std::string ms_missing = ::ms::test::missing_sample_data({__VA_ARGS__});    \
+        !ms_missing.empty()) {                                                            \
+      if (::ms::test::sample_data_required()) GTEST_FAIL() << ms_missing;                 \
+      GTEST_SKIP() << ms_missing;                                                         \
+    }                                                                                     \
+  } while (false)
 
 // A fresh empty directory under the system temp dir, removed at scope exit.
 class ScratchDir : public ScratchDirectory {

@@ -347,12 +347,14 @@ TEST(TextEncoder, RejectsInconsistentConfig) {
 }
 
 TEST(TextEncoder, ClipEncoderReadsBpeIdsAndArchiveWeights) {
+  const char* const merges = "clip/clip/bpe_simple_vocab_16e6.txt.gz";
+  MS_SAMPLE_DATA_OR_SKIP(merges);
   ms::test::ScratchDir dir("encoder_clip");
   TextTransformer tower(TextTransformerOptions().width(64).layers(1).embed_dim(16));  // CLIP's 49408 x 77 vocabulary
   save_clip_like_archive(tower, dir / "clip.pt");
   text::TextEncoderOptions options = text::TextEncoderOptions();
   options.clip_weights = (dir / "clip.pt").string();
-  options.merges = (ms::test::shared_data() / "clip/clip/bpe_simple_vocab_16e6.txt.gz").string();
+  options.merges = (ms::test::sample_data_dir() / merges).string();
   auto encoder = TextEncoder::create(options, dir.path(), {});
   // "a photo of a cat": CLIP ids published in Hugging Face's CLIPTokenizer examples.
   EXPECT_EQ(encoder->token_ids("a photo of a cat"), (std::vector<int64_t>{49406, 320, 1125, 539, 320, 2368, 49407}));

@@ -24,7 +24,11 @@ using ms::eval::PyValue;
 using ms::eval::WordVectorizer;
 using WV = ms::eval::WordVectorizer;
 
-std::filesystem::path glove_dir() { return ms::test::shared_data() / "t2m_glove" / "glove"; }
+// The GloVe vocabulary pickles of the T2M evaluator, in the sample data.
+constexpr const char* kGloveWords = "t2m_glove/glove/our_vab_words.pkl";
+constexpr const char* kGloveIndex = "t2m_glove/glove/our_vab_idx.pkl";
+
+std::filesystem::path glove_dir() { return ms::test::sample_data_dir() / "t2m_glove" / "glove"; }
 
 // --- byte builders for hand-made pickles -------------------------------------------
 std::string le(uint64_t v, int n) {
@@ -55,6 +59,7 @@ PyValue num(int64_t i) { return PyValue(i); }
 // --- the real T2M pickles -----------------------------------------------------------
 
 TEST(PythonPickle, ReadsRealGloveWordList) {
+  MS_SAMPLE_DATA_OR_SKIP(kGloveWords);
   const PyValue v = ms::eval::read_pickle(glove_dir() / "our_vab_words.pkl");
   const auto* words = v.get_if<PyValue::List>();
   ASSERT_NE(words, nullptr) << v.type_name();
@@ -65,6 +70,7 @@ TEST(PythonPickle, ReadsRealGloveWordList) {
 }
 
 TEST(PythonPickle, ReadsRealGloveIndexConsistentWithList) {
+  MS_SAMPLE_DATA_OR_SKIP(kGloveWords, kGloveIndex);
   const PyValue words = ms::eval::read_pickle(glove_dir() / "our_vab_words.pkl");
   const PyValue idx = ms::eval::read_pickle(glove_dir() / "our_vab_idx.pkl");
   const auto& list = *words.get_if<PyValue::List>();
@@ -79,6 +85,7 @@ TEST(PythonPickle, ReadsRealGloveIndexConsistentWithList) {
 }
 
 TEST(PythonPickle, RealFileCutShortIsTruncatedNotGarbage) {
+  MS_SAMPLE_DATA_OR_SKIP(kGloveWords);
   const std::string bytes = ms::read_file(glove_dir() / "our_vab_words.pkl");
   for (size_t cut : {size_t(0), size_t(1), size_t(5), size_t(13), bytes.size() / 2, bytes.size() - 1}) {
     const std::string e = parse_error(bytes.substr(0, cut));
@@ -342,6 +349,7 @@ std::vector<std::string> real_words() {
 }
 
 TEST(WordVectorizer, PreparesCaptionWithRealVocabulary) {
+  MS_SAMPLE_DATA_OR_SKIP(kGloveWords);
   const WordVectorizer v(real_words());
   ASSERT_EQ(v.size(), 4199);
   // Indices from our_vab_words.pkl: sos 0, eos 1, unk 2, a 3, man 4, kick 5, something 6,
@@ -423,6 +431,7 @@ void write_bytes(const std::filesystem::path& p, const std::string& bytes) {
 }
 
 TEST(LoadGlove, RealPicklesWithGeneratedVectors) {
+  MS_SAMPLE_DATA_OR_SKIP(kGloveWords, kGloveIndex);
   ms::test::ScratchDir dir("glove");
   for (const char* f : {"our_vab_words.pkl", "our_vab_idx.pkl"})
     std::filesystem::copy_file(glove_dir() / f, dir / f);
