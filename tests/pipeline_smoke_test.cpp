@@ -9,17 +9,16 @@
 //   Evaluator      train evaluator, reconstruction FID
 //   Protocols      eval t2m, eval composition
 //   Stream         stream (and its errors)
-//   Serve          serve: an instruction over HTTP, its motion downloaded, SIGTERM
 //   Downsampling   the same path with 2 frames per token instead of 4
+//   Serve          serve: an instruction over HTTP, its motion downloaded, SIGTERM
+//                  (skipped in a build without the studio: MS_STUDIO, cpp-httplib)
 // Users rely on it as the CPU smoke training of the framework.
 #include <nlohmann/json.hpp>
-#include <signal.h>
 
 #include <cmath>
 #include <fstream>
 #include <iterator>
 #include <memory>
-#include <thread>
 #include <tuple>
 
 #include "src/util/files.h"
@@ -27,10 +26,6 @@
 
 #include "tests/browser_check.h"
 #include "tests/test_support.h"
-
-// After Eigen: <resolv.h>, which httplib includes, defines a macro `_res` that Eigen's
-// headers use as a parameter name.
-#include <httplib.h>
 
 namespace ms {
 namespace {
@@ -385,6 +380,54 @@ TEST_F(PipelineSmoke, Stream) {
   EXPECT_NE(unsized.output.find("motionstream train length"), std::string::npos) << unsized.output;
 }
 
+// 2 frames per token (tokenizer.down_t = 1) instead of the paper's 4: the tokenizer, the
+// transformers, generate and stream all follow the tokenizer's own frames per token.
+TEST_F(PipelineSmoke, Downsampling) {
+  const std::string run2 = (dir() / "run_down1").string();
+  const std::string options = "--run-dir " + run2 + " --set data.root=" + packed() + " --set tokenizer.down_t=1";
+  auto tokenizer = test::run_cli("train tokenizer " + options +
+                                 " --set train.tokenizer.steps=30 --set train.tokenizer.validate_every=30");
+  ASSERT_EQ(tokenizer.exit_code, 0) << tokenizer.output;
+  for (const std::string stage : {"mask", "residual"}) {
+    auto r = test::run_cli("train " + stage + " " + options + " --set train." + stage + ".steps=20 --set train." + stage +
+                           ".validate_every=20");
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+  }
+  auto generated = test::run_cli("generate " + options + " --text 'a person walks forward' --seconds 2 --out " +
+                                 (dir() / "down1.npy").string());
+  ASSERT_EQ(generated.exit_code, 0) << generated.output;
+  EXPECT_EQ(read_npy<float>((dir() / "down1.npy").string()).shape, (std::vector<int64_t>{40, 263}));
+  {
+    std::ofstream prompts(dir() / "down1_prompts.txt");
+    prompts << "a person walks forward | 1.5\na person jumps | 1\n";
+  }
+  auto streamed = test::run_cli("stream " + options + " --prompts " + (dir() / "down1_prompts.txt").string() +
+                                " --out " + (dir() / "down1_stream").string());
+  ASSERT_EQ(streamed.exit_code, 0) << streamed.output;
+  EXPECT_EQ(read_npy<float>((dir() / "down1_stream/motion.npy").string()).shape, (std::vector<int64_t>{30 + 20, 263}));
+  // A training window that is not a whole number of tokens is refused before any work.
+  auto odd = test::run_cli("train tokenizer " + options + " --set tokenizer.down_t=3 --set train.tokenizer.window=60");
+  EXPECT_EQ(odd.exit_code, 2) << odd.output;
+  EXPECT_NE(odd.output.find("train.tokenizer.window"), std::string::npos) << odd.output;
+}
+
+}  // namespace
+}  // namespace ms
+
+// The studio's stage comes last, on its own: only a build with the studio has `serve` and
+// links the HTTP client that drives it.
+#ifdef MS_HAVE_STUDIO
+#include <signal.h>
+
+#include <thread>
+
+// After Eigen: <resolv.h>, which httplib includes, defines a macro `_res` that Eigen's
+// headers use as a parameter name.
+#include <httplib.h>
+
+namespace ms {
+namespace {
+
 // The studio on the trained run, as a person would start it: one instruction over HTTP,
 // its frames in the state and the downloads, and SIGTERM stopping it with exit code 0.
 TEST_F(PipelineSmoke, Serve) {
@@ -423,36 +466,16 @@ TEST_F(PipelineSmoke, Serve) {
   EXPECT_NE(read_file(log).find("stopped: 1 instructions streamed, 40 frames"), std::string::npos) << read_file(log);
 }
 
-// 2 frames per token (tokenizer.down_t = 1) instead of the paper's 4: the tokenizer, the
-// transformers, generate and stream all follow the tokenizer's own frames per token.
-TEST_F(PipelineSmoke, Downsampling) {
-  const std::string run2 = (dir() / "run_down1").string();
-  const std::string options = "--run-dir " + run2 + " --set data.root=" + packed() + " --set tokenizer.down_t=1";
-  auto tokenizer = test::run_cli("train tokenizer " + options +
-                                 " --set train.tokenizer.steps=30 --set train.tokenizer.validate_every=30");
-  ASSERT_EQ(tokenizer.exit_code, 0) << tokenizer.output;
-  for (const std::string stage : {"mask", "residual"}) {
-    auto r = test::run_cli("train " + stage + " " + options + " --set train." + stage + ".steps=20 --set train." + stage +
-                           ".validate_every=20");
-    ASSERT_EQ(r.exit_code, 0) << r.output;
-  }
-  auto generated = test::run_cli("generate " + options + " --text 'a person walks forward' --seconds 2 --out " +
-                                 (dir() / "down1.npy").string());
-  ASSERT_EQ(generated.exit_code, 0) << generated.output;
-  EXPECT_EQ(read_npy<float>((dir() / "down1.npy").string()).shape, (std::vector<int64_t>{40, 263}));
-  {
-    std::ofstream prompts(dir() / "down1_prompts.txt");
-    prompts << "a person walks forward | 1.5\na person jumps | 1\n";
-  }
-  auto streamed = test::run_cli("stream " + options + " --prompts " + (dir() / "down1_prompts.txt").string() +
-                                " --out " + (dir() / "down1_stream").string());
-  ASSERT_EQ(streamed.exit_code, 0) << streamed.output;
-  EXPECT_EQ(read_npy<float>((dir() / "down1_stream/motion.npy").string()).shape, (std::vector<int64_t>{30 + 20, 263}));
-  // A training window that is not a whole number of tokens is refused before any work.
-  auto odd = test::run_cli("train tokenizer " + options + " --set tokenizer.down_t=3 --set train.tokenizer.window=60");
-  EXPECT_EQ(odd.exit_code, 2) << odd.output;
-  EXPECT_NE(odd.output.find("train.tokenizer.window"), std::string::npos) << odd.output;
+}  // namespace
+}  // namespace ms
+#else
+namespace ms {
+namespace {
+
+TEST_F(PipelineSmoke, Serve) {
+  GTEST_SKIP() << "this build has no studio (MS_STUDIO=OFF or cpp-httplib not found at configure time)";
 }
 
 }  // namespace
 }  // namespace ms
+#endif
