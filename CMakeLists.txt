@@ -162,21 +162,28 @@ if(MS_OPENMP_FLAGS)
   target_link_libraries(ms_model PUBLIC ${OpenMP_CXX_LIBRARIES})  # the runtime only: no flag on other files
 endif()
 target_link_libraries(ms_train PUBLIC protobuf::libprotobuf)
-# c10d's NCCL process group (distributed.backend nccl): only a CUDA LibTorch has it, and
-# only one built with NCCL, which the test program's link tells. Its header declares the
-# class under USE_C10D_NCCL, which LibTorch's package exports where it has NCCL; defined
-# here too for a package that does not.
+# What this LibTorch offers where its API changed (src/util/libtorch_compat.h), by compiling
+# and linking a line of it: autocast's per-device-type functions (in 2.x), and c10d's NCCL
+# process group (distributed.backend nccl), which only a CUDA LibTorch built with NCCL has.
+# The NCCL header declares its class under USE_C10D_NCCL, which LibTorch's package exports
+# where it has NCCL; defined here too for a package that does not.
 option(MS_NCCL "The NCCL process group for data-parallel runs on CUDA, where the LibTorch has it" ON)
+include(CheckCXXSourceCompiles)
+set(CMAKE_REQUIRED_INCLUDES ${TORCH_INCLUDE_DIRS})
+set(CMAKE_REQUIRED_LIBRARIES ${TORCH_LIBRARIES})
+set(CMAKE_REQUIRED_DEFINITIONS ${TORCH_CXX_FLAGS})
+check_cxx_source_compiles("#include <ATen/autocast_mode.h>
+  int main() { return at::autocast::is_autocast_enabled(at::kCPU) ? 1 : 0; }" MS_TORCH_AUTOCAST_BY_DEVICE)
 if(MS_NCCL AND TORCH_CUDA_LIBRARIES)
-  include(CheckCXXSourceCompiles)
-  set(CMAKE_REQUIRED_INCLUDES ${TORCH_INCLUDE_DIRS})
-  set(CMAKE_REQUIRED_LIBRARIES ${TORCH_LIBRARIES})
-  set(CMAKE_REQUIRED_DEFINITIONS -DUSE_C10D_NCCL ${TORCH_CXX_FLAGS})
+  list(APPEND CMAKE_REQUIRED_DEFINITIONS -DUSE_C10D_NCCL)
   check_cxx_source_compiles("#include <torch/csrc/distributed/c10d/ProcessGroupNCCL.hpp>
     int main() { return c10d::ProcessGroupNCCL::Options::create() ? 0 : 1; }" MS_TORCH_HAS_NCCL)
-  unset(CMAKE_REQUIRED_INCLUDES)
-  unset(CMAKE_REQUIRED_LIBRARIES)
-  unset(CMAKE_REQUIRED_DEFINITIONS)
+endif()
+unset(CMAKE_REQUIRED_INCLUDES)
+unset(CMAKE_REQUIRED_LIBRARIES)
+unset(CMAKE_REQUIRED_DEFINITIONS)
+if(MS_TORCH_AUTOCAST_BY_DEVICE)
+  target_compile_definitions(ms_util PUBLIC MS_TORCH_AUTOCAST_BY_DEVICE=1)
 endif()
 if(MS_TORCH_HAS_NCCL)
   set_source_files_properties(${PROJECT_SOURCE_DIR}/train/distributed.cpp PROPERTIES

@@ -35,6 +35,13 @@ done
 build() { sed -n "s/^    \"$1\": \([^,]*\),\{0,1\}$/\1/p" "$work/stream_bfloat16.json" | tr -d '"'; }
 if [ ! -f "$out" ]; then
   {
+    echo "# CPU kernels per platform"
+    echo
+    echo "Written by \`scripts/bench_kernels.sh\` (one row a build) from $(date -u +%Y-%m-%d), commit"
+    echo "$(git rev-parse --short HEAD 2>/dev/null || echo unknown), $(nproc) cores, $(sed -n 's/^model name\s*: //p' /proc/cpuinfo | head -1),"
+    echo "$threads threads. Streaming: \`bench stream\`, paper-size models at random weights, 30 instructions of 3 s."
+    echo "Training: \`bench train\`, tiny config, 6 steps after 2."
+    echo
     echo "| build | LibTorch | oneDNN kernels | few-row kernels | stream p50 bfloat16 (s) | stream p50 float32 (s) | tokenizer step p50 (s) | mask step p50 (s) |"
     echo "|---|---|---|---|---|---|---|---|"
   } > "$out"

@@ -9,6 +9,8 @@
 #include <regex>
 #include <sstream>
 
+#include "src/util/libtorch_compat.h"
+
 namespace ms::model {
 
 at::Tensor at_least_float32(const at::Tensor& x) {
@@ -18,8 +20,8 @@ at::Tensor at_least_float32(const at::Tensor& x) {
 
 bool products_in_bfloat16(const at::Tensor& input) {
   if (input.scalar_type() == at::kBFloat16) return true;
-  if (input.is_cuda()) return at::autocast::is_enabled() && at::autocast::get_autocast_gpu_dtype() == at::kBFloat16;
-  return at::autocast::is_cpu_enabled() && at::autocast::get_autocast_cpu_dtype() == at::kBFloat16;
+  const c10::DeviceType device = input.is_cuda() ? c10::kCUDA : c10::kCPU;
+  return compat::autocast_enabled(device) && compat::autocast_dtype(device) == at::kBFloat16;
 }
 
 std::string precision_name(Precision precision) {
@@ -56,42 +58,31 @@ Precision usable_precision(Precision requested, const c10::Device& device) {
 PrecisionScope::PrecisionScope(Precision precision, const c10::Device& device)
     : active_(precision == Precision::kBFloat16), cuda_(device.is_cuda()) {
   if (!active_) return;
-  if (cuda_) {
-    was_enabled_ = at::autocast::is_enabled();
-    was_dtype_ = static_cast<int8_t>(at::autocast::get_autocast_gpu_dtype());
-    at::autocast::set_autocast_gpu_dtype(at::kBFloat16);
-    at::autocast::set_enabled(true);
-  } else {
-    was_enabled_ = at::autocast::is_cpu_enabled();
-    was_dtype_ = static_cast<int8_t>(at::autocast::get_autocast_cpu_dtype());
-    at::autocast::set_autocast_cpu_dtype(at::kBFloat16);
-    at::autocast::set_cpu_enabled(true);
-  }
+  const c10::DeviceType type = cuda_ ? c10::kCUDA : c10::kCPU;
+  was_enabled_ = compat::autocast_enabled(type);
+  was_dtype_ = static_cast<int8_t>(compat::autocast_dtype(type));
+  compat::set_autocast_dtype(type, at::kBFloat16);
+  compat::set_autocast_enabled(type, true);
   at::autocast::increment_nesting();
 }
 
 PrecisionScope::~PrecisionScope() {
   if (!active_) return;
   if (at::autocast::decrement_nesting() == 0) at::autocast::clear_cache();
-  const auto dtype = static_cast<at::ScalarType>(was_dtype_);
-  if (cuda_) {
-    at::autocast::set_enabled(was_enabled_);
-    at::autocast::set_autocast_gpu_dtype(dtype);
-  } else {
-    at::autocast::set_cpu_enabled(was_enabled_);
-    at::autocast::set_autocast_cpu_dtype(dtype);
-  }
+  const c10::DeviceType type = cuda_ ? c10::kCUDA : c10::kCPU;
+  compat::set_autocast_enabled(type, was_enabled_);
+  compat::set_autocast_dtype(type, static_cast<at::ScalarType>(was_dtype_));
 }
 
 Float32Scope::Float32Scope()
-    : cpu_was_enabled_(at::autocast::is_cpu_enabled()), cuda_was_enabled_(at::autocast::is_enabled()) {
-  at::autocast::set_cpu_enabled(false);
-  at::autocast::set_enabled(false);
+    : cpu_was_enabled_(compat::autocast_enabled(c10::kCPU)), cuda_was_enabled_(compat::autocast_enabled(c10::kCUDA)) {
+  compat::set_autocast_enabled(c10::kCPU, false);
+  compat::set_autocast_enabled(c10::kCUDA, false);
 }
 
 Float32Scope::~Float32Scope() {
-  at::autocast::set_cpu_enabled(cpu_was_enabled_);
-  at::autocast::set_enabled(cuda_was_enabled_);
+  compat::set_autocast_enabled(c10::kCPU, cpu_was_enabled_);
+  compat::set_autocast_enabled(c10::kCUDA, cuda_was_enabled_);
 }
 
 }  // namespace ms::model

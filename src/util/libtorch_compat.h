@@ -1,8 +1,10 @@
 // The few places where LibTorch's C++ API differs between the versions the project builds
 // with (Debian 12's 1.13, Debian 13's 2.6, the official 2.x builds). Each shim tests the
-// feature itself (a member's presence, a key's type), never a version number, so a
-// release that changes one of them again is caught at compile time here and nowhere else.
+// feature itself (a member's presence, a key's type, or CMake's compile test of a free
+// function), never a version number, so a release that changes one of them again is
+// caught at compile time here and nowhere else.
 #pragma once
+#include <ATen/autocast_mode.h>
 #include <torch/optim/optimizer.h>
 
 #include <sstream>
@@ -47,6 +49,42 @@ bool request_libuv(Options&, bool, long) {
 template <typename TcpStoreOptions>
 bool request_libuv(TcpStoreOptions& options, bool wanted) {
   return detail::request_libuv(options, wanted, 0);
+}
+
+// Autocast's state per device type: at::autocast::is_autocast_enabled(device) and its
+// siblings in LibTorch 2.x (2.6 has them), whose per-device predecessors (is_cpu_enabled,
+// ...) there print a deprecation warning on every call. A free function's presence cannot be tested
+// in the language, so CMake's compile test sets MS_TORCH_AUTOCAST_BY_DEVICE.
+inline bool autocast_enabled(c10::DeviceType device) {
+#ifdef MS_TORCH_AUTOCAST_BY_DEVICE
+  return at::autocast::is_autocast_enabled(device);
+#else
+  return device == c10::kCUDA ? at::autocast::is_enabled() : at::autocast::is_cpu_enabled();
+#endif
+}
+
+inline void set_autocast_enabled(c10::DeviceType device, bool enabled) {
+#ifdef MS_TORCH_AUTOCAST_BY_DEVICE
+  at::autocast::set_autocast_enabled(device, enabled);
+#else
+  device == c10::kCUDA ? at::autocast::set_enabled(enabled) : at::autocast::set_cpu_enabled(enabled);
+#endif
+}
+
+inline at::ScalarType autocast_dtype(c10::DeviceType device) {
+#ifdef MS_TORCH_AUTOCAST_BY_DEVICE
+  return at::autocast::get_autocast_dtype(device);
+#else
+  return device == c10::kCUDA ? at::autocast::get_autocast_gpu_dtype() : at::autocast::get_autocast_cpu_dtype();
+#endif
+}
+
+inline void set_autocast_dtype(c10::DeviceType device, at::ScalarType dtype) {
+#ifdef MS_TORCH_AUTOCAST_BY_DEVICE
+  at::autocast::set_autocast_dtype(device, dtype);
+#else
+  device == c10::kCUDA ? at::autocast::set_autocast_gpu_dtype(dtype) : at::autocast::set_autocast_cpu_dtype(dtype);
+#endif
 }
 
 }  // namespace ms::compat
