@@ -143,7 +143,7 @@ fi
 build=build-debian13-$flavour
 echo "test_debian13.sh: building in $root$tree/$build (C++${standard:-17})"
 as_builder "cmake -S . -B $build -G Ninja -DCMAKE_BUILD_TYPE=Release ${standard:+-DCMAKE_CXX_STANDARD=$standard} > $build.configure.log 2>&1 || { cat $build.configure.log; exit 1; }; grep -E 'oneDNN|NCCL|Torch' $build.configure.log | sed 's/^/cmake: /'"
-as_builder "ninja -C $build > $build.log 2>&1 || { grep -B2 -A12 -E 'error|FAILED' $build.log | head -80; exit 1; }"
+as_builder "ninja -k 0 -C $build > $build.log 2>&1 || { grep -A12 -E '^FAILED' $build.log | grep -E '^FAILED|error' | head -40; exit 1; }"
 built=$(date +%s)
 echo "test_debian13.sh: root and packages $((prepared - start)) s, build $((built - prepared)) s"
 ((build_only)) && exit 0

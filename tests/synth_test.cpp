@@ -411,7 +411,7 @@ TEST(SynthDataset, WritesHumanML3DLayoutWithStatisticsAndBabelSequences) {
     ASSERT_LE(lines.size(), 3u);
     const Family family = [&] {
       for (const auto& f : families())
-        if (f.name == manifest["clip_families"][id]) return f.family;
+        if (f.name == manifest["clip_families"][id].get<std::string>()) return f.family;
       ADD_FAILURE() << "no family for " << id;
       return Family::walk_forward;
     }();
