@@ -149,7 +149,11 @@ echo "test_debian13.sh: root and packages $((prepared - start)) s, build $((buil
 ((build_only)) && exit 0
 
 if ((!cuda)); then
-  as_builder "[ -d tests/browser/node_modules/playwright-core ] || npm ci --prefix tests/browser --no-audit --no-fund --silent" ||
+  # npm checks the registry's certificate against this machine's bundle too (a proxy's
+  # authority may be in it only).
+  cp /etc/ssl/certs/ca-certificates.crt "$root/etc/ssl/host-ca-certificates.crt"
+  as_builder "[ -d tests/browser/node_modules/playwright-core ] ||
+    NODE_EXTRA_CA_CERTS=/etc/ssl/host-ca-certificates.crt npm ci --prefix tests/browser --no-audit --no-fund --silent" ||
     echo "test_debian13.sh: npm ci failed: the browser tests skip"
 fi
 status=0

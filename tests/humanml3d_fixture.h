@@ -4,6 +4,8 @@
 // three extra sub-clip captions (HumanML3D's own sub-clip lines are not available
 // here) so crops are exercised.
 #pragma once
+#include <gtest/gtest.h>
+
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -20,9 +22,14 @@ inline const char* kExtraSubClipCaptions =
     "then walks to the side.#then/ADV walk/VERB to/ADP the/DET side/NOUN#5.0#9.9\n"
     "a short step.#a/DET short/ADJ step/NOUN#2.0#3.5\n";
 
+// Fails the test when the file cannot be written: a test that damages a copied file must
+// not go on with the undamaged one.
 inline void write_text(const std::filesystem::path& path, const std::string& text) {
   std::filesystem::create_directories(path.parent_path());
-  std::ofstream(path, std::ios::binary) << text;
+  std::ofstream out(path, std::ios::binary);
+  out << text;
+  out.close();
+  if (!out) ADD_FAILURE() << "cannot write " << path;
 }
 
 inline std::string read_text(const std::filesystem::path& path) {
@@ -40,15 +47,21 @@ inline const std::vector<std::string> kRealSampleFolderFiles = {
 inline void write_real_sample_folder(const std::filesystem::path& root) {
   namespace fs = std::filesystem;
   const fs::path data = sample_data_dir();
+  // The copies are the tests' to change: writable, though the sample files may be
+  // read-only (which only root could ignore).
+  const auto copy = [&](const std::string& from, const std::string& to) {
+    fs::copy_file(data / from, root / to);
+    fs::permissions(root / to, fs::perms::owner_read | fs::perms::owner_write, fs::perm_options::add);
+  };
   fs::create_directories(root / "new_joint_vecs");
   fs::create_directories(root / "texts");
-  fs::copy_file(data / "humanml3d/HumanML3D/new_joint_vecs/012314.npy", root / "new_joint_vecs/012314.npy");
-  fs::copy_file(data / "humanml3d_ericguoict/HumanML3D/new_joint_vecs/000000.npy", root / "new_joint_vecs/000000.npy");
-  fs::copy_file(data / "humanml3d_ericguoict/HumanML3D/texts/000000.txt", root / "texts/000000.txt");
+  copy("humanml3d/HumanML3D/new_joint_vecs/012314.npy", "new_joint_vecs/012314.npy");
+  copy("humanml3d_ericguoict/HumanML3D/new_joint_vecs/000000.npy", "new_joint_vecs/000000.npy");
+  copy("humanml3d_ericguoict/HumanML3D/texts/000000.txt", "texts/000000.txt");
   write_text(root / "texts/012314.txt",
              read_text(data / "transcribed/humanml3d_texts/012314.txt") + kExtraSubClipCaptions);
-  fs::copy_file(data / "humanml3d/HumanML3D/Mean.npy", root / "Mean.npy");
-  fs::copy_file(data / "humanml3d/HumanML3D/Std.npy", root / "Std.npy");
+  copy("humanml3d/HumanML3D/Mean.npy", "Mean.npy");
+  copy("humanml3d/HumanML3D/Std.npy", "Std.npy");
   write_text(root / "train.txt", "012314\n");
   write_text(root / "val.txt", "");
   write_text(root / "test.txt", "000000\n");

@@ -675,10 +675,10 @@ TEST_F(CheckpointTest, CheckpointsWithoutAChecksumTrailerAreRefusedUntilSealed) 
                                   "wrote one, or not a checkpoint): `motionstream checkpoint seal " +
                                   file.string() + "` checks that it loads and adds one");
 
-  // One bit flipped in a checkpoint without a trailer makes LibTorch's reader SEGV (found
-  // by tests/fuzz/checkpoint_fuzz.cpp) once the process has read a valid checkpoint, as
-  // the seal of the first file does (alone, LibTorch throws "ident is not a valid Expr"):
-  // the seal reports it and leaves the file alone.
+  // One bit flipped in a checkpoint without a trailer makes LibTorch 1.13's reader SEGV
+  // (found by tests/fuzz/checkpoint_fuzz.cpp) once the process has read a valid checkpoint,
+  // as the seal of the first file does (alone, LibTorch throws "ident is not a valid
+  // Expr"); 2.6's reader throws instead. Either way the seal reports it and leaves the file.
   const fs::path crashing = run / "crashing.pt";
   fs::copy_file(test::source_dir() / "tests/fuzz/corpus/checkpoint/regression-libtorch-segv-without-trailer", crashing);
   const std::string crashing_bytes = read_file(crashing);
@@ -690,10 +690,11 @@ TEST_F(CheckpointTest, CheckpointsWithoutAChecksumTrailerAreRefusedUntilSealed) 
                                ": already has a checksum trailer (verified)\n"),
             std::string::npos)
       << result.output;
-  EXPECT_NE(result.output.find(crashing.string() +
-                               ": not a readable checkpoint (damaged): LibTorch's reader crashed on it ("),
-            std::string::npos)
-      << result.output;
+  const bool crashed = result.output.find(crashing.string() + ": not a readable checkpoint (damaged): LibTorch's "
+                                                                 "reader crashed on it (") != std::string::npos;
+  const bool refused = result.output.find(crashing.string() + ": not a readable checkpoint (truncated or corrupt?): ") !=
+                       std::string::npos;
+  EXPECT_TRUE(crashed || refused) << result.output;
   EXPECT_NE(result.output.find("checkpoint seal: 1 of 3 file(s) could not be sealed; each was left as it was\n"),
             std::string::npos)
       << result.output;
