@@ -14,7 +14,8 @@
 #   --no-sample-data   run the suite as on a fresh clone (the sample-data tests skip)
 #   --mirror URL       Debian mirror (default http://deb.debian.org/debian)
 # Arguments after -- go to ctest (e.g. -- -L unit). Prints a summary: build and test wall
-# times, tests passed, failed and skipped per label.
+# times, tests passed, failed and skipped per label, and, where this machine has a build in
+# build/, whether a checkpoint written here reads there with the same metrics.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 repo=$(pwd)
@@ -181,5 +182,29 @@ for label, n in sorted(counts.items()):
     print(f"test_debian13.sh: {label}: {n['passed']} passed, {n['failed']} failed, {n['skipped']} skipped")
 EOF
 as_builder "python3 /tmp/count_labels.py $build/results.xml $build" || true
+# A checkpoint written with LibTorch 2.6 read by this machine's build (1.13 on Debian 12):
+# the tokenizer's reconstruction metrics on both sides. The other way round is the suite's
+# CheckpointPortability test on its 1.13 fixture.
+host_binary=$repo/build/motionstream
+if ((!cuda)) && [ -x "$host_binary" ]; then
+  as_builder "rm -rf /tmp/portability && mkdir /tmp/portability && cd /tmp/portability &&
+    ~/motionstream/$build/motionstream synth --out data --clips 60 --sequences 0 --seed 1 > /dev/null &&
+    ~/motionstream/$build/motionstream train tokenizer --run-dir run --set data.root=data --set train.tokenizer.steps=3 \
+      --set train.tokenizer.validate_every=0 > /dev/null 2>&1 &&
+    ~/motionstream/$build/motionstream eval reconstruction --run-dir run --set data.root=data --split train > /dev/null 2>&1"
+  here=$(mktemp -d)
+  cp -r "$root/tmp/portability/." "$here"
+  (cd "$here" && rm -rf run/eval && "$host_binary" eval reconstruction --run-dir run --set data.root=data --split train > /dev/null 2>&1)
+  python3 - "$root/tmp/portability/run/eval/reconstruction.json" "$here/run/eval/reconstruction.json" "$host_binary" << 'EOF' ||
+import json, sys
+theirs, ours = (json.load(open(f)) for f in sys.argv[1:3])
+keys = [k for k, v in theirs.items() if isinstance(v, float) and "seconds" not in k]
+worst = max(abs(theirs[k] - ours[k]) / max(1.0, abs(theirs[k])) for k in keys)
+print(f"test_debian13.sh: a tokenizer checkpoint of this build read by {sys.argv[3]}: {len(keys)} metrics agree within {worst:.1e}")
+sys.exit(0 if worst < 1e-6 else 1)
+EOF
+    { echo "test_debian13.sh: the 2.6 checkpoint gives other metrics with $host_binary" >&2; status=1; }
+  rm -rf "$here"
+fi
 echo "test_debian13.sh: $flavour, C++${standard:-17}: tests $((finished - built)) s, exit $status (log: $root$tree/$build.ctest.log)"
 exit "$status"
