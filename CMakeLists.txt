@@ -21,6 +21,9 @@ if(CCACHE_PROGRAM)
     CCACHE_BASEDIR=${PROJECT_SOURCE_DIR} ${CCACHE_PROGRAM})
 endif()
 
+# Protobuf before LibTorch: an official LibTorch with protobuf inside defines an empty
+# protobuf::libprotobuf target that find_package(Protobuf) would then keep.
+find_package(Protobuf REQUIRED)
 # LibTorch: Debian's libtorch-dev by default; an official (CUDA) LibTorch through
 # -DTorch_DIR=... or CMAKE_PREFIX_PATH builds the same code.
 find_package(Torch REQUIRED)
@@ -40,7 +43,6 @@ find_package(spdlog REQUIRED)
 find_package(fmt REQUIRED)
 find_package(HDF5 REQUIRED COMPONENTS CXX)
 find_package(ZLIB REQUIRED)
-find_package(Protobuf REQUIRED)
 find_path(CXXOPTS_INCLUDE_DIR cxxopts.hpp REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(RE2 REQUIRED IMPORTED_TARGET re2)
@@ -244,13 +246,11 @@ include(CTest)
 if(BUILD_TESTING)
   find_package(GTest REQUIRED)
   include(GoogleTest)
-  # The tests' sample data: -DMS_SHARED_DATA=DIR where given, else the caller's
-  # $MS_SHARED_DATA (ctest passes its environment on, MS_REQUIRE_SAMPLE_DATA too); an
-  # empty MS_SHARED_DATA= entry here would set it to "" and hide the caller's.
-  set(MS_TEST_ENV "OMP_WAIT_POLICY=PASSIVE;MS_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
-  if(NOT "${MS_SHARED_DATA}" STREQUAL "")
-    list(APPEND MS_TEST_ENV "MS_SHARED_DATA=${MS_SHARED_DATA}")
-  endif()
+  # Each test's environment, one variable a property: gtest_discover_tests splits its
+  # PROPERTIES at every ';', so a list would pass only its first entry. The sample data
+  # comes from the caller's $MS_SHARED_DATA (ctest passes its environment on,
+  # MS_REQUIRE_SAMPLE_DATA too).
+  set(MS_TEST_ENV ENVIRONMENT "OMP_WAIT_POLICY=PASSIVE" ENVIRONMENT_MODIFICATION "MS_SOURCE_DIR=set:${PROJECT_SOURCE_DIR}")
   file(GLOB MS_TEST_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tests/*_test.cpp)
   list(REMOVE_ITEM MS_TEST_SOURCES ${PROJECT_SOURCE_DIR}/tests/pipeline_smoke_test.cpp)
   if(NOT MS_HAVE_STUDIO)
@@ -267,9 +267,9 @@ if(BUILD_TESTING)
   # end to end; `unit` is everything else, a few minutes at most on 2 cores.
   set(MS_INTEGRATION_TESTS "*Cli.*")
   gtest_discover_tests(motionstream_tests TEST_FILTER "-${MS_INTEGRATION_TESTS}"
-    PROPERTIES LABELS unit ENVIRONMENT "${MS_TEST_ENV}" DISCOVERY_TIMEOUT 60)
+    PROPERTIES LABELS unit ${MS_TEST_ENV} DISCOVERY_TIMEOUT 60)
   gtest_discover_tests(motionstream_tests TEST_FILTER "${MS_INTEGRATION_TESTS}"
-    PROPERTIES LABELS integration ENVIRONMENT "${MS_TEST_ENV}" DISCOVERY_TIMEOUT 60)
+    PROPERTIES LABELS integration ${MS_TEST_ENV} DISCOVERY_TIMEOUT 60)
   # The smoke run of the whole pipeline: its stages share one run directory and run in
   # order in one process, so it is one ctest test.
   add_executable(motionstream_smoke ${PROJECT_SOURCE_DIR}/tests/pipeline_smoke_test.cpp)
@@ -288,7 +288,7 @@ if(BUILD_TESTING)
   else()
     set(MS_SMOKE_TIMEOUT 1800)
   endif()
-  set_tests_properties(PipelineSmoke PROPERTIES LABELS integration ENVIRONMENT "${MS_TEST_ENV}" TIMEOUT ${MS_SMOKE_TIMEOUT}
+  set_tests_properties(PipelineSmoke PROPERTIES LABELS integration ${MS_TEST_ENV} TIMEOUT ${MS_SMOKE_TIMEOUT}
                        COST 10000)
 endif()
 
