@@ -18,7 +18,7 @@
 // for GOMP_SPINCOUNT rounds (about 0.1 ms): 2 threads then stream in 52 ms, and the
 // paper mask step went from 0.35-0.37 s to 0.32-0.34 s (README "Threads"). In float32
 // the spin pays only where OpenBLAS runs on libgomp's threads too (its OpenMP build, which
-// scripts/setup.sh selects): with OpenBLAS's own pthread pool the spinning workers took
+// the binaries load by RPATH): with OpenBLAS's own pthread pool the spinning workers took
 // its cores, and the paper mask step went from 0.95-0.97 s to 1.04-1.07 s; on the OpenMP
 // build the float32 paper mask step went from 0.814-0.824 s to 0.747-0.757 s.
 //
