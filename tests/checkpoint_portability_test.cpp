@@ -91,7 +91,8 @@ void write_checkpoint(const fs::path& stage_dir, const runtime::NamedModules& mo
 
 // Writes the fixture into the source tree, from this test's own seed (seed_each_test.cpp):
 //   ./motionstream_tests --gtest_also_run_disabled_tests --gtest_filter=CheckpointPortability.DISABLED_WriteFixture
-// Only with the LibTorch the fixture is named after, or the test proves nothing.
+// Disabled: it rewrites committed files, and only with the LibTorch the fixture is named
+// after (1.13) does it mean anything; the suite only reads the fixture.
 TEST(CheckpointPortability, DISABLED_WriteFixture) {
   const fs::path dir = fixture_dir();
   for (const char* stage : {"tokenizer", "mask", "text"}) fs::remove_all(dir / stage);

@@ -35,9 +35,9 @@ void pause() {
 }
 
 // Spins until done(). Spinning costs nothing while the thread waited for runs on a core
-// of its own; past 1,024 pauses (18 µs here) it yields the core between checks, in case
-// that thread waits for it: with two 2-thread streams on 2 cores, yielding after 2^15
-// pauses once left them at 1.4 s an instruction (README "Threads").
+// of its own; past 1,024 pauses it yields the core between checks, in case that thread
+// waits for it: two 2-thread streams on 2 cores stalled when it yielded only after 2^15
+// pauses (README "Threads").
 template <typename Done>
 void spin_until(const Done& done) {
   for (uint32_t spins = 0; !done(); ++spins) spins < (1u << 10) ? pause() : std::this_thread::yield();
@@ -46,7 +46,7 @@ void spin_until(const Done& done) {
 // The region's threads: member 0 (the leader, the caller) hands out the chunks of a
 // kernel, one a member, by moving `generation`. A chunk runs once, on whoever claims it
 // first for that generation: its member, or the leader after its own chunk where the
-// member has not claimed it within 128 pauses (~2 µs here): its thread is not running,
+// member has not claimed it within 128 pauses: its thread is not running,
 // because the threads outnumber the free cores or the scheduler put it on the leader's
 // core. The leader writes a job's fields before moving `generation` (release); a member
 // reads them only after claiming a chunk of that generation, which cannot happen once the

@@ -1,14 +1,13 @@
 // Threads for a span of small kernels. at::parallel_for opens an OpenMP parallel region
-// for every kernel it splits: 2.8-3.6 µs beyond the work with two threads here (libgomp's
-// fork and join), paid about 1,000 times an instruction of streaming, whose products,
-// attention and layer norms have a few dozen rows each. A kernel team opens one region
-// for a whole span of such kernels (a decoding's passes, a text encoding, a streamed
-// chunk's decoder): the calling thread runs the span, the region's other threads wait
-// spinning for the chunks of kernels it hands them, 0.3-0.4 µs a hand-off (README
-// "Benchmarks"). The caller runs a chunk itself where its thread has not claimed it
-// within ~2 µs, so a thread that is not running (more threads than free cores, or one the
-// scheduler woke on the caller's core) delays a kernel by that much, not by a time slice
-// (README "Threads").
+// for every kernel it splits (libgomp's fork and join, beyond the work), paid about 1,000
+// times an instruction of streaming, whose products, attention and layer norms have a few
+// dozen rows each. A kernel team opens one region for a whole span of such kernels (a
+// decoding's passes, a text encoding, a streamed chunk's decoder): the calling thread runs
+// the span, the region's other threads wait spinning for the chunks of kernels it hands
+// them, a hand-off far cheaper than a fork and join (`bench stream` counts them). The
+// caller runs a chunk itself where its thread has not claimed it within 128 pauses, so a
+// thread that is not running (more threads than free cores, or one the scheduler woke on
+// the caller's core) delays a kernel by that much, not by a time slice (README "Threads").
 #pragma once
 #include <cstdint>
 #include <functional>
