@@ -20,5 +20,8 @@ set -euo pipefail
 stage="${1:?usage: sbatch scripts/train_multinode.sbatch STAGE [train options]}"
 shift
 export OMP_WAIT_POLICY=PASSIVE
+# srun of SLURM 22.05 and later does not take --cpus-per-task from the allocation: without
+# this a task may be confined to one core.
+export SRUN_CPUS_PER_TASK=${SLURM_CPUS_PER_TASK:-1}
 export MASTER_PORT=$((20000 + SLURM_JOB_ID % 20000))
 srun --kill-on-bad-exit=1 "${MOTIONSTREAM:-motionstream}" train "$stage" --set "threads=${SLURM_CPUS_PER_TASK:-1}" --resume "$@"

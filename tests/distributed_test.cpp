@@ -86,6 +86,17 @@ TEST(Distributed, RendezvousFromTorchrunOrSlurmVariables) {
   EXPECT_NE(test::error_of<UsageError>([] { first_slurm_host(""); }).find("no host"), std::string::npos);
 }
 
+// Under torchrun every process of a node sees all its GPUs and takes its local rank's;
+// under srun --gpus-per-task=1 each sees only its own, which is device 0.
+TEST(Distributed, EachProcessOfANodeGetsAGpuOfItsOwn) {
+  EXPECT_EQ(gpu_of_local_rank(0, 4), 0);
+  EXPECT_EQ(gpu_of_local_rank(3, 4), 3);
+  EXPECT_EQ(gpu_of_local_rank(3, 1), 0);
+  const std::string error = test::error_of<UsageError>([] { gpu_of_local_rank(2, 2); });
+  EXPECT_NE(error.find("local rank 2"), std::string::npos) << error;
+  EXPECT_NE(error.find("sees 2 CUDA devices"), std::string::npos) << error;
+}
+
 // distributed.backend: NCCL only for CUDA devices and only where the build has it, Gloo
 // everywhere else; a wrong choice says why before any process group is made.
 TEST(Distributed, TheBackendFollowsTheDeviceAndTheBuild) {

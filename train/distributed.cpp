@@ -203,6 +203,14 @@ std::shared_ptr<Collective> make_nccl_collective(const Rendezvous& where, std::c
 
 }  // namespace
 
+int64_t gpu_of_local_rank(int64_t local_rank, int64_t visible_gpus) {
+  if (visible_gpus == 1) return 0;
+  if (local_rank < visible_gpus) return local_rank;
+  throw UsageError("local rank " + std::to_string(local_rank) + " has no GPU of its own: this process sees " +
+                   std::to_string(visible_gpus) +
+                   " CUDA devices; start one process per GPU of the node, bind one GPU a task, or set device: cuda:N");
+}
+
 std::string first_slurm_host(const std::string& nodelist) {
   // The first entry: a name with an optional bracketed range list, up to a top-level comma.
   std::smatch m;

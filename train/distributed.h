@@ -24,6 +24,12 @@ struct Rendezvous {
 // A malformed or inconsistent variable is a UsageError naming it.
 Rendezvous rendezvous_from_environment();
 
+// The GPU a process of a node trains on when the config names no index: its local rank's,
+// or the only one it sees where the scheduler bound one GPU a task (srun
+// --gpus-per-task=1 gives every task a CUDA_VISIBLE_DEVICES of its own). Neither fitting
+// is a UsageError naming both numbers.
+int64_t gpu_of_local_rank(int64_t local_rank, int64_t visible_gpus);
+
 // The first host of a SLURM node list: "gpu[03-05,09],cpu1" -> "gpu03".
 std::string first_slurm_host(const std::string& nodelist);
 

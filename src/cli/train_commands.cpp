@@ -54,9 +54,11 @@ int run_training(int argc, char** argv, const std::string& stage_name, const std
   // Several processes on CUDA without a device index in the config: one GPU per process
   // of a node, as torchrun and srun place them.
   const bool one_gpu_each = where.world_size > 1 && (c.device == "auto" || c.device == "cuda");
-  const c10::Device device = one_gpu_each && context.device().is_cuda()
-                                 ? c10::Device(c10::kCUDA, static_cast<c10::DeviceIndex>(where.local_rank))
-                                 : context.device();
+  const c10::Device device =
+      one_gpu_each && context.device().is_cuda()
+          ? c10::Device(c10::kCUDA, static_cast<c10::DeviceIndex>(
+                                        train::gpu_of_local_rank(where.local_rank, torch::cuda::device_count())))
+          : context.device();
   const auto collective =
       train::make_collective(where, std::chrono::seconds(c.distributed.timeout), c.distributed.backend, device);
   const std::filesystem::path run_dir = std::filesystem::path(c.run_dir) / stage_name;
