@@ -67,7 +67,7 @@ if(MS_SANITIZE)
 endif()
 
 # One static library per layer, each linking only the layers below it (the picture is in
-# the README's "Architecture"); cmake/check_layers.cmake rejects a backward #include at
+# docs/architecture.md, "Layers"); cmake/check_layers.cmake rejects a backward #include at
 # configure time.
 include(cmake/check_layers.cmake)
 ms_check_layers(${PROJECT_SOURCE_DIR})
@@ -99,7 +99,7 @@ target_link_libraries(ms_util PUBLIC ${TORCH_LIBRARIES} Eigen3::Eigen yaml-cpp n
 target_compile_definitions(ms_util PUBLIC ${HDF5_CXX_DEFINITIONS} SPDLOG_FMT_EXTERNAL)
 # Debian's LibTorch multiplies through libblas.so.3, which the system's alternatives point at
 # one BLAS. OpenBLAS's OpenMP build runs on LibTorch's own OpenMP threads, one pool instead of
-# two fighting over the cores (README "Threads"): every binary finds it first through an RPATH
+# two fighting over the cores (docs/performance.md, "Threads"): every binary finds it first through an RPATH
 # (which, unlike a RUNPATH, also serves the libraries LibTorch loads), whatever the system chose.
 set(MS_OPENBLAS_OPENMP_DIR /usr/lib/${CMAKE_LIBRARY_ARCHITECTURE}/openblas-openmp)
 if(Torch_DIR MATCHES "^/usr/lib/" AND EXISTS ${MS_OPENBLAS_OPENMP_DIR}/libblas.so.3)

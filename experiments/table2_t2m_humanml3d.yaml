@@ -1,6 +1,6 @@
 # Paper Table 2: text-to-motion on HumanML3D, the full model (configs/humanml3d/paper.yaml)
 # scored by the official evaluator (import it first: motionstream evaluator import ...,
-# then keep the eval.evaluator below pointing at it). Paper-size: GPU nodes; see README.
+# then keep the eval.evaluator below pointing at it). Paper-size: GPU nodes; see docs/training.md, "Training on a cluster".
 config: ../configs/humanml3d/paper.yaml
 run_root: runs/sweeps/humanml3d   # shared by Tables 1-4: the full model and its data are made once
 seeds: [1234]

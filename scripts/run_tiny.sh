@@ -5,7 +5,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
-export OMP_WAIT_POLICY=PASSIVE   # libgomp reads it at load time (README "Threads")
+export OMP_WAIT_POLICY=PASSIVE   # libgomp reads it at load time (docs/performance.md, "Threads")
 ms=build/motionstream
 
 run_dir=$($ms config "$@" --get run_dir)

@@ -1,7 +1,7 @@
 # Sourced by scripts/sanitize.sh and scripts/fuzz.sh: the sanitizer settings both run
 # under, and `build_sanitized [NINJA TARGETS]`, which configures build-sanitize/ (clang,
 # AddressSanitizer + UndefinedBehaviorSanitizer, the fuzz targets) and builds it.
-export OMP_WAIT_POLICY=PASSIVE   # libgomp reads it at load time (README "Threads")
+export OMP_WAIT_POLICY=PASSIVE   # libgomp reads it at load time (docs/performance.md, "Threads")
 # tests/sanitize/*.supp name the libraries whose own findings are suppressed (LibTorch's
 # leak on a damaged archive), never the project's code.
 export ASAN_OPTIONS="detect_leaks=1:abort_on_error=1"

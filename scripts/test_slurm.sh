@@ -28,7 +28,7 @@ if [ "$(id -u)" != 0 ]; then
 fi
 ms=$(realpath "$build/motionstream")
 [ -x "$ms" ] || { echo "test_slurm.sh: no $ms; build it first (scripts/setup.sh)" >&2; exit 1; }
-export OMP_WAIT_POLICY=PASSIVE  # libgomp reads it at load time (README "Threads"); sbatch and srun pass it on
+export OMP_WAIT_POLICY=PASSIVE  # libgomp reads it at load time (docs/performance.md, "Threads"); sbatch and srun pass it on
 
 scratch=$(mktemp -d /tmp/ms-slurm-test.XXXXXX)
 started_pids=()   # daemons this script started, in start order

@@ -1,4 +1,4 @@
-// src/util/files and src/util/checksum: atomic replacement, append-only logs, growing
+// src/util/files.h and src/util/checksum.h: atomic replacement, append-only logs, growing
 // outputs and checksum trailers, including what a failing write leaves behind. The write
 // errors are the kernel's own: a file size limit (RLIMIT_FSIZE, with SIGXFSZ ignored)
 // makes write(2) fail with EFBIG, as a full disk makes it fail with ENOSPC (the CLI runs

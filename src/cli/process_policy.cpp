@@ -8,28 +8,22 @@
 #include "src/util/runtime.h"
 
 // Threads: with OMP_WAIT_POLICY unset, libgomp's idle threads spin on the cores that
-// OpenBLAS's pool needs; `threads: 2` then halved training speed on 2 cores (the tiny
-// mask stage ran 4.5 it/s with 2 threads against 9.5 it/s with 1). PASSIVE idles them,
-// and libgomp reads the variable only when it loads: hence the restart.
+// OpenBLAS's pool needs, and `threads: 2` ran slower than 1. PASSIVE idles them, and
+// libgomp reads the variable only when it loads: hence the restart.
 // But a passive worker sleeps after every parallel region, and waking it costs more than
-// splitting a small product saves: bfloat16 streaming with 2 threads took 88-95 ms an
-// instruction against 59-60 ms with 1. In bfloat16 the products run on oneDNN inside
-// libgomp's threads and OpenBLAS's pool has little to do, so there the workers first spin
-// for GOMP_SPINCOUNT rounds (about 0.1 ms): 2 threads then stream in 52 ms, and the
-// paper mask step went from 0.35-0.37 s to 0.32-0.34 s (README "Threads"). In float32
-// the spin pays only where OpenBLAS runs on libgomp's threads too (its OpenMP build, which
-// the binaries load by RPATH): with OpenBLAS's own pthread pool the spinning workers took
-// its cores, and the paper mask step went from 0.95-0.97 s to 1.04-1.07 s; on the OpenMP
-// build the float32 paper mask step went from 0.814-0.824 s to 0.747-0.757 s.
+// splitting a small product saves. In bfloat16 the products run on oneDNN or the few-row
+// kernels inside libgomp's threads and OpenBLAS's pool has little to do, so there the
+// workers first spin for GOMP_SPINCOUNT rounds (about 0.1 ms). In float32 the spin pays
+// only where OpenBLAS runs on libgomp's threads too (its OpenMP build, which the binaries
+// load by RPATH): OpenBLAS's own pthread pool needs the cores the spinning workers would
+// take (docs/performance.md, "Threads").
 //
 // Memory: LibTorch's CPU tensors come from malloc. glibc serves blocks above 32 MiB (a
 // paper-size tokenizer activation, 256 x 512 x 64 floats, is one) with fresh mmaps and
 // unmaps them on free, so every training step faults the same pages in again and the
-// kernel zeroes them: 16-18 % of a tokenizer step in `perf` (clear_page_erms). The binary
-// links jemalloc instead, told here never to purge freed pages: they are reused by the
-// next step. Resident memory then stays at the run's peak instead of dropping between
-// steps. Measured with the tokenizer step of the paper config, 1 thread: 10.6 s per step with
-// glibc, 7.2 s with this; jemalloc's default purging made it 34.7 s.
+// kernel zeroes them. The binary links jemalloc instead, told here never to purge freed
+// pages: they are reused by the next step. Resident memory then stays at the run's peak
+// instead of dropping between steps; jemalloc's default purging was slower than glibc.
 extern "C" {
 // jemalloc reads this symbol at its first allocation (Debian builds it unprefixed).
 const char* malloc_conf = "dirty_decay_ms:-1,muzzy_decay_ms:-1";

@@ -59,8 +59,8 @@ void declare(Config& c, Schema& s) {
                "state, losses, softmax, layer norms and codebook distances); float32 where the device has no fast "
                "bfloat16.");
   s.add<int64_t>("threads", &c.threads,
-                 "Intra-op CPU threads (and OpenBLAS's). On 2 cores, 2 stream bfloat16 1.4-1.7x faster than 1 and run the "
-                 "paper config's float32 steps 1.5x faster; the tiny config's 1.0-1.25x (README \"Threads\").",
+                 "Intra-op CPU threads (and OpenBLAS's). More pay for paper-size models, hardly for the tiny ones: "
+                 "docs/performance.md, \"Threads\".",
                  {{1}, {1024}});
   s.add<int64_t>("seed", &c.seed, "Seed of every random number generator of the run.", {{0}, {}});
 

@@ -24,7 +24,7 @@ struct RandomFolderSummary {
 
 // Clip ids are 000000, 000001, ...; every 10th caption is a sub-clip
 // (start#end inside the clip), the rest describe the whole clip; ids go 80/5/15%
-// to train/val/test; Mean.npy is 0 and Std.npy 1 (the features are standard normal).
+// to the train, val and test splits; Mean.npy is 0 and Std.npy 1 (the features are standard normal).
 RandomFolderSummary write_random_humanml3d(const std::filesystem::path& root, const RandomFolderSpec& spec);
 
 }  // namespace ms::data

@@ -4,9 +4,9 @@
 // torch::nn::Conv1d's (its initialisation and checkpoint entries). In bfloat16 the product
 // is one matrix product over the kernel's taps laid side by side (B·T rows × k·C_in): on
 // CPU that avoids oneDNN's reorders between LibTorch's (B, C, T) and its blocked layout
-// around every convolution and its slow gemm path for the dilated backward passes (README
-// "Precision": tokenizer training step 2.6 -> 1.8-2.0 s); on CUDA it is one GEMM. In float32
-// LibTorch's convolution is faster on CPU than OpenBLAS's sgemm and is used instead.
+// around every convolution and its slow gemm path for the dilated backward passes
+// (docs/performance.md, "Precision"); on CUDA it is one GEMM. In float32 LibTorch's
+// convolution is faster on CPU than OpenBLAS's sgemm and is used instead.
 //
 // Output frame t is computed from the input
 // window that ENDS at input frame stride·t + stride − 1: nothing later is ever read, and

@@ -1,12 +1,11 @@
 // Bfloat16 products of a few rows by a large weight, for streaming: x (M, K) · Wᵀ + b with
 // M up to a few dozen (the text encoder's 6-9 caption tokens, the transformers' 24-46
 // guided rows, a decoder chunk's 2-8 frames). There the weight is read once per product
-// and, across a model pass, from memory rather than cache: oneDNN's kernels ran the
-// paper model's 24 × 384 · 384 × 1024 in 83 µs in place against 48 µs on one hot weight.
-// These kernels read the weight as one sequential stream, 32 columns at a time, prefetched
-// 4 KB ahead, and keep 12 rows × 32 columns of float32 sums in registers (AVX-512 BF16's
-// vdpbf16ps): in a loop over 27 distinct weights (21 MB), 389 GFLOP/s at 24 rows, against
-// 430 on one hot weight (README, "Products of a few rows"). PackedMatmul
+// and, across a model pass, from memory rather than cache, where oneDNN's kernels run far
+// slower than on one hot weight. These kernels read the weight as one sequential stream,
+// 32 columns at a time, prefetched 4 KB ahead, and keep 12 rows × 32 columns of float32
+// sums in registers (AVX-512 BF16's vdpbf16ps), so a pass over many distinct weights runs
+// near the hot-weight speed (docs/performance.md, "CPU kernels"). PackedMatmul
 // (onednn_kernels.h) sends its products of at most kMaxRows rows here where the CPU has
 // AVX-512 BF16.
 #pragma once

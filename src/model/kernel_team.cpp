@@ -37,7 +37,7 @@ void pause() {
 // Spins until done(). Spinning costs nothing while the thread waited for runs on a core
 // of its own; past 1,024 pauses it yields the core between checks, in case that thread
 // waits for it: two 2-thread streams on 2 cores stalled when it yielded only after 2^15
-// pauses (README "Threads").
+// pauses (docs/performance.md, "Threads").
 template <typename Done>
 void spin_until(const Done& done) {
   for (uint32_t spins = 0; !done(); ++spins) spins < (1u << 10) ? pause() : std::this_thread::yield();

@@ -7,7 +7,7 @@
 // them, a hand-off far cheaper than a fork and join (`bench stream` counts them). The
 // caller runs a chunk itself where its thread has not claimed it within 128 pauses, so a
 // thread that is not running (more threads than free cores, or one the scheduler woke on
-// the caller's core) delays a kernel by that much, not by a time slice (README "Threads").
+// the caller's core) delays a kernel by that much, not by a time slice (docs/performance.md, "Threads").
 #pragma once
 #include <cstdint>
 #include <functional>

@@ -14,7 +14,7 @@ c10::Device resolve_device(const std::string& spec);
 // Intra-op threads for LibTorch and OpenBLAS. (libgomp reads OMP_WAIT_POLICY only at
 // load time: the scripts export OMP_WAIT_POLICY=PASSIVE before starting the binary.)
 void configure_threads(int64_t threads);
-// The same with OpenBLAS's pool sized apart (measured best on 2 cores: see README "Threads").
+// The same with OpenBLAS's pool sized apart (docs/performance.md, "Threads").
 void configure_threads(int64_t threads, int64_t blas_threads);
 
 // Seeds LibTorch's CPU and CUDA generators.
