@@ -20,9 +20,9 @@ namespace fs = std::filesystem;
 
 namespace {
 
-// Motions or texts embedded at once. Each recurrent step multiplies that many rows at most:
-// OpenBLAS runs a (rows × 1,024) · (1,024 × 3,072) float32 product at 181 GFLOP/s with 64
-// rows and 207 with 256 (2 threads). No embedding depends on its batch.
+// Motions or texts embedded at once. Each recurrent step multiplies that many rows at most,
+// and OpenBLAS's float32 product runs faster at 256 rows than at 64. No embedding depends
+// on its batch.
 constexpr int64_t kEmbedBatch = 256;
 constexpr int64_t kT2mMaxMotionLength = 196;  // HumanML3D's max_motion_length
 

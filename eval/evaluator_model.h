@@ -1,6 +1,6 @@
 // The HumanML3D text-motion matching model (Guo et al. 2022, "text_mot_match";
-// T2M's networks) with the published shapes and the official state-dict names, so OpenAI-era
-// `finest.tar` weights map one to one:
+// T2M's networks) with the published shapes and the official state-dict names, so T2M's
+// released `finest.tar` weights map one to one:
 //   movement_encoder  Conv1d(259→512, k4 s2 p1) → Dropout 0.2 → LeakyReLU 0.2 → Conv1d(512→512,
 //                     k4 s2 p1) → Dropout → LeakyReLU, then Linear(512→512) per step
 //   motion_encoder    Linear(512→1024) → bi-GRU(1024), learned initial state, packed by

@@ -21,8 +21,8 @@ tokenizer:                        # paper §4.1.3: 6 quantisers of 1,024 codes o
   num_quantizers: 6
   codebook_size: 1024
   code_dim: 8
-  width: 512                      # MoMask's RVQ-VAE: width 512, depth 3, dilation growth 3, down_t 2, stride 2
-  depth: 3
+  width: 512                      # MoMask's RVQ-VAE: width 512, dilation growth 3, down_t 2, stride 2
+  depth: 3                        # paper §4.1.3: 3 layers of ResNet blocks
   dilation_growth: 3
   down_t: 2
   stride: 2
@@ -31,7 +31,7 @@ tokenizer:                        # paper §4.1.3: 6 quantisers of 1,024 codes o
   commitment_weight: 0.02         # MoMask's commit
   code_mask_fraction: 0.1         # paper §3.1 code masking; the paper gives no fraction: this framework's choice
 
-text:                             # paper §4.1.3: frozen CLIP ViT-B/32; its features are cached once
+text:                             # paper §4.1.3: CLIP ViT-B/32, frozen as in MoMask; its features are cached once
   encoder: clip
   clip_weights: models/clip/ViT-B-32.pt
   merges: models/clip/bpe_simple_vocab_16e6.txt.gz
@@ -46,7 +46,7 @@ mask:                             # paper §4.1.3: 6 blocks, 6 heads, width 384,
   condition: cross_attention      # paper §3.2 condition injection
   compression: 2                  # paper §3.2 token compression before the mask transformer; R = 2 (Table 4)
   condition_drop: 0.1             # MoMask's cond_drop_prob for the mask transformer
-residual:                         # paper §3.3: the same blocks; tokens are not compressed here (§3.2)
+residual:                         # paper §3.3: the same blocks; no compression (the paper describes it for the mask transformer only)
   width: 384
   layers: 6
   heads: 6

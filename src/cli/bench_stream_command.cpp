@@ -83,7 +83,7 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args)
                                                 runtime::Products::kInference);
   const double bound = 2.0 * macs / (gflops * 1e9);
 
-  // Single latencies vary by 10-20 % on a shared machine; the median of the (up to) nine
+  // Single latencies vary a lot on a shared machine; the median of the (up to) nine
   // instructions centred on the k-th says whether latency grows with k.
   const int64_t window = std::min<int64_t>(9, count);
   const auto window_median = [&](int64_t begin) {

@@ -1,9 +1,9 @@
 // `bench train|stream --profile FILE`: LibTorch's profiler over the benchmark's steps,
 // written as one table of every operator and input shapes it ran. Self time is an
 // operator's time less that of the operators it called. The table ranks by calls × the
-// median self time, not the sum: the profiler's own bookkeeping stalls single calls by up
-// to 150 ms, and a sum then ranks an operator by its one unlucky call (a cast of 46 × 384
-// values read 166 µs a call summed; its median is 5 µs). Products on packed weights
+// median self time, not the sum: the profiler's own bookkeeping stalls single calls by
+// far more than they take, and a sum then ranks an operator by its one unlucky call.
+// Products on packed weights
 // (model/onednn_kernels.h) run outside LibTorch's dispatcher and are not listed;
 // `ONEDNN_VERBOSE=1` times those.
 #pragma once

@@ -46,7 +46,7 @@ bool blas_runs_on_openmp() {
 void remember_command_line(char** argv) { command_line = argv; }
 
 void configure_command_threads(int64_t threads, int64_t blas_threads, model::Precision precision) {
-  // Restarting costs a second load of LibTorch (0.65 s here): only where idle threads
+  // Restarting costs a second load of LibTorch: only where idle threads
   // can exist at all, and only for a variable the user left unset.
   if ((threads > 1 || blas_threads > 1) && command_line) {
     const bool set_policy = !std::getenv("OMP_WAIT_POLICY");

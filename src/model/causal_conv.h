@@ -58,8 +58,8 @@ class CausalConv1dImpl : public torch::nn::Cloneable<CausalConv1dImpl> {
   int64_t left_padding() const { return receptive_field() - options.stride(); }
 
   // Packs the weight, reordered to (C_out, k·C_in), for bfloat16 CPU inference
-  // (model/linear.h): otherwise the reorder, 1.5 MB at width 512 and k = 3, is a copy on
-  // every call, once per convolution and streamed chunk.
+  // (model/linear.h): otherwise the reorder is a copy of the whole weight on every call,
+  // once per convolution and streamed chunk.
   void pack_for_inference();
 
   CausalConv1dOptions options;

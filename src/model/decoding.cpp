@@ -34,11 +34,10 @@ uint32_t order_key(float value) {
 
 // The k largest of n floats, for one row after another: their indices in index order;
 // among entries tied at the k-th largest value, the first. LibTorch's CPU topk is an
-// nth_element whose comparisons mispredict on fresh logits (233 µs at 24 × 1,024,
-// k = 103, against 40-60 µs on one tensor again and again: a loop benchmark flatters it).
-// Here the k-th largest key is found by a histogram of each key's top 11 bits, then an
-// nth_element among the few keys of its bucket, and the kept entries are gathered without
-// data-dependent branches: 86 µs on the same fresh logits.
+// nth_element whose comparisons mispredict on fresh logits (a loop over one tensor again
+// and again flatters it: time it on fresh ones). Here the k-th largest key is found by a
+// histogram of each key's top 11 bits, then an nth_element among the few keys of its
+// bucket, and the kept entries are gathered without data-dependent branches.
 class LargestK {
  public:
   explicit LargestK(int64_t n)
@@ -242,8 +241,8 @@ torch::Tensor sample_codes(const torch::Tensor& logits_in, const SamplingOptions
   const int64_t codes = logits.size(-1), k = kept_count(options, codes);
   // Draw among the k largest logits only (unsorted: the order does not matter), then map
   // back to codes: the same distribution as masking the others to -inf, with the noise
-  // and the softmax over k entries instead of all of them (7.8x faster at 24 x 1,024, k = 103);
-  // on the CPU the k are found by top_k_rows.
+  // and the softmax over k entries instead of all of them; on the CPU the k are found by
+  // top_k_rows.
   // Where logits tie at the k-th value, exactly k of them are kept.
   torch::Tensor kept = logits, index;
   if (k < codes && logits.is_cpu() && logits.scalar_type() == torch::kFloat) {

@@ -42,9 +42,8 @@ GuidedDraw draw_guided_codes(const torch::Tensor& both, double scale, const Samp
 // Of each row of `scores` (B, L), the `count` (B, 1) lowest, and of those the `target`
 // (B, L) ones: the positions a mask-transformer iteration (re-)masks, where the scores of
 // the others are pinned high. Among scores tied at the count-th lowest, the first in the
-// row (on the CPU by a partial sort of each row: the two
-// argsorts of a rank and the operators around them took about 25 µs an iteration at 24
-// positions).
+// row (on the CPU by a partial sort of each row, in place of the two argsorts of a rank
+// and the operators around them).
 torch::Tensor lowest_scored(const torch::Tensor& scores, const torch::Tensor& count, const torch::Tensor& target);
 
 // The batch for guided decoding: B conditional then B unconditional contexts.

@@ -34,7 +34,7 @@ void draw_groups(uint64_t seed, int64_t begin, int64_t end, int64_t n, uint32_t 
   for (int64_t group = begin; group < end; ++group) {
     const uint64_t bits = splitmix64(seed, static_cast<uint64_t>(group) + 1);
     T* to = out + 4 * group;
-    if (4 * group + 4 <= n) {  // unrolled: the loop with its bound check cost ~1 ns a value
+    if (4 * group + 4 <= n) {  // unrolled: the loop with its bound check costs more than the draws
       to[0] = (bits & 0xFFFF) < drop_below ? zero : scale;
       to[1] = ((bits >> 16) & 0xFFFF) < drop_below ? zero : scale;
       to[2] = ((bits >> 32) & 0xFFFF) < drop_below ? zero : scale;

@@ -1,11 +1,9 @@
 // Dropout with a fast mask. LibTorch 1.13's CPU dropout draws its Bernoulli mask one
-// element at a time from the locked Mersenne Twister (CPUGeneratorImpl::random64): with
-// dropout 0.2 that was 0.37-0.43 s of a 1.1-1.3 s residual-transformer step at batch 64
-// and 0.45 s of a 3.1 s tokenizer step (bench train, paper config, bfloat16, 2 threads;
-// the same steps with dropout 0). Here one 64-bit draw from LibTorch's generator seeds a
-// SplitMix64 stream that gives four 16-bit uniforms per call, so runs stay reproducible
-// from the seed (the trainer's per-step seeding covers it) and the mask costs a fraction
-// of a nanosecond an element (0.04 ns with AVX-512: eight draws at a time). SplitMix64 is
+// element at a time from the locked Mersenne Twister (CPUGeneratorImpl::random64), a
+// large share of a paper-size training step at the paper's dropout of 0.2. Here one 64-bit
+// draw from LibTorch's generator seeds a SplitMix64 stream that gives four 16-bit uniforms
+// per call, eight calls at a time with AVX-512, so runs stay reproducible from the seed
+// (the trainer's per-step seeding covers it) and the mask costs little. SplitMix64 is
 // counter-based: the threads draw their parts of the one stream, and the mask does not
 // depend on their number or on the path. Keep probability is quantised to 1/65536. On
 // CUDA, whose own dropout kernel is parallel already, LibTorch's is used.

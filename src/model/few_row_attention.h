@@ -2,9 +2,8 @@
 // out[b, t, h·D .. h·D + D) = softmax(scale · q_bh[t] · k_bhᵀ + bias_bh[t]) · v_bh for
 // every batch row b and head h, at a few dozen queries and keys (the transformers' 12-23
 // tokens, the text encoder's 6-9). There the work of a head is a few microseconds and
-// the cost was around it: oneDNN's three primitives took 28-30 µs a call at 2 guided rows
-// × 6 heads × 12 queries × 12-23 keys, and splitting the heads out of the projection and merging them back cost two
-// copies more. These kernels read q, k and v through strides where the projection left
+// the cost lies around it: oneDNN's three primitives a call, and two copies to split the
+// heads out of the projection and merge them back. These kernels read q, k and v through strides where the projection left
 // them and write the merged heads, the products on AVX-512 BF16 (vdpbf16ps) and the
 // softmax and the weighted sum of the values in float32.
 #pragma once

@@ -18,8 +18,8 @@ torch::Tensor run_on_few_row_kernels(const FewRowBlock& block, const torch::Tens
   // The residual stream: the first branch's sum with x, then each branch added in place.
   torch::Tensor y = torch::empty_like(x);
   float* stream = y.data_ptr<float>();
-  // Uninitialised (each is written before it is read): zero-filling them cost 0.3 ms of a
-  // streamed instruction's first frame.
+  // Uninitialised: each is written before it is read, and zero-filling them showed in a
+  // streamed instruction's latency.
   const std::unique_ptr<uint16_t[]> h(new uint16_t[static_cast<size_t>(rows * w)]),
       hidden(new uint16_t[static_cast<size_t>(rows * block.up->weight.size(0))]);
   const float* input = x.data_ptr<float>();

@@ -1,8 +1,8 @@
 // Inference in bfloat16 without casting the weights again on every call. Under autocast
 // (model/precision.h) every matrix product casts its float32 weight to bfloat16 each time
-// it runs: in `bench stream` that conversion was 23 % of the time, as much as the products
-// themselves, because streaming multiplies a few dozen rows by large weight matrices (the
-// mask transformer runs its whole stack once per decoding iteration). Autocast's own cache
+// it runs, and in streaming that conversion costs as much as the products themselves,
+// because streaming multiplies a few dozen rows by large weight matrices (the mask
+// transformer runs its whole stack once per decoding iteration). Autocast's own cache
 // would not help: it skips views (the attention's packed projections) and is dropped at
 // the end of each scope.
 #pragma once

@@ -14,8 +14,8 @@ class LayerNormImpl : public torch::nn::LayerNormImpl {
   // forward(input) for matrix products to read. Where they run in bfloat16 on a CPU with
   // AVX-512 BF16 with no gradient recorded (as packed weights do, model/linear.h), the
   // rows are normalised in float32 and written as bfloat16 in one pass: the values the
-  // products would have rounded forward(input) to, without LibTorch's layer norm and cast
-  // (7.5 µs at streaming's 24 rows of 384). Otherwise forward(input).
+  // products would have rounded forward(input) to, without LibTorch's layer norm and cast.
+  // Otherwise forward(input).
   torch::Tensor forward_for_products(const torch::Tensor& input);
 
   // Whether forward_for_products(input) runs that one pass.

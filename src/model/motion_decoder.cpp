@@ -18,8 +18,8 @@ torch::Tensor UpsampleBlockImpl::forward(const torch::Tensor& input) {
 
 torch::Tensor UpsampleBlockImpl::stream(const torch::Tensor& chunk, UpsampleBlockState& state) {
   // Nearest-neighbour upsampling in time (B, T, C) -> (B, T · stride, C) as a broadcast
-  // and one copy: repeat_interleave with a count builds an index tensor first (14 µs a
-  // call in LibTorch's profile of bench stream, at 2-frame chunks).
+  // and one copy: repeat_interleave with a count builds an index tensor first, which
+  // showed in LibTorch's profile of bench stream at 2-frame chunks.
   const torch::Tensor x = resnet->stream(chunk, state.resnet);
   const torch::Tensor upsampled =
       x.unsqueeze(2).expand({x.size(0), x.size(1), options.stride(), x.size(2)}).reshape({x.size(0), -1, x.size(2)});

@@ -4,18 +4,18 @@
 //
 // PackedMatmul: x · Wᵀ + b with W reordered once into the layout oneDNN's matrix kernels
 // read. Streaming multiplies a few dozen rows by large weights,
-// and LibTorch's bfloat16 addmm reorders the whole weight on every call: at 24 rows that
-// is about 40 % of the product (24 × 384 · 384 × 1152 took 92-110 µs, 57 µs packed).
+// and LibTorch's bfloat16 addmm reorders the whole weight on every call, a large part of
+// the product at a few dozen rows.
 // The packing is the same for any number of rows; one oneDNN primitive per row count and
 // epilogue is kept. The activation or residual add that follows a product runs inside it
 // (oneDNN's post-ops) on the float32 accumulator. Products of at most
 // FewRowMatmul::kMaxRows rows run on the kernels of few_row_matmul.h instead where the
 // CPU has AVX-512 BF16 (oneDNN's layout is then packed at the first larger product).
 //
-// attention_core: softmax(scale · q · kᵀ + bias) · v in three oneDNN primitives, 2-3.5x
-// faster than LibTorch's baddbmm, softmax and bmm at streaming sizes (12 heads × 12 queries
-// × 77 keys: 56 → 26 µs). MultiheadAttention runs it where few_row_attention.h's kernels
-// do not take the shape.
+// attention_core: softmax(scale · q · kᵀ + bias) · v in three oneDNN primitives, faster
+// than LibTorch's baddbmm, softmax and bmm at streaming sizes (docs/performance.md,
+// "CPU kernels"). MultiheadAttention runs it where few_row_attention.h's kernels do not
+// take the shape.
 #pragma once
 #include <chrono>
 #include <cstddef>

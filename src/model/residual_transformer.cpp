@@ -33,8 +33,8 @@ torch::Tensor ResidualTransformerImpl::forward(const torch::Tensor& codes, const
 namespace {
 
 // summed_embeddings on the CPU without gradients: each position's rows added in the bag's
-// order, straight from the table (the bag and the 18 operators around it took 90-100 µs
-// of a 2 × 24-token decoding pass; this about 35, most of it reading the rows).
+// order, straight from the table, in place of the bag and the operators around it (the
+// same bits; the bag stays for training).
 torch::Tensor summed_rows(const torch::Tensor& table, const torch::Tensor& codes_in, const torch::Tensor& layers_in,
                           const torch::Tensor& memory_lengths_in) {
   const int64_t b = codes_in.size(0), q = codes_in.size(1), length = codes_in.size(2), k = table.size(1), w = table.size(2);
@@ -69,8 +69,7 @@ torch::Tensor ResidualTransformerImpl::summed_embeddings(const torch::Tensor& co
   // Position (b, i) sums the embeddings of its layers < k (<= k on memory positions): one
   // embedding bag of Q codes per position, each weighted 1 or 0, whose gradient adds
   // B · L · Q rows into the table. Gathering the (B, Q, L, W) embeddings, masking and
-  // summing them takes 47-58 ms forward and backward at the paper's batch of 64 on 2
-  // cores (the backward is an index_put), the bag 4 ms.
+  // summing them is far slower forward and backward (the backward is an index_put).
   const torch::Tensor layer_index = torch::arange(q, codes.options()).view({1, q, 1});
   const torch::Tensor memory = torch::arange(length, codes.options()).unsqueeze(0).lt(memory_lengths.unsqueeze(1));
   const torch::Tensor limit = layers.view({b, 1, 1}) + memory.unsqueeze(1).to(torch::kInt64);
@@ -102,9 +101,8 @@ torch::Tensor ResidualTransformerImpl::project_to_codes(const torch::Tensor& sta
     if (count[j] == layers.size(0))  // one layer for every sample, as in decoding
       return packed ? (*packed_projections_.at(j))(states) : torch::matmul(states, tables[j].t());
   // Samples sorted by layer, a product per layer, then back in order. Gathering each
-  // sample's codebook instead, (B, K, W) = 100 MB at the paper's batch of 64, and adding
-  // its gradient back (an index_add, 29 ms) cost over 30 ms of that 0.7 s step besides
-  // the products.
+  // sample's codebook instead, (B, K, W), and adding its gradient back (an index_add)
+  // would move a codebook a sample on every step besides the products.
   const torch::Tensor order = layers.argsort();
   const torch::Tensor sorted = states.index_select(0, order);
   std::vector<torch::Tensor> parts;

@@ -42,8 +42,7 @@ class ResidualTransformerImpl : public torch::nn::Cloneable<ResidualTransformerI
 
   // Packs each layer's output projection for bfloat16 CPU inference (model/linear.h): a
   // pass whose rows all predict one layer, as decoding's do, then multiplies by it
-  // instead of gathering and casting a copy of the embeddings (386 -> 101 µs a pass at
-  // 2 × 23 tokens and 1,024 codes).
+  // instead of gathering and casting a copy of the embeddings on every pass.
   void pack_for_inference();
 
   // logits[b, i, c] = states[b, i] · E_{layers[b]}[c]: one product per layer present,

@@ -47,7 +47,8 @@ struct MaskTransformerOptions {
 struct ResidualTransformerOptions {
   TORCH_ARG(int64_t, codebook_size) = 0;   // the tokenizer's
   TORCH_ARG(int64_t, num_quantizers) = 0;  // the tokenizer's
-  // The paper compresses tokens before the mask transformer only (§3.2).
+  // The paper describes token compression for the mask transformer (§3.2) and none for the
+  // residual one, and MoMask's has none: off here.
   TORCH_ARG(TransformerOptions, backbone) = TransformerOptions().compression(1);
   TORCH_ARG(double, condition_drop) = 0.2;
 };

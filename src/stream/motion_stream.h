@@ -1,4 +1,4 @@
-// Streaming text-to-motion (paper §3.3): text instructions arrive one at a time and
+// Streaming text-to-motion (paper §3.2, "Memory Tokens"): text instructions arrive one at a time and
 // become one continuous motion. Each new segment is generated with memory tokens — the
 // last generate.memory_tokens tokens of every RVQ layer already produced — in front, and
 // decoded by the causal decoder continuing from its state, so nothing already emitted is

@@ -1,5 +1,5 @@
-// Options of the text encoder every transformer stage conditions on (paper §3.2: a frozen
-// CLIP text encoder; the small encoder is the same architecture at smaller sizes). Each
+// Options of the text encoder every transformer stage conditions on (paper §3.2 and §4.1.3:
+// CLIP's ViT-B/32 text encoder, frozen as in MoMask; the small encoder is the same architecture at smaller sizes). Each
 // default is written here once; src/config binds them to the `text.*` keys.
 #pragma once
 #include <cstdint>

@@ -92,9 +92,7 @@ TextFeatures TextTransformerImpl::forward(const torch::Tensor& ids, const torch:
   TextFeatures out;
   {
     // A row per caption by the (width, embed) weight, in float32 outside autocast:
-    // bfloat16 autocast cast the weight on every call, and the two took 190 µs of a
-    // streamed instruction at CLIP's 512 × 512 against 115 µs (LibTorch's profile of
-    // bench stream).
+    // bfloat16 autocast would cast the whole weight on every call for one row a caption.
     const c10::impl::ExcludeDispatchKeyGuard float32(c10::DispatchKey::AutocastCPU);
     out.pooled = torch::matmul(model::at_least_float32(x.index({rows, end_positions})),
                                model::at_least_float32(text_projection));
