@@ -11,7 +11,7 @@
 #include "src/text/word_vocabulary.h"
 #include "src/util/error.h"
 #include "src/util/files.h"
-#include "src/util/runtime.h"
+#include "src/util/compute_settings.h"
 
 namespace ms::eval {
 

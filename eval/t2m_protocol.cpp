@@ -10,7 +10,7 @@
 
 #include "src/util/error.h"
 #include "src/util/files.h"
-#include "src/util/runtime.h"
+#include "src/util/compute_settings.h"
 
 namespace ms::eval {
 

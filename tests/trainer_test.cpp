@@ -15,7 +15,7 @@
 
 #include "src/util/error.h"
 #include "src/util/files.h"
-#include "src/util/runtime.h"
+#include "src/util/compute_settings.h"
 #include "tests/expect_error.h"
 #include "tests/test_support.h"
 #include "src/runtime/checkpoint.h"

@@ -25,7 +25,7 @@
 #include "src/stream/compute_bound.h"
 #include "src/util/error.h"
 #include "src/util/files.h"
-#include "src/util/runtime.h"
+#include "src/util/compute_settings.h"
 #include "src/util/stopwatch.h"
 
 namespace ms::cli {

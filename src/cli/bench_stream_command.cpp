@@ -19,7 +19,7 @@
 #include "src/stream/motion_stream.h"
 #include "src/util/error.h"
 #include "src/util/files.h"
-#include "src/util/runtime.h"
+#include "src/util/compute_settings.h"
 
 namespace ms::cli {
 namespace {

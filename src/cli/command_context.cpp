@@ -6,7 +6,7 @@
 #include "src/model/precision.h"
 #include "src/pipeline/text_to_motion.h"
 #include "src/util/error.h"
-#include "src/util/runtime.h"
+#include "src/util/compute_settings.h"
 
 namespace ms::cli {
 

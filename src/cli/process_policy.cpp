@@ -5,7 +5,7 @@
 
 #include <cstdlib>
 
-#include "src/util/runtime.h"
+#include "src/util/compute_settings.h"
 
 // Threads: with OMP_WAIT_POLICY unset, libgomp's idle threads spin on the cores that
 // OpenBLAS's pool needs, and `threads: 2` ran slower than 1. PASSIVE idles them, and

@@ -1,4 +1,4 @@
-#include "src/util/runtime.h"
+#include "src/util/compute_settings.h"
 
 #include <torch/torch.h>
 
@@ -8,7 +8,7 @@
 namespace ms {
 namespace {
 
-TEST(Runtime, ResolvesDeviceSpecs) {
+TEST(ComputeSettings, ResolvesDeviceSpecs) {
   EXPECT_EQ(resolve_device("cpu"), c10::Device(c10::kCPU));
   const bool cuda = torch::cuda::is_available();
   EXPECT_EQ(resolve_device("auto").is_cuda(), cuda);
@@ -21,7 +21,7 @@ TEST(Runtime, ResolvesDeviceSpecs) {
   EXPECT_THROW(resolve_device("gpu"), UsageError);
 }
 
-TEST(Runtime, ConfiguresThreadsAndSeeds) {
+TEST(ComputeSettings, ConfiguresThreadsAndSeeds) {
   configure_threads(1);
   EXPECT_EQ(torch::get_num_threads(), 1);
   seed_everything(5);

@@ -1,4 +1,4 @@
-#include "src/util/runtime.h"
+#include "src/util/compute_settings.h"
 
 #include <dlfcn.h>
 #include <torch/torch.h>
