@@ -151,6 +151,7 @@ ms_layer(ms_pipeline src/pipeline ms_runtime)
 ms_layer(ms_stream src/stream ms_pipeline ms_export)
 ms_layer(ms_eval eval ms_stream)
 ms_layer(ms_train train ms_eval)
+ms_layer(ms_bench src/bench ms_train)
 # The optimizer's one-pass update vectorises only where sqrt need not set errno. It and
 # dropout's mask split their loops over LibTorch's OpenMP threads (at::parallel_for runs
 # its body on one thread in code compiled without OpenMP), and so do the inference
@@ -234,7 +235,7 @@ endif()
 add_executable(motionstream ${MS_CLI_SOURCES})
 # jemalloc replaces malloc in the binary (src/cli/process_policy.cpp says why); under
 # AddressSanitizer its own allocator must serve malloc.
-target_link_libraries(motionstream PRIVATE ms_train ms_synth ms_experiment $<TARGET_NAME_IF_EXISTS:ms_serve>)
+target_link_libraries(motionstream PRIVATE ms_bench ms_synth ms_experiment $<TARGET_NAME_IF_EXISTS:ms_serve>)
 if(NOT MS_SANITIZE)
   find_library(MS_JEMALLOC jemalloc REQUIRED)
   target_link_libraries(motionstream PRIVATE ${MS_JEMALLOC})
@@ -259,7 +260,7 @@ if(BUILD_TESTING)
   # The fuzz targets too: tests/fuzz_corpus_test.cpp runs them on their committed corpora.
   file(GLOB MS_FUZZ_TARGET_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tests/fuzz/*_fuzz.cpp)
   add_executable(motionstream_tests ${MS_TEST_SOURCES} ${MS_FUZZ_TARGET_SOURCES})
-  target_link_libraries(motionstream_tests PRIVATE ms_train ms_synth ms_experiment $<TARGET_NAME_IF_EXISTS:ms_serve>
+  target_link_libraries(motionstream_tests PRIVATE ms_bench ms_synth ms_experiment $<TARGET_NAME_IF_EXISTS:ms_serve>
     GTest::gtest_main)
   target_precompile_headers(motionstream_tests REUSE_FROM ms_util)
   add_dependencies(motionstream_tests motionstream)

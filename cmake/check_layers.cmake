@@ -17,6 +17,7 @@ set(MS_LAYERS
   "src/stream:src/util,src/motion,src/data,src/model,src/text,src/config,src/runtime,src/pipeline,src/export"
   "eval:src/util,src/motion,src/data,src/model,src/text,src/config,src/runtime,src/pipeline,src/stream,src/export"
   "train:src/util,src/motion,src/data,src/model,src/text,src/config,src/runtime,src/pipeline,src/stream,src/export,eval"
+  "src/bench:src/util,src/motion,src/data,src/model,src/text,src/config,src/runtime,src/pipeline,src/stream,src/export,eval,train"
   "src/experiment:src/util,src/config,eval"
   "src/serve:src/util,src/motion,src/data,src/model,src/text,src/config,src/runtime,src/pipeline,src/stream,src/export"
 )

@@ -11,9 +11,10 @@
 #include <nlohmann/json.hpp>
 #include <numeric>
 
+#include "src/bench/measures.h"
+#include "src/bench/operator_profile.h"
 #include "src/cli/bench_output.h"
 #include "src/cli/command_context.h"
-#include "src/cli/operator_profile.h"
 #include "src/model/precision.h"
 #include "src/runtime/compute_throughput.h"
 #include "src/util/error.h"
@@ -168,7 +169,7 @@ int run_bench_train(int argc, char** argv) {
   o.tensorboard = false;
   const ScratchDirectory scratch("ms_bench_train_" + name);
   train::Trainer trainer(*stage, o, scratch.path());
-  OperatorProfile profile(args["profile"].as<std::string>());
+  bench::OperatorProfile profile(args["profile"].as<std::string>());
   trainer.train();
   profile.write("step", static_cast<double>(o.steps));
   // The bound: the step's products at the throughput of one large product in the run's
@@ -195,7 +196,7 @@ int run_bench_train(int argc, char** argv) {
                            {"device", context.device().str()},
                            {"precision", model::precision_name(c.precision)},
                            {"threads", c.threads},
-                           {"thread_environment", thread_environment()},
+                           {"thread_environment", bench::thread_environment()},
                            {"batch_size", o.batch_size},
                            {"steps", steps},
                            {"seconds_per_step", total / static_cast<double>(seconds.size())},
@@ -205,7 +206,7 @@ int run_bench_train(int argc, char** argv) {
                            {"matmul_gflops_per_s", gflops},
                            {"compute_bound_s", bound_s},
                            {"p50_over_bound", seconds[seconds.size() / 2] / bound_s},
-                           {"peak_resident_mb", peak_resident_mb()}};
+                           {"peak_resident_mb", bench::peak_resident_mb()}};
   print_and_save_json(report, args);
   return 0;
 }

@@ -1,4 +1,4 @@
-// `bench train|stream --profile FILE`: LibTorch's profiler over the benchmark's steps,
+// `bench train|stream|eval --profile FILE`: LibTorch's profiler over the benchmark's steps,
 // written as one table of every operator and input shapes it ran. Self time is an
 // operator's time less that of the operators it called. The table ranks by calls × the
 // median self time, not the sum: the profiler's own bookkeeping stalls single calls by
@@ -9,7 +9,7 @@
 #pragma once
 #include <string>
 
-namespace ms::cli {
+namespace ms::bench {
 
 class OperatorProfile {
  public:
@@ -27,4 +27,4 @@ class OperatorProfile {
   bool active_ = false;
 };
 
-}  // namespace ms::cli
+}  // namespace ms::bench

@@ -1,4 +1,4 @@
-#include "src/cli/operator_profile.h"
+#include "src/bench/operator_profile.h"
 
 #include <torch/csrc/autograd/profiler_legacy.h>
 
@@ -10,11 +10,11 @@
 
 #include <fmt/format.h>
 
-#include "src/cli/bench_output.h"
+#include "src/bench/measures.h"
 #include "src/util/error.h"
 #include "src/util/files.h"
 
-namespace ms::cli {
+namespace ms::bench {
 
 namespace {
 
@@ -101,4 +101,4 @@ void OperatorProfile::write(const std::string& per, double units) {
   });
 }
 
-}  // namespace ms::cli
+}  // namespace ms::bench

@@ -1,0 +1,45 @@
+#include "src/bench/measures.h"
+
+#include <sys/resource.h>
+#include <torch/version.h>
+
+#include <algorithm>
+#include <cstdlib>
+
+#include "src/model/few_row_matmul.h"
+#include "src/model/onednn_kernels.h"
+#include "train/distributed.h"
+
+namespace ms::bench {
+
+double percentile(std::vector<double> values, double q) {
+  std::sort(values.begin(), values.end());
+  const double at = q * static_cast<double>(values.size() - 1);
+  const size_t lo = static_cast<size_t>(at), hi = std::min(lo + 1, values.size() - 1);
+  return values[lo] + (at - static_cast<double>(lo)) * (values[hi] - values[lo]);
+}
+
+double peak_resident_mb() {
+  rusage usage{};
+  ::getrusage(RUSAGE_SELF, &usage);
+  return static_cast<double>(usage.ru_maxrss) / 1024.0;  // kilobytes on Linux
+}
+
+nlohmann::json thread_environment() {
+  nlohmann::json variables;
+  for (const char* name : {"OMP_WAIT_POLICY", "GOMP_SPINCOUNT"}) {
+    const char* value = std::getenv(name);
+    variables[name] = value ? nlohmann::json(value) : nlohmann::json(nullptr);
+  }
+  return variables;
+}
+
+nlohmann::json build_facts() {
+  return {{"libtorch", TORCH_VERSION},
+          {"onednn_kernels", model::PackedMatmul::available()},
+          {"few_row_kernels", model::FewRowMatmul::supported()},
+          {"nccl", train::nccl_built()},
+          {"cuda_devices", torch::cuda::device_count()}};
+}
+
+}  // namespace ms::bench

@@ -1,0 +1,25 @@
+// What every benchmark reports beside its timings: medians and quantiles, the peak
+// resident memory, the thread variables the process started with, and what the binary was
+// built with.
+#pragma once
+#include <nlohmann/json.hpp>
+
+#include <vector>
+
+namespace ms::bench {
+
+// The q-quantile (0 <= q <= 1) of non-empty `values`, interpolated between neighbours.
+double percentile(std::vector<double> values, double q);
+
+// Peak resident memory of this process so far, in MB.
+double peak_resident_mb();
+
+// The libgomp variables this process started with (the CLI's process policy sets them):
+// each name with its value, or null where unset.
+nlohmann::json thread_environment();
+
+// What the binary was built with: LibTorch's version, whether the oneDNN and few-row CPU
+// kernels are compiled in and usable on this CPU, NCCL, CUDA devices seen.
+nlohmann::json build_facts();
+
+}  // namespace ms::bench
