@@ -1,9 +1,5 @@
-// `data check`, `data pack` and `bench data`: validating, packing and timing the
-// loading of HumanML3D-layout datasets.
-#include <fcntl.h>
-#include <malloc.h>
-#include <unistd.h>
-
+// `data check`, `data pack` and `bench data`: validating and packing HumanML3D-layout
+// datasets, and timing their loading (src/bench/data_benchmark.h).
 #include <chrono>
 #include <filesystem>
 #include <iomanip>
@@ -11,11 +7,11 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "src/bench/data_benchmark.h"
 #include "src/cli/bench_output.h"
 #include "src/cli/command.h"
 #include "src/data/humanml3d.h"
 #include "src/data/packed.h"
-#include "src/data/random_humanml3d.h"
 #include "src/util/error.h"
 #include "src/util/files.h"
 #include "src/util/stopwatch.h"
@@ -75,46 +71,6 @@ int run_pack(int argc, char** argv) {
   return 0;
 }
 
-// A temporary folder removed on every way out, even on errors.
-class TemporaryFolder {
- public:
-  TemporaryFolder() : path_(fs::temp_directory_path() / ("motionstream_bench_data_" + std::to_string(::getpid()))) {
-    fs::remove_all(path_);
-    fs::create_directories(path_);
-  }
-  ~TemporaryFolder() {
-    std::error_code ec;
-    fs::remove_all(path_, ec);
-  }
-  const fs::path& path() const { return path_; }
-
- private:
-  fs::path path_;
-};
-
-// Drops the (clean, already fsync'ed) pages of `path`, or of every file under it,
-// from the page cache, so the next load reads from the disk: a cold-cache timing
-// without root rights. Best effort: a file that cannot be opened stays cached.
-void evict_from_page_cache(const fs::path& path) {
-  const auto evict = [](const fs::path& file) {
-    const int fd = ::open(file.c_str(), O_RDONLY);
-    if (fd < 0) return;
-    ::posix_fadvise(fd, 0, 0, POSIX_FADV_DONTNEED);
-    ::close(fd);
-  };
-  if (!fs::is_directory(path)) return evict(path);
-  for (const auto& entry : fs::recursive_directory_iterator(path))
-    if (entry.is_regular_file()) evict(entry.path());
-}
-
-// Seconds one load takes, the dataset discarded.
-template <typename Load>
-double time_load(Load&& load) {
-  const auto start = std::chrono::steady_clock::now();
-  load();
-  return seconds_since(start);
-}
-
 int run_bench(int argc, char** argv) {
   cxxopts::Options options(argv[0],
                            "Times loading a HumanML3D-sized random folder vs its packed HDF5 file");
@@ -125,62 +81,19 @@ int run_bench(int argc, char** argv) {
   data::RandomFolderSpec spec;
   spec.clips = args["clips"].as<int>();
   spec.captions_per_clip = args["captions-per-clip"].as<int>();
-
-  // Keep freed memory in the process (no trimming, no per-clip mmap): otherwise the
-  // timings mostly measure first-touch page faults, and which loader gets recycled
-  // memory depends on allocation order rather than on the file format.
-  ::mallopt(M_MMAP_THRESHOLD, 32 << 20);
-  ::mallopt(M_TRIM_THRESHOLD, INT32_MAX);
-
-  TemporaryFolder scratch;
-  const fs::path folder = scratch.path() / "HumanML3D";
-  const fs::path packed = scratch.path() / "humanml3d.h5";
-  auto start = std::chrono::steady_clock::now();
-  const auto summary = data::write_random_humanml3d(folder, spec);
-  const double write_s = seconds_since(start);
-
-  // Cold loads first, each into fresh memory with the other dataset held; then warm
-  // loads with both freed, so the two formats meet the same allocator state twice.
-  double folder_cold_s = 0, packed_cold_s = 0, pack_s = 0;
-  {
-    evict_from_page_cache(folder);
-    start = std::chrono::steady_clock::now();
-    const auto from_folder = data::load_humanml3d(folder);
-    folder_cold_s = seconds_since(start);
-    start = std::chrono::steady_clock::now();
-    data::pack_dataset(from_folder, packed);
-    pack_s = seconds_since(start);
-    evict_from_page_cache(packed);
-    start = std::chrono::steady_clock::now();
-    const auto from_packed = data::load_packed(packed);
-    packed_cold_s = seconds_since(start);
-    if (auto difference = data::first_difference(from_folder, from_packed); !difference.empty())
-      throw DataError("bench data: packed file differs from the folder: " + difference);
-  }
-  const double folder_s = time_load([&] { data::load_humanml3d(folder); });
-  const double packed_s = time_load([&] { data::load_packed(packed); });
-
-  const nlohmann::json result = {{"clips", summary.clips},
-                                 {"captions", summary.captions},
-                                 {"frames", summary.frames},
-                                 {"packed_bytes", static_cast<int64_t>(fs::file_size(packed))},
-                                 {"write_folder_s", write_s},
-                                 {"pack_s", pack_s},
-                                 {"load_folder_s", folder_s},
-                                 {"load_packed_s", packed_s},
-                                 {"folder_over_packed", folder_s / packed_s},
-                                 {"load_folder_cold_s", folder_cold_s},
-                                 {"load_packed_cold_s", packed_cold_s},
-                                 {"folder_over_packed_cold", folder_cold_s / packed_cold_s}};
-  std::cout << std::fixed << std::setprecision(3) << "bench data: " << summary.clips << " clips, "
-            << summary.captions << " captions, " << summary.frames << " frames\n"
+  const nlohmann::json result = bench::benchmark_data_loading(spec);
+  const auto value = [&](const char* key) { return result.at(key).get<double>(); };
+  const double folder_s = value("load_folder_s"), packed_s = value("load_packed_s");
+  const double folder_cold_s = value("load_folder_cold_s"), packed_cold_s = value("load_packed_cold_s");
+  std::cout << std::fixed << std::setprecision(3) << "bench data: " << result.at("clips") << " clips, "
+            << result.at("captions") << " captions, " << result.at("frames") << " frames\n"
             << "               warm cache   cold cache\n"
             << "  load folder  " << std::setw(8) << folder_s << " s   " << std::setw(8) << folder_cold_s << " s\n"
             << "  load packed  " << std::setw(8) << packed_s << " s   " << std::setw(8) << packed_cold_s << " s\n"
             << "  ratio        " << std::setw(8) << folder_s / packed_s << "x   " << std::setw(8)
             << folder_cold_s / packed_cold_s << "x   (folder / packed)\n"
-            << "  (write folder " << write_s << " s, pack " << pack_s << " s, file "
-            << fs::file_size(packed) / 1e6 << " MB)" << std::endl;
+            << "  (write folder " << value("write_folder_s") << " s, pack " << value("pack_s") << " s, file "
+            << value("packed_bytes") / 1e6 << " MB)" << std::endl;
   save_json_if_asked(result, args);
   return 0;
 }

@@ -4,22 +4,15 @@
 
 #include <algorithm>
 #include <chrono>
-#include <fstream>
 #include <functional>
 #include <iostream>
 #include <memory>
 #include <nlohmann/json.hpp>
-#include <numeric>
 
-#include "src/bench/measures.h"
-#include "src/bench/operator_profile.h"
+#include "src/bench/training_benchmark.h"
 #include "src/cli/bench_output.h"
 #include "src/cli/command_context.h"
-#include "src/model/precision.h"
-#include "src/runtime/compute_throughput.h"
 #include "src/util/error.h"
-#include "src/util/files.h"
-#include "src/util/flop_counter.h"
 #include "train/distributed.h"
 #include "train/evaluator_stage.h"
 #include "train/tokenizer_stage.h"
@@ -118,28 +111,8 @@ const std::vector<CommandRegistration> training_commands = [] {
   return registrations;
 }();
 
-// The matrix products of one training step of a whole batch (forward and backward),
-// counted in a step of its own after the timed ones: counting hooks every operator and
-// would slow them down.
-double step_flops(train::Stage& stage, const train::TrainerOptions& o) {
-  train::Batch batch;
-  for (int64_t i = 0; i < o.batch_size; ++i) batch.items.push_back(i % stage.num_train_items());
-  batch.step = o.steps + 1;
-  const auto alone = train::single_process();
-  batch.collective = alone.get();
-  for (auto& named : stage.modules()) named.second->train();
-  const FlopCounter counter;
-  train::StepResult result = [&] {
-    const model::PrecisionScope precision(o.precision, o.device);
-    return stage.train_step(batch);
-  }();
-  result.loss.backward();
-  return counter.flops();
-}
-
-// `bench train --stage S`: the stage's own training steps through the trainer (its data
-// path, loss, optimiser and, for several processes, its collectives), in a scratch run
-// directory; the first --warmup steps are not timed.
+// `bench train --stage S`: the stage's own training steps through the trainer, in a
+// scratch run directory (src/bench/training_benchmark.h).
 int run_bench_train(int argc, char** argv) {
   cxxopts::Options options(argv[0], "Training step time of one stage with the config's model and data.");
   add_config_options(options);
@@ -155,58 +128,18 @@ int run_bench_train(int argc, char** argv) {
   const auto entry = std::find_if(stages().begin(), stages().end(), [&](const StageEntry& e) { return e.name == name; });
   if (entry == stages().end())
     throw UsageError("--stage '" + name + "': expected tokenizer, mask, residual, length or evaluator");
-  const int64_t steps = args["steps"].as<int64_t>(), warmup = args["warmup"].as<int64_t>();
-  if (steps < 1 || warmup < 0) throw UsageError("--steps must be at least 1 and --warmup at least 0");
+  bench::TrainingBenchmarkOptions benchmark;
+  benchmark.steps = args["steps"].as<int64_t>();
+  benchmark.warmup = args["warmup"].as<int64_t>();
+  benchmark.profile = args["profile"].as<std::string>();
   const CommandContext context(args);
   const config::Config& c = context.config();
   std::unique_ptr<train::Stage> stage = entry->make(c, context.device());
-  train::TrainerOptions o = trainer_options(entry->settings, c, context.device());
-  o.steps = warmup + steps;
-  o.log_every = 1;
-  o.validate_every = 0;
-  o.checkpoint_every = o.steps;
-  o.keep_checkpoints = 1;
-  o.tensorboard = false;
-  const ScratchDirectory scratch("ms_bench_train_" + name);
-  train::Trainer trainer(*stage, o, scratch.path());
-  bench::OperatorProfile profile(args["profile"].as<std::string>());
-  trainer.train();
-  profile.write("step", static_cast<double>(o.steps));
-  // The bound: the step's products at the throughput of one large product in the run's
-  // precision, measured now on the run's device and threads.
-  const double flop_per_step = step_flops(*stage, o);
-  const double gflops = runtime::matmul_gflops(4096, 1024, 1024, c.precision, context.device(),
-                                                runtime::Products::kTraining);
-  const double bound_s = flop_per_step / (gflops * 1e9);
-
-  // Per-step lines of the timed steps: seconds = 1 / steps_per_s, frames = frames_per_s · seconds.
-  std::vector<double> seconds;
-  double frames = 0;
-  std::ifstream log(trainer.metrics_path());
-  for (std::string text; std::getline(log, text);) {
-    const auto line = nlohmann::json::parse(text);
-    if (line["split"] != "train" || line["step"].get<int64_t>() <= warmup) continue;
-    seconds.push_back(1.0 / line["steps_per_s"].get<double>());
-    frames += line["frames_per_s"].get<double>() * seconds.back();
-  }
-  const double total = std::accumulate(seconds.begin(), seconds.end(), 0.0);
-  std::sort(seconds.begin(), seconds.end());
-  nlohmann::json report = {{"stage", name},
-                           {"config", context.resolved().source},
-                           {"device", context.device().str()},
-                           {"precision", model::precision_name(c.precision)},
-                           {"threads", c.threads},
-                           {"thread_environment", bench::thread_environment()},
-                           {"batch_size", o.batch_size},
-                           {"steps", steps},
-                           {"seconds_per_step", total / static_cast<double>(seconds.size())},
-                           {"seconds_per_step_p50", seconds[seconds.size() / 2]},
-                           {"frames_per_s", frames / total},
-                           {"gflop_per_step", flop_per_step / 1e9},
-                           {"matmul_gflops_per_s", gflops},
-                           {"compute_bound_s", bound_s},
-                           {"p50_over_bound", seconds[seconds.size() / 2] / bound_s},
-                           {"peak_resident_mb", bench::peak_resident_mb()}};
+  nlohmann::json report =
+      bench::benchmark_training(*stage, trainer_options(entry->settings, c, context.device()), benchmark);
+  report["stage"] = name;
+  report["config"] = context.resolved().source;
+  report["threads"] = c.threads;
   print_and_save_json(report, args);
   return 0;
 }
