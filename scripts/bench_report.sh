@@ -23,8 +23,11 @@ ms=${MOTIONSTREAM:-build/motionstream}
 out=docs/performance.md
 threads=2
 quick=0
-labels=(main)
-binaries=("$ms")
+# The rows of "Kernels per build": the main binary, the same with every hand-written
+# kernel off (config `kernels: reference`), and each --build.
+labels=(main "main, kernels: reference")
+binaries=("$ms" "$ms")
+row_sets=("" "--set kernels=reference")
 
 fail() { echo "bench_report: $*" >&2; exit 1; }
 usage() { sed -n '4,9s/^# \{0,1\}//p' "$0" >&2; exit "${1:-2}"; }
@@ -33,7 +36,7 @@ while [ $# -gt 0 ]; do
     --out) [ $# -ge 2 ] || usage; out=$2; shift 2 ;;
     --threads) [[ ${2:-} =~ ^[1-9][0-9]*$ ]] || fail "--threads needs a positive number"; threads=$2; shift 2 ;;
     --build) [[ ${2:-} == ?*=?* ]] || fail "--build needs LABEL=BINARY"
-      labels+=("${2%%=*}"); binaries+=("${2#*=}"); shift 2 ;;
+      labels+=("${2%%=*}"); binaries+=("${2#*=}"); row_sets+=(""); shift 2 ;;
     --quick) quick=1; shift ;;
     -h | --help) usage 0 ;;
     *) echo "bench_report: unknown option '$1'" >&2; usage ;;
@@ -88,7 +91,7 @@ train_all() {
   local bin=$1 tag=$2 size=$3 run=$work/$2/run_$3 stage precision batch
   config_of "$size"
   quietly "$bin" train tokenizer "${config[@]}" --run-dir "$run" --set data.root="$work/synthetic" \
-    --set threads="$threads" --set train.tokenizer.steps=1 --set train.tokenizer.validate_every=0
+    --set threads="$threads" --set train.tokenizer.steps=1 --set train.tokenizer.validate_every=0 $extra
   for stage in $4; do
     batch=()
     [ "$size" = paper ] && [ "$stage" != tokenizer ] && batch=(--set "train.$stage.batch_size=64")
@@ -96,7 +99,7 @@ train_all() {
       echo "bench_report: $who: train $size $stage $precision" >&2
       quietly "$bin" bench train --stage "$stage" "${config[@]}" --run-dir "$run" --set data.root="$work/synthetic" \
         --set threads="$threads" --set precision="$precision" "${batch[@]}" --steps $steps --warmup $warmup \
-        --json "$work/$tag/train_${size}_${stage}_$precision.json"
+        --json "$work/$tag/train_${size}_${stage}_$precision.json" $extra
     done
   done
 }
@@ -107,7 +110,7 @@ stream_all() {
     for precision in $precisions; do
       echo "bench_report: $who: stream, $t threads, $precision" >&2
       quietly "$1" bench stream --instructions $instructions --set threads="$t" --set precision="$precision" \
-        --json "$work/$2/stream_${t}_$precision.json"
+        --json "$work/$2/stream_${t}_$precision.json" $extra
     done
   done
 }
@@ -117,6 +120,7 @@ quietly "$ms" synth --out "$work/synthetic" --clips 200 --sequences 0 --seed 3
 for i in "${!binaries[@]}"; do
   mkdir -p "$work/b$i"
   who=${labels[$i]}  # for the progress lines
+  extra=${row_sets[$i]}  # the row's settings, split into words where the commands take them
   if [ "$i" = 0 ]; then  # the whole suite
     train_all "$ms" b0 tiny "$stages"
     train_all "$ms" b0 paper "$stages"
@@ -216,11 +220,11 @@ block=$work/block.md
   echo
   echo "The same commands with each binary, $threads threads: \`bench stream\` as above; \`bench train\`, tiny config, as above."
   echo
-  echo "| build | LibTorch | oneDNN kernels | few-row kernels | stream p50 bfloat16 (s) | stream p50 float32 (s) | tiny tokenizer p50 bfloat16 (s) | tiny tokenizer p50 float32 (s) | tiny mask p50 bfloat16 (s) | tiny mask p50 float32 (s) |"
-  echo "|---|---|---|---|---|---|---|---|---|---|"
+  echo "| build | LibTorch | kernels | oneDNN kernels | few-row kernels | stream p50 bfloat16 (s) | stream p50 float32 (s) | tiny tokenizer p50 bfloat16 (s) | tiny tokenizer p50 float32 (s) | tiny mask p50 bfloat16 (s) | tiny mask p50 float32 (s) |"
+  echo "|---|---|---|---|---|---|---|---|---|---|---|"
   for i in "${!binaries[@]}"; do
     d=$work/b$i s=$work/b$i/stream_${threads}
-    echo "| ${labels[$i]} (\`${binaries[$i]}\`) | $(nested "${s}_bfloat16.json" libtorch) | $(nested "${s}_bfloat16.json" onednn_kernels) | $(nested "${s}_bfloat16.json" few_row_kernels) | $(field "${s}_bfloat16.json" latency_p50_s) | $(field "${s}_float32.json" latency_p50_s) | $(field "$d/train_tiny_tokenizer_bfloat16.json" seconds_per_step_p50) | $(field "$d/train_tiny_tokenizer_float32.json" seconds_per_step_p50) | $(field "$d/train_tiny_mask_bfloat16.json" seconds_per_step_p50) | $(field "$d/train_tiny_mask_float32.json" seconds_per_step_p50) |"
+    echo "| ${labels[$i]} (\`${binaries[$i]}\`) | $(nested "${s}_bfloat16.json" libtorch) | $(nested "${s}_bfloat16.json" kernels) | $(nested "${s}_bfloat16.json" onednn_kernels) | $(nested "${s}_bfloat16.json" few_row_kernels) | $(field "${s}_bfloat16.json" latency_p50_s) | $(field "${s}_float32.json" latency_p50_s) | $(field "$d/train_tiny_tokenizer_bfloat16.json" seconds_per_step_p50) | $(field "$d/train_tiny_tokenizer_float32.json" seconds_per_step_p50) | $(field "$d/train_tiny_mask_bfloat16.json" seconds_per_step_p50) | $(field "$d/train_tiny_mask_float32.json" seconds_per_step_p50) |"
   done
   echo
   echo "$end"

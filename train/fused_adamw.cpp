@@ -6,6 +6,7 @@
 #include <memory>
 #include <vector>
 
+#include "src/model/kernel_choice.h"
 #include "src/util/libtorch_compat.h"
 
 namespace ms::train {
@@ -89,7 +90,7 @@ torch::Tensor FusedAdamW::step(LossClosure closure) {
       compat::OptimizerStateKey key = compat::optimizer_state_key(p);
       const auto found = state_.find(key);
       auto* state = found == state_.end() ? nullptr : static_cast<AdamWParamState*>(found->second.get());
-      if (!fusable(p, options, state)) {
+      if (!model::kernels_enabled() || !fusable(p, options, state)) {
         torch::optim::AdamW::step();
         return loss;
       }

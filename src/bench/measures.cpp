@@ -7,6 +7,7 @@
 #include <cstdlib>
 
 #include "src/model/few_row_matmul.h"
+#include "src/model/kernel_choice.h"
 #include "src/model/onednn_kernels.h"
 #include "train/distributed.h"
 
@@ -35,7 +36,11 @@ nlohmann::json thread_environment() {
 }
 
 nlohmann::json build_facts() {
+  std::string kernels;
+  for (const auto& [name, value] : model::kKernelChoices)
+    if (value == model::kernels_in_use()) kernels = name;
   return {{"libtorch", TORCH_VERSION},
+          {"kernels", kernels},
           {"onednn_kernels", model::PackedMatmul::available()},
           {"few_row_kernels", model::FewRowMatmul::supported()},
           {"nccl", train::nccl_built()},

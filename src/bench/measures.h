@@ -18,8 +18,9 @@ double peak_resident_mb();
 // each name with its value, or null where unset.
 nlohmann::json thread_environment();
 
-// What the binary was built with: LibTorch's version, whether the oneDNN and few-row CPU
-// kernels are compiled in and usable on this CPU, NCCL, CUDA devices seen.
+// What the binary was built with and runs: LibTorch's version, the config's `kernels`,
+// whether the oneDNN and few-row CPU kernels are compiled in and run (usable on this CPU
+// and allowed by `kernels`), NCCL, CUDA devices seen.
 nlohmann::json build_facts();
 
 }  // namespace ms::bench

@@ -3,6 +3,7 @@
 #include <filesystem>
 
 #include "src/cli/process_policy.h"
+#include "src/model/kernel_choice.h"
 #include "src/model/precision.h"
 #include "src/pipeline/text_to_motion.h"
 #include "src/util/error.h"
@@ -46,6 +47,7 @@ CommandContext::CommandContext(const cxxopts::ParseResult& args, const std::vect
     : resolved_(load_config(args, extra)), device_(resolve_device(resolved_.config.device)) {
   resolved_.config.precision = model::usable_precision(resolved_.config.precision, device_);
   configure_command_threads(resolved_.config.threads, resolved_.config.threads, resolved_.config.precision);
+  model::use_kernels(resolved_.config.kernels);
   seed_everything(resolved_.config.seed);
 }
 

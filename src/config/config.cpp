@@ -58,6 +58,10 @@ void declare(Config& c, Schema& s) {
                "Forward passes of training and inference: float32, or bfloat16 autocast (float32 weights, optimiser "
                "state, losses, softmax, layer norms and codebook distances); float32 where the device has no fast "
                "bfloat16.");
+  s.add_choice("kernels", &c.kernels, model::kKernelChoices,
+               "The hand-written CPU kernels: auto (where the build and the CPU support them), reference (LibTorch's "
+               "operators only) or cpu (as auto; an error on a CPU without AVX-512 BF16): docs/performance.md, "
+               "\"CPU kernels\".");
   s.add<int64_t>("threads", &c.threads,
                  "Intra-op CPU threads (and OpenBLAS's). More pay for paper-size models, hardly for the tiny ones: "
                  "docs/performance.md, \"Threads\".",

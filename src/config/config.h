@@ -16,6 +16,7 @@
 #include "eval/evaluator_options.h"
 #include "src/data/data_options.h"
 #include "src/model/generation_options.h"
+#include "src/model/kernel_options.h"
 #include "src/model/precision_options.h"
 #include "src/model/tokenizer_options.h"
 #include "src/model/transformer_options.h"
@@ -58,6 +59,7 @@ struct Config {
   std::string run_dir = "runs/humanml3d";
   std::string device = "auto";  // auto | cpu | cuda[:N]
   model::Precision precision = model::Precision::kFloat32;
+  model::Kernels kernels = model::Kernels::kAuto;
   int64_t threads = 1;
   int64_t seed = 1234;
   Data data;

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "src/model/few_row_matmul.h"
+#include "src/model/kernel_choice.h"
 #include "src/model/kernel_team.h"
 #include "src/model/precision.h"
 #include "src/model/text_features.h"
@@ -189,7 +190,7 @@ TextFeatures repeat_twice(const TextFeatures& f) {
 }  // namespace
 
 torch::Tensor lowest_scored(const torch::Tensor& scores, const torch::Tensor& count, const torch::Tensor& target) {
-  if (!scores.is_cpu() || scores.scalar_type() != torch::kFloat || !scores.is_contiguous())
+  if (!scores.is_cpu() || scores.scalar_type() != torch::kFloat || !scores.is_contiguous() || !kernels_enabled())
     return ranks(scores).lt(count) & target;
   const int64_t b = scores.size(0), length = scores.size(1);
   const torch::Tensor counts = count.to(torch::kInt64).expand({b, 1}).contiguous(),
@@ -245,7 +246,7 @@ torch::Tensor sample_codes(const torch::Tensor& logits_in, const SamplingOptions
   // top_k_rows.
   // Where logits tie at the k-th value, exactly k of them are kept.
   torch::Tensor kept = logits, index;
-  if (k < codes && logits.is_cpu() && logits.scalar_type() == torch::kFloat) {
+  if (k < codes && logits.is_cpu() && logits.scalar_type() == torch::kFloat && kernels_enabled()) {
     std::vector<int64_t> sizes = logits.sizes().vec();
     sizes.back() = k;
     std::tie(kept, index) = top_k_rows(logits.reshape({-1, codes}).contiguous(), k);

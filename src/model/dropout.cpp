@@ -8,6 +8,8 @@
 #include <limits>
 #include <type_traits>
 
+#include "src/model/kernel_choice.h"
+
 #if defined(__x86_64__)
 #include "src/model/avx512_math.h"
 #endif
@@ -102,7 +104,7 @@ torch::Tensor fast_dropout(const torch::Tensor& x, double p, bool training) {
   if (!training || p == 0) return x;
   if (p == 1) return x * 0;
   // CUDA's own kernel already draws its mask in parallel (Philox): only the CPU's is slow.
-  if (!x.device().is_cpu()) return torch::dropout(x, p, training);
+  if (!x.device().is_cpu() || !kernels_enabled()) return torch::dropout(x, p, training);
   // One draw from LibTorch's default generator seeds the stream (reproducible from the seed).
   const uint64_t seed = static_cast<uint64_t>(
       torch::randint(std::numeric_limits<int64_t>::max(), {1}, torch::TensorOptions().dtype(torch::kInt64))

@@ -8,6 +8,7 @@
 #include <string>
 #include <utility>
 
+#include "src/model/kernel_choice.h"
 #include "src/model/kernel_team.h"
 
 namespace ms::model {
@@ -124,11 +125,13 @@ void run_tile(int64_t rows, const TileArguments& arguments) { kTiles[static_cast
 
 }  // namespace
 
-bool FewRowMatmul::supported() {
+bool FewRowMatmul::cpu_has_instructions() {
   static const bool has = __builtin_cpu_supports("avx512bf16") && __builtin_cpu_supports("avx512bw") &&
                           __builtin_cpu_supports("avx512vl");
   return has;
 }
+
+bool FewRowMatmul::supported() { return cpu_has_instructions() && kernels_enabled(); }
 
 }  // namespace ms::model
 
@@ -137,6 +140,7 @@ namespace ms::model {
 namespace {
 void run_tile(int64_t, const TileArguments&) { throw std::logic_error("FewRowMatmul: no kernels on this architecture"); }
 }  // namespace
+bool FewRowMatmul::cpu_has_instructions() { return false; }
 bool FewRowMatmul::supported() { return false; }
 }  // namespace ms::model
 #endif

@@ -20,8 +20,11 @@ class FewRowMatmul {
  public:
   static constexpr int64_t kMaxRows = 64;
 
-  // Whether this CPU runs the kernels (AVX-512 BF16).
+  // Whether the kernels run: this CPU has AVX-512 BF16 and the config's `kernels` allows
+  // them (model/kernel_choice.h).
   static bool supported();
+  // Whether this CPU has the instructions, whatever the config.
+  static bool cpu_has_instructions();
 
   // `weight` (N, K) bfloat16 values (row-major, as uint16 bits), `bias` N float32 or null.
   FewRowMatmul(const uint16_t* weight, const float* bias, int64_t n, int64_t k);

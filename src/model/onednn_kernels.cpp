@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "src/model/few_row_matmul.h"
+#include "src/model/kernel_choice.h"
 #endif
 
 namespace ms::model {
@@ -231,7 +232,7 @@ bool PackedMatmul::is_current() const {
   return true;
 }
 
-bool PackedMatmul::available() { return true; }
+bool PackedMatmul::available() { return kernels_enabled(); }
 
 namespace {
 

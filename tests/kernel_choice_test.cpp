@@ -1,0 +1,165 @@
+// config `kernels` (src/model/kernel_choice.h): `reference` turns every hand-written CPU
+// kernel off, and then the models run on LibTorch's operators alone; with the kernels
+// (`auto`) each model's bfloat16 inference pass equals that reference path's within
+// bfloat16 rounding, on 1 and on 2 threads. Training's pieces fall back too: dropout takes
+// LibTorch's mask and the optimizer AdamW's own step.
+#include "src/model/kernel_choice.h"
+
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include <utility>
+
+#include "src/model/decoding.h"
+#include "src/model/dropout.h"
+#include "src/model/few_row_matmul.h"
+#include "src/model/inference_weights.h"
+#include "src/model/mask_transformer.h"
+#include "src/model/onednn_kernels.h"
+#include "src/model/precision.h"
+#include "src/model/residual_transformer.h"
+#include "src/model/tokenizer.h"
+#include "src/util/error.h"
+#include "tests/test_support.h"
+#include "train/fused_adamw.h"
+
+namespace ms::model {
+namespace {
+
+const c10::Device kCpu(c10::kCPU);
+
+// The choice for one scope, the previous one restored after.
+struct KernelsScope {
+  explicit KernelsScope(Kernels choice) : before(kernels_in_use()) { use_kernels(choice); }
+  ~KernelsScope() { use_kernels(before); }
+  Kernels before;
+};
+
+double relative_difference(const torch::Tensor& a, const torch::Tensor& b) {
+  const torch::Tensor x = a.to(torch::kFloat), y = b.to(torch::kFloat);
+  return ((x - y).norm() / y.norm()).item<double>();
+}
+
+TEST(KernelChoice, ReferenceTurnsEveryKernelOffAndAutoBackOn) {
+  {
+    const KernelsScope reference(Kernels::kReference);
+    EXPECT_FALSE(kernels_enabled());
+    EXPECT_FALSE(FewRowMatmul::supported());
+    EXPECT_FALSE(PackedMatmul::available());
+    EXPECT_EQ(PackedMatmul::for_inference(torch::randn({8, 8}), torch::Tensor()), nullptr);
+  }
+  EXPECT_EQ(kernels_in_use(), Kernels::kAuto);
+  EXPECT_EQ(FewRowMatmul::supported(), FewRowMatmul::cpu_has_instructions());
+  if (FewRowMatmul::cpu_has_instructions()) {
+    const KernelsScope cpu(Kernels::kCpu);
+    EXPECT_TRUE(FewRowMatmul::supported());
+  } else {
+    EXPECT_THROW(use_kernels(Kernels::kCpu), UsageError);
+  }
+}
+
+TransformerOptions backbone() {
+  return TransformerOptions().width(64).layers(2).heads(4).ffn_width(128).dropout(0.0).compression(2).max_tokens(24)
+      .text_width(32).text_pooled_dim(16);
+}
+
+// Under `choice`: a model built from `seed`, its products' weights stored for bfloat16
+// inference, then `run` on 1 and on 2 threads; with the kernel time each took.
+struct Outputs {
+  torch::Tensor one, two;
+  double kernel_seconds = 0;
+};
+
+template <typename Build, typename Run>
+Outputs infer(Kernels choice, const Build& build, const Run& run) {
+  const KernelsScope scope(choice);
+  torch::manual_seed(7);
+  auto model = build();
+  model->eval();
+  torch::NoGradGuard no_grad;
+  const PrecisionScope bfloat16(Precision::kBFloat16, kCpu);
+  store_matmul_weights_for_inference(*model, Precision::kBFloat16);
+  const double before = kernel_seconds_on_this_thread();
+  auto [one, two] = test::on_one_then_two_threads([&] { return run(model).to(torch::kFloat); });
+  return {one, two, kernel_seconds_on_this_thread() - before};
+}
+
+// The kernels ran (where this CPU has them) and their result is the reference path's
+// within bfloat16 rounding, on either thread count; the reference ran no kernel.
+void expect_parity(const Outputs& reference, const Outputs& kernels) {
+  EXPECT_EQ(reference.kernel_seconds, 0);
+  EXPECT_TRUE(torch::equal(reference.one, reference.two));
+  if (FewRowMatmul::cpu_has_instructions() || PackedMatmul::available()) EXPECT_GT(kernels.kernel_seconds, 0);
+  EXPECT_LT(relative_difference(kernels.one, reference.one), 0.01);
+  EXPECT_LT(relative_difference(kernels.two, reference.one), 0.01);
+  EXPECT_TRUE(torch::equal(kernels.one, kernels.two));
+}
+
+TextFeatures random_text() {
+  torch::manual_seed(11);
+  TextFeatures f;
+  f.pooled = torch::randn({2, 16});
+  f.tokens = torch::randn({2, 6, 32});
+  f.padding_mask = torch::arange(6).unsqueeze(0).ge(torch::tensor({int64_t{4}, int64_t{6}}).unsqueeze(1));
+  return f;
+}
+
+TEST(KernelChoice, TheMaskTransformersLogitsOnTheKernelsAreTheReferencePaths) {
+  const TextFeatures text = random_text();
+  const torch::Tensor ids = torch::randint(32, {2, 16}, torch::kInt64), memory = torch::tensor({int64_t{0}, int64_t{4}});
+  const auto build = [] { return MaskTransformer(MaskTransformerOptions().codebook_size(32).backbone(backbone())); };
+  const auto run = [&](MaskTransformer& m) { return m(ids, memory, m->backbone->encode_text(text)); };
+  expect_parity(infer(Kernels::kReference, build, run), infer(Kernels::kAuto, build, run));
+}
+
+TEST(KernelChoice, TheResidualTransformersLogitsOnTheKernelsAreTheReferencePaths) {
+  const TextFeatures text = random_text();
+  const torch::Tensor codes = torch::randint(32, {2, 3, 16}, torch::kInt64), memory = torch::tensor({int64_t{0}, int64_t{4}});
+  const torch::Tensor padding = torch::zeros({2, 16}, torch::kBool), one_layer = torch::tensor({int64_t{2}, int64_t{2}});
+  const auto build = [] {
+    return ResidualTransformer(ResidualTransformerOptions().codebook_size(32).num_quantizers(3).backbone(backbone()));
+  };
+  const auto run = [&](ResidualTransformer& r) {
+    return r(codes, one_layer, memory, padding, r->backbone->encode_text(text));
+  };
+  expect_parity(infer(Kernels::kReference, build, run), infer(Kernels::kAuto, build, run));
+}
+
+TEST(KernelChoice, TheTokenizersStreamedDecodingOnTheKernelsIsTheReferencePaths) {
+  torch::manual_seed(3);
+  const torch::Tensor codes = torch::randint(64, {1, 3, 8}, torch::kInt64);
+  const auto build = [] {
+    TokenizerOptions o;
+    o.conv().input_dim(12).width(64).code_dim(64).dropout(0.0);
+    o.quantizer().num_quantizers(3).codebook_size(64).quantizer_dropout_prob(0.0);
+    return Tokenizer(o);
+  };
+  const auto run = [&](Tokenizer& t) {
+    DecoderState state;
+    return torch::cat({t->detokenize_stream(codes.narrow(2, 0, 3), state), t->detokenize_stream(codes.narrow(2, 3, 5), state)},
+                      1);
+  };
+  expect_parity(infer(Kernels::kReference, build, run), infer(Kernels::kAuto, build, run));
+}
+
+TEST(KernelChoice, TrainingFallsBackToLibTorchsDropoutAndAdamW) {
+  const torch::Tensor x = torch::ones({64, 64});
+  const KernelsScope reference(Kernels::kReference);
+  torch::manual_seed(5);
+  const torch::Tensor ours = fast_dropout(x, 0.3, true);
+  torch::manual_seed(5);
+  EXPECT_TRUE(torch::equal(ours, torch::dropout(x, 0.3, true)));
+
+  const auto one_step = [](auto& optimizer, torch::Tensor& p) {
+    p.mutable_grad() = torch::linspace(-1, 1, p.numel()).view_as(p);
+    optimizer.step();
+    return p.detach().clone();
+  };
+  torch::Tensor a = torch::ones({4, 8}, torch::requires_grad()), b = torch::ones({4, 8}, torch::requires_grad());
+  train::FusedAdamW fused({a}, torch::optim::AdamWOptions(1e-2).weight_decay(0.1));
+  torch::optim::AdamW plain({b}, torch::optim::AdamWOptions(1e-2).weight_decay(0.1));
+  for (int step = 0; step < 3; ++step) EXPECT_TRUE(torch::equal(one_step(fused, a), one_step(plain, b)));
+}
+
+}  // namespace
+}  // namespace ms::model
