@@ -235,11 +235,11 @@ TEST(Decoding, MemoryTokensAreNeverChangedAndDecodingIsDeterministic) {
   EXPECT_TRUE(once[1].narrow(0, 4, 10).lt(kCodes).all().item<bool>());
 
   torch::Tensor codes = torch::randint(kCodes, {2, 3, 14}, torch::kInt64);
-  const torch::Tensor positions = torch::arange(14).unsqueeze(0);
-  const torch::Tensor target = positions.ge(4) & positions.lt(4 + lengths.unsqueeze(1));
+  const TokenLayout layout =
+      TokenLayout::of(torch::full({2}, 4, torch::kInt64), lengths, residual->options.backbone().compression());
+  ASSERT_EQ(layout.length(), 14);
   const torch::Tensor before = codes.clone();
-  codes = decode_residual_layers(residual, guidance_context(residual->backbone, text), codes, torch::full({2}, 4, torch::kInt64),
-                                 positions.ge(4 + lengths.unsqueeze(1)), target, GenerationOptions{});
+  codes = decode_residual_layers(residual, guidance_context(residual->backbone, text), codes, layout, GenerationOptions{});
   EXPECT_TRUE(codes.narrow(2, 0, 4).equal(before.narrow(2, 0, 4)));  // memory: every layer kept
   EXPECT_TRUE(codes.select(1, 0).equal(before.select(1, 0)));        // layer 0 is the input
 }
@@ -255,8 +255,8 @@ TEST(Decoding, TwoThreadsDecodeTheCodesOfOne) {
   const text::TextFeatures text = random_text(2);
   const torch::Tensor memory = torch::randint(kCodes, {2, 3, 4}, torch::kInt64);
   const torch::Tensor lengths = torch::tensor({7, 10}, torch::kInt64);
-  const torch::Tensor positions = torch::arange(14).unsqueeze(0);
-  const torch::Tensor target = positions.ge(4) & positions.lt(4 + lengths.unsqueeze(1));
+  const TokenLayout layout =
+      TokenLayout::of(torch::full({2}, 4, torch::kInt64), lengths, residual->options.backbone().compression());
   const auto decode = [&](Precision precision) {
     torch::InferenceMode inference;
     const PrecisionScope scope(precision, c10::Device(c10::kCPU));
@@ -265,8 +265,7 @@ TEST(Decoding, TwoThreadsDecodeTheCodesOfOne) {
     codes.narrow(2, 0, 4).copy_(memory);
     codes.select(1, 0).copy_(
         decode_base_layer(mask, guidance_context(mask->backbone, text), memory.select(1, 0), lengths, GenerationOptions{}));
-    return decode_residual_layers(residual, guidance_context(residual->backbone, text), codes,
-                                  torch::full({2}, 4, torch::kInt64), positions.ge(4 + lengths.unsqueeze(1)), target,
+    return decode_residual_layers(residual, guidance_context(residual->backbone, text), codes, layout,
                                   GenerationOptions{});
   };
   const auto [float32, float32_two] = test::on_one_then_two_threads([&] { return decode(Precision::kFloat32); });
@@ -277,7 +276,7 @@ TEST(Decoding, TwoThreadsDecodeTheCodesOfOne) {
                                                                       test::TwoThreads::kOnARunningKernelTeam);
   EXPECT_TRUE(bfloat16_two.equal(bfloat16));
   // Every layer drawn at every target position: no [MASK] left.
-  EXPECT_TRUE(float32.masked_select(target.unsqueeze(1).expand_as(float32)).lt(kCodes).all().item<bool>());
+  EXPECT_TRUE(float32.masked_select(layout.target.unsqueeze(1).expand_as(float32)).lt(kCodes).all().item<bool>());
 }
 
 TEST(ResidualTransformer, OutputProjectionIsTheInputEmbeddingTensor) {
@@ -416,6 +415,22 @@ TEST(LengthEstimator, LearnsADistributionOverTokenCountsFromText) {
   const torch::Tensor probabilities = torch::softmax(length(texts), -1);
   EXPECT_TRUE(probabilities.sum(-1).allclose(torch::ones({3})));
   EXPECT_TRUE(probabilities.argmax(-1).equal(counts));
+}
+
+TEST(TokenLayout, RowsAreMemoryThenTargetThenPaddingToAMultipleOfR) {
+  EXPECT_EQ(padded_to_compression(9, 4), 12);
+  EXPECT_EQ(padded_to_compression(8, 4), 8);
+  EXPECT_EQ(padded_to_compression(0, 4), 0);
+  EXPECT_EQ(padded_to_compression(5, 1), 5);
+  const TokenLayout layout = TokenLayout::of(torch::tensor({int64_t{0}, int64_t{4}}), torch::tensor({int64_t{3}, int64_t{5}}), 4);
+  ASSERT_EQ(layout.length(), 12);  // the longer row ends at 9
+  const torch::Tensor positions = torch::arange(12);
+  EXPECT_TRUE(layout.target[0].equal(positions.lt(3)));
+  EXPECT_TRUE(layout.padding[0].equal(positions.ge(3)));
+  EXPECT_TRUE(layout.target[1].equal(positions.ge(4) & positions.lt(9)));
+  EXPECT_TRUE(layout.padding[1].equal(positions.ge(9)));
+  EXPECT_TRUE(layout.memory_lengths.equal(torch::tensor({int64_t{0}, int64_t{4}})));
+  EXPECT_EQ(TokenLayout::of(torch::zeros({0}, torch::kInt64), torch::zeros({0}, torch::kInt64), 2).length(), 0);
 }
 
 TEST(TokenBatch, LaysOutMemoryTargetAndPadding) {

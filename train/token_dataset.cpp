@@ -9,6 +9,7 @@
 #include "src/data/normalization.h"
 #include "src/data/packed.h"
 #include "src/motion/eigen_torch.h"
+#include "src/model/token_layout.h"
 #include "src/util/error.h"
 #include "src/util/files.h"
 #include "src/util/hash.h"
@@ -169,7 +170,7 @@ TokenBatch make_batch(const TokenDataset& data, const std::vector<int64_t>& indi
     int64_t memory_begin, target_begin, target_end;
   };
   std::vector<Choice> choices;
-  int64_t longest = 0;
+  std::vector<int64_t> memory_lengths, target_lengths;
   TokenBatch batch;
   const auto uniform = [](int64_t n) { return torch::randint(n, {1}, torch::kInt64).item<int64_t>(); };
   for (int64_t index : indices) {
@@ -186,20 +187,19 @@ TokenBatch make_batch(const TokenDataset& data, const std::vector<int64_t>& indi
     }
     const int64_t target_end = std::min(length, split + o.max_target_tokens);
     choices.push_back({&item, split - memory, split, target_end});
-    longest = std::max(longest, memory + target_end - split);
+    memory_lengths.push_back(memory);
+    target_lengths.push_back(target_end - split);
   }
-  const int64_t padded = (longest + r - 1) / r * r;
-  batch.codes = torch::zeros({b, q, padded}, torch::kInt64);
-  batch.memory_lengths = torch::empty({b}, torch::kInt64);
-  batch.target = torch::zeros({b, padded}, torch::kBool);
-  batch.padding = torch::ones({b, padded}, torch::kBool);
+  const model::TokenLayout layout =
+      model::TokenLayout::of(torch::tensor(memory_lengths, torch::kInt64), torch::tensor(target_lengths, torch::kInt64), r);
+  batch.codes = torch::zeros({b, q, layout.length()}, torch::kInt64);
+  batch.memory_lengths = layout.memory_lengths;
+  batch.target = layout.target;
+  batch.padding = layout.padding;
   for (int64_t i = 0; i < b; ++i) {
     const Choice& ch = choices[static_cast<size_t>(i)];
-    const int64_t memory = ch.target_begin - ch.memory_begin, total = ch.target_end - ch.memory_begin;
+    const int64_t total = ch.target_end - ch.memory_begin;
     batch.codes[i].narrow(1, 0, total).copy_(ch.item->codes.narrow(1, ch.memory_begin, total));
-    batch.memory_lengths[i] = memory;
-    batch.target[i].narrow(0, memory, total - memory).fill_(true);
-    batch.padding[i].narrow(0, 0, total).fill_(false);
   }
   return batch;
 }

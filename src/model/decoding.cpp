@@ -303,20 +303,19 @@ TextContext guidance_context(ConditionedTransformer& backbone, const TextFeature
 
 torch::Tensor decode_base_layer(MaskTransformer& model, const TextContext& text, const torch::Tensor& memory,
                                 const torch::Tensor& target_lengths, const GenerationOptions& options) {
-  const int64_t b = target_lengths.size(0), m = memory.size(1), r = model->options.backbone().compression();
-  const int64_t longest = target_lengths.max().item<int64_t>();
-  const int64_t length = (m + longest + r - 1) / r * r;
+  const int64_t b = target_lengths.size(0), m = memory.size(1);
   const auto long_options = target_lengths.options();
-  const torch::Tensor positions = torch::arange(length, long_options).unsqueeze(0);
-  const torch::Tensor target = positions.ge(m) & positions.lt(m + target_lengths.unsqueeze(1));
+  const TokenLayout tokens =
+      TokenLayout::of(torch::full({b}, m, long_options), target_lengths, model->options.backbone().compression());
+  const int64_t length = tokens.length();
+  const torch::Tensor& target = tokens.target;
   torch::Tensor ids = torch::full({b, length}, model->options.pad_id(), long_options);
   ids.narrow(1, 0, m).copy_(memory);
-  const torch::Tensor memory_lengths_2 = torch::full({2 * b}, m, long_options);
   // The first iteration masks every target position, which holds [MASK] or a code from
   // then on: the positions the model reads as padding (ids == [PAD]) stay those after the
   // target, and one layout serves every pass.
-  const torch::Tensor padding = positions.ge(m + target_lengths.unsqueeze(1));
-  const SequenceLayout layout = model->backbone->layout(memory_lengths_2, torch::cat({padding, padding}));
+  const SequenceLayout layout = model->backbone->layout(torch::cat({tokens.memory_lengths, tokens.memory_lengths}),
+                                                        torch::cat({tokens.padding, tokens.padding}));
   // MoMask's schedule: at iteration t, round(cos(π p / 2) · n) positions masked, at least
   // 1, at progress p = t / (M - 1) (its linspace(0, 1, M): 0 for M = 1, all masked).
   std::vector<float> cosines;
@@ -345,18 +344,18 @@ torch::Tensor decode_base_layer(MaskTransformer& model, const TextContext& text,
 }
 
 torch::Tensor decode_residual_layers(ResidualTransformer& model, const TextContext& text, torch::Tensor codes,
-                                     const torch::Tensor& memory_lengths, const torch::Tensor& padding,
-                                     const torch::Tensor& target, const GenerationOptions& options) {
+                                     const TokenLayout& tokens, const GenerationOptions& options) {
   const int64_t b = codes.size(0), q = codes.size(1);
-  const torch::Tensor memory_lengths_2 = torch::cat({memory_lengths, memory_lengths});
-  const SequenceLayout layout = model->backbone->layout(memory_lengths_2, torch::cat({padding, padding}));
+  const torch::Tensor memory_lengths_2 = torch::cat({tokens.memory_lengths, tokens.memory_lengths});
+  const SequenceLayout layout = model->backbone->layout(memory_lengths_2, torch::cat({tokens.padding, tokens.padding}));
   run_few_row_work(layout.added, 2 * b * codes.size(2), [&] {
     for (int64_t k = 1; k < q; ++k) {
       const torch::Tensor layers = torch::full({2 * b}, k, codes.options());
       const torch::Tensor both =
           model->forward_with_layout(torch::cat({codes, codes}), layers, memory_lengths_2, layout, text);
       const torch::Tensor current = codes.select(1, k);
-      current.copy_(draw_guided_codes(both, options.residual_guidance, options.sampling, target, current, false).codes);
+      current.copy_(
+          draw_guided_codes(both, options.residual_guidance, options.sampling, tokens.target, current, false).codes);
     }
   });
   return codes;

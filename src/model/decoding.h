@@ -9,6 +9,7 @@
 #include "src/model/generation_options.h"
 #include "src/model/mask_transformer.h"
 #include "src/model/residual_transformer.h"
+#include "src/model/token_layout.h"
 
 namespace ms::model {
 
@@ -55,10 +56,10 @@ TextContext guidance_context(ConditionedTransformer& backbone, const TextFeature
 torch::Tensor decode_base_layer(MaskTransformer& model, const TextContext& text, const torch::Tensor& memory,
                                 const torch::Tensor& target_lengths, const GenerationOptions& options);
 
-// Layers 1..Q-1 for `codes` (B, Q, L) whose layer 0 is filled (memory positions: every
-// layer); `target` (B, L) bool marks the positions to fill. Returns the filled codes.
+// Layers 1..Q-1 for `codes` (B, Q, L) laid out as `layout` (L its length), whose layer 0
+// is filled (memory positions: every layer); the layout's target positions are filled.
+// Returns the filled codes.
 torch::Tensor decode_residual_layers(ResidualTransformer& model, const TextContext& text, torch::Tensor codes,
-                                     const torch::Tensor& memory_lengths, const torch::Tensor& padding,
-                                     const torch::Tensor& target, const GenerationOptions& options);
+                                     const TokenLayout& layout, const GenerationOptions& options);
 
 }  // namespace ms::model

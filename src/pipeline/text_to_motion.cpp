@@ -114,22 +114,19 @@ torch::Tensor TextToMotion::generate_codes(const std::vector<std::string>& capti
   // The residual transformer sees memory + target padded to its own R, not the mask
   // transformer's padding: its size depends on its own options only, so a variant with
   // another mask R shares it.
-  const int64_t r = residual_->options.backbone().compression();
-  const int64_t length = (m + lengths.max().item<int64_t>() + r - 1) / r * r;
+  const model::TokenLayout tokens = model::TokenLayout::of(torch::full({b}, m, lengths.options()), lengths,
+                                                          residual_->options.backbone().compression());
+  const int64_t length = tokens.length();
   const int64_t copied = std::min(length, base.size(1));
   torch::Tensor codes = torch::zeros({b, q, length}, lengths.options());
   codes.narrow(2, 0, m).copy_(memory_codes);
   const torch::Tensor first_layer = base.narrow(1, 0, copied);
   codes.select(1, 0).narrow(1, 0, copied).copy_(first_layer.masked_fill(first_layer.ge(mask_->options.codebook_size()), 0));
-  const torch::Tensor positions = torch::arange(length, lengths.options()).unsqueeze(0);
-  const torch::Tensor target = positions.ge(m) & positions.lt(m + lengths.unsqueeze(1));
-  const torch::Tensor padding = positions.ge(m + lengths.unsqueeze(1));
   const text::TextFeatures residual_text = residual_text_.get() == mask_text_.get() ? mask_text : residual_text_->encode(captions);
   const model::TextContext residual_context = model::guidance_context(residual_->backbone, residual_text);
   take_lap(&CodeTiming::text_s);
-  codes = model::decode_residual_layers(residual_, residual_context, codes, torch::full({b}, m, lengths.options()),
-                                        padding, target, config_.generate);
-  codes = codes.masked_fill(padding.unsqueeze(1), 0);
+  codes = model::decode_residual_layers(residual_, residual_context, codes, tokens, config_.generate);
+  codes = codes.masked_fill(tokens.padding.unsqueeze(1), 0);
   take_lap(&CodeTiming::residual_layers_s);
   return codes;
 }

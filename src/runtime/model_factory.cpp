@@ -2,6 +2,7 @@
 
 #include <filesystem>
 
+#include "src/model/token_layout.h"
 #include "src/text/text_encoder.h"
 
 namespace ms::runtime {
@@ -10,8 +11,7 @@ namespace {
 
 model::TransformerOptions backbone(const config::Config& c, model::TransformerOptions options,
                                    const text::TextEncoder& text) {
-  const int64_t r = options.compression();
-  const int64_t target = (max_target_tokens(c) + r - 1) / r * r;
+  const int64_t target = model::padded_to_compression(max_target_tokens(c), options.compression());
   return options.max_tokens(c.generate.memory_tokens + target)
       .text_width(text.width())
       .text_pooled_dim(text.pooled_dim());

@@ -1,5 +1,7 @@
 #include "src/stream/compute_bound.h"
 
+#include "src/model/token_layout.h"
+
 namespace ms::stream {
 
 double first_frame_macs(const config::Config& c, int64_t text_tokens, int64_t tokens, int64_t memory,
@@ -10,7 +12,7 @@ double first_frame_macs(const config::Config& c, int64_t text_tokens, int64_t to
   const auto transformer = [&](const model::TransformerOptions& t, double passes, bool residual) {
     const double r = static_cast<double>(t.compression()), d = static_cast<double>(t.width()),
                  f = static_cast<double>(t.ffn_width());
-    const double length = static_cast<double>((memory + tokens + t.compression() - 1) / t.compression() * t.compression());
+    const double length = static_cast<double>(model::padded_to_compression(memory + tokens, t.compression()));
     const double n = length / r, k = static_cast<double>(c.tokenizer.quantizer().codebook_size());
     const bool cross = t.condition() == model::ConditionMode::kCrossAttention;
     double block = 4 * n * d * d + 2 * n * n * d + 2 * n * d * f;   // self-attention, FFN
