@@ -200,6 +200,8 @@ TEST(Config, KeysAreListedAsTheyWouldBeWritten) {
   EXPECT_NE(keys.find("(a list of integers, default [])"), std::string::npos);
   EXPECT_NE(keys.find("tokenizer.codebook_mode  (one of ema | loss, default ema)"), std::string::npos);
   EXPECT_EQ(keys.find("0.98999"), std::string::npos);
+  EXPECT_NE(keys.find("data.fps  (a number, default 20.0)"), std::string::npos);  // not 2e+01
+  EXPECT_NE(keys.find("data.feat_bias  (a number, default 5.0)"), std::string::npos);
   // The resolved YAML writes numbers the same way, and reads back to the same values.
   const Resolved r = load("", {"train.mask.lr=0.0003", "generate.top_k_fraction=0.15"});
   EXPECT_NE(r.yaml.find("top_k_fraction: 0.15\n"), std::string::npos);

@@ -67,6 +67,7 @@ TEST(DataCli, BenchReportsBothLoadTimesAsJson) {
   EXPECT_GT(json.at("load_packed_s").get<double>(), 0.0);
   EXPECT_NEAR(json.at("folder_over_packed").get<double>(),
               json.at("load_folder_s").get<double>() / json.at("load_packed_s").get<double>(), 1e-9);
+  EXPECT_TRUE(json.at("build").contains("libtorch"));  // as every bench command's JSON
   EXPECT_EQ(test::run_cli("bench data --clips 0").exit_code, 2);
 }
 

@@ -1,6 +1,5 @@
 #include "src/bench/training_benchmark.h"
 
-#include <algorithm>
 #include <fstream>
 #include <numeric>
 #include <vector>
@@ -68,20 +67,19 @@ nlohmann::json benchmark_training(train::Stage& stage, train::TrainerOptions o, 
     seconds.push_back(1.0 / line["steps_per_s"].get<double>());
     frames += line["frames_per_s"].get<double>() * seconds.back();
   }
-  const double total = std::accumulate(seconds.begin(), seconds.end(), 0.0);
-  std::sort(seconds.begin(), seconds.end());
+  const double total = std::accumulate(seconds.begin(), seconds.end(), 0.0), p50 = percentile(seconds, 0.5);
   return {{"device", o.device.str()},
           {"precision", model::precision_name(o.precision)},
           {"thread_environment", thread_environment()},
           {"batch_size", o.batch_size},
           {"steps", options.steps},
           {"seconds_per_step", total / static_cast<double>(seconds.size())},
-          {"seconds_per_step_p50", seconds[seconds.size() / 2]},
+          {"seconds_per_step_p50", p50},
           {"frames_per_s", frames / total},
           {"gflop_per_step", flop_per_step / 1e9},
           {"matmul_gflops_per_s", gflops},
           {"compute_bound_s", bound_s},
-          {"p50_over_bound", seconds[seconds.size() / 2] / bound_s},
+          {"p50_over_bound", p50 / bound_s},
           {"peak_resident_mb", peak_resident_mb()}};
 }
 

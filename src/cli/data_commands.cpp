@@ -94,7 +94,7 @@ int run_bench(int argc, char** argv) {
             << folder_cold_s / packed_cold_s << "x   (folder / packed)\n"
             << "  (write folder " << value("write_folder_s") << " s, pack " << value("pack_s") << " s, file "
             << value("packed_bytes") / 1e6 << " MB)" << std::endl;
-  save_json_if_asked(result, args);
+  save_json_if_asked(with_build_facts(result), args);
   return 0;
 }
 

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <charconv>
+#include <cmath>
 #include <filesystem>
 #include <regex>
 #include <sstream>
@@ -72,14 +73,16 @@ std::string to_text(const T& v) {
   if constexpr (std::is_same_v<T, bool>) return v ? "true" : "false";
   else if constexpr (std::is_same_v<T, std::string>) return v;
   else if constexpr (std::is_same_v<T, double>) {
-    // The shortest text that reads back as the same double: 0.99, not 0.98999999999999999.
+    // The shortest text that reads back as the same double: 0.99, not 0.98999999999999999;
+    // and 20, not 2e+01, where the value is of a size written out in full.
+    const bool plain = v == 0 || (std::abs(v) >= 1e-4 && std::abs(v) < 1e15);
     std::string s;
     for (int precision = 1; precision <= 17; ++precision) {
       std::ostringstream out;
       out.precision(precision);
       out << v;
       s = out.str();
-      if (std::strtod(s.c_str(), nullptr) == v) break;
+      if (std::strtod(s.c_str(), nullptr) == v && (!plain || s.find('e') == std::string::npos)) break;
     }
     // Keep a float a float when read back ("1" would still parse, but say what it is).
     if (s.find_first_of(".eEn") == std::string::npos) s += ".0";
