@@ -98,12 +98,15 @@ Headings headings_of(const fs::path& md) {
 struct Findings {
   std::vector<std::string> broken;
   int checked = 0;
+  std::map<fs::path, Headings> headings;  // of each Markdown file cited so far, read once
 };
 
 // A cited heading: an exact heading text or an anchor, of a Markdown file that exists.
 void check_heading(const fs::path& md, const std::string& heading, bool is_anchor, const std::string& where,
                    Findings& findings) {
-  const Headings headings = headings_of(md);
+  auto cached = findings.headings.find(md);
+  if (cached == findings.headings.end()) cached = findings.headings.emplace(md, headings_of(md)).first;
+  const Headings& headings = cached->second;
   const bool found = is_anchor ? headings.anchors.count(heading) > 0 : headings.texts.count(heading) > 0;
   if (!found)
     findings.broken.push_back(where + ": " + md.filename().string() + " has no heading " +
@@ -306,8 +309,9 @@ TEST(DocsLinks, TheCheckerFindsEveryKindOfBreakage) {
 TEST(DocsLinks, EveryLinkAnchorAndPathOfTheDocsResolves) {
   const fs::path root = ms::test::source_dir();
   Findings findings;
-  check_links(root, markdown_of(root), findings);
-  check_code_span_paths(root, markdown_of(root), findings);
+  const std::vector<fs::path> markdown = markdown_of(root);
+  check_links(root, markdown, findings);
+  check_code_span_paths(root, markdown, findings);
   std::cout << "[ checked  ] " << findings.checked << " links and paths in README.md and docs/\n";
   EXPECT_TRUE(findings.broken.empty()) << listed(findings.broken);
   EXPECT_GT(findings.checked, 100);  // the docs link into each other and name their files

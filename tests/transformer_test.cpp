@@ -441,24 +441,24 @@ TEST(TokenBatch, LaysOutMemoryTargetAndPadding) {
   for (int trial = 0; trial < 50; ++trial) {
     const train::TokenBatch b = train::make_batch(data, {0, 1}, {1.0, 4, 2, 49});
     for (int64_t i = 0; i < 2; ++i) {
-      const int64_t m = b.memory_lengths[i].item<int64_t>();
+      const int64_t m = b.layout.memory_lengths[i].item<int64_t>();
       EXPECT_EQ(m % 2, 0);
       EXPECT_GE(m, 2);
       EXPECT_LE(m, 4);
-      EXPECT_EQ(b.target[i].narrow(0, 0, m).sum().item<int64_t>(), 0);
-      EXPECT_TRUE((b.target[i] | b.padding[i]).narrow(0, m, b.codes.size(2) - m).all().item<bool>());
+      EXPECT_EQ(b.layout.target[i].narrow(0, 0, m).sum().item<int64_t>(), 0);
+      EXPECT_TRUE((b.layout.target[i] | b.layout.padding[i]).narrow(0, m, b.codes.size(2) - m).all().item<bool>());
     }
     EXPECT_EQ(b.codes.size(2) % 2, 0);
     // Item 1: memory ends where its context ends, the target is the rest (6 tokens).
-    const int64_t m1 = b.memory_lengths[1].item<int64_t>();
-    EXPECT_EQ(b.target[1].sum().item<int64_t>(), 6);
+    const int64_t m1 = b.layout.memory_lengths[1].item<int64_t>();
+    EXPECT_EQ(b.layout.target[1].sum().item<int64_t>(), 6);
     EXPECT_EQ(b.codes[1][0][m1].item<int64_t>(), 106);
     EXPECT_EQ(b.codes[1][1][m1 - 1].item<int64_t>(), 117);
     EXPECT_TRUE(b.captions[1] == "b" || b.captions[1] == "c");
   }
   const train::TokenBatch none = train::make_batch(data, {0}, {0.0, 4, 2, 8});
-  EXPECT_EQ(none.memory_lengths[0].item<int64_t>(), 0);
-  EXPECT_EQ(none.target[0].sum().item<int64_t>(), 8);  // capped at max_target_tokens
+  EXPECT_EQ(none.layout.memory_lengths[0].item<int64_t>(), 0);
+  EXPECT_EQ(none.layout.target[0].sum().item<int64_t>(), 8);  // capped at max_target_tokens
 }
 
 }  // namespace

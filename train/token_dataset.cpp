@@ -190,12 +190,9 @@ TokenBatch make_batch(const TokenDataset& data, const std::vector<int64_t>& indi
     memory_lengths.push_back(memory);
     target_lengths.push_back(target_end - split);
   }
-  const model::TokenLayout layout =
+  batch.layout =
       model::TokenLayout::of(torch::tensor(memory_lengths, torch::kInt64), torch::tensor(target_lengths, torch::kInt64), r);
-  batch.codes = torch::zeros({b, q, layout.length()}, torch::kInt64);
-  batch.memory_lengths = layout.memory_lengths;
-  batch.target = layout.target;
-  batch.padding = layout.padding;
+  batch.codes = torch::zeros({b, q, batch.layout.length()}, torch::kInt64);
   for (int64_t i = 0; i < b; ++i) {
     const Choice& ch = choices[static_cast<size_t>(i)];
     const int64_t total = ch.target_end - ch.memory_begin;

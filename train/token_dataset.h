@@ -22,6 +22,7 @@
 #include <vector>
 
 #include "src/config/config.h"
+#include "src/model/token_layout.h"
 
 namespace ms::train {
 
@@ -44,10 +45,8 @@ struct TokenDataset {
 TokenDataset load_token_dataset(const config::Config& config, const std::string& split, const c10::Device& device);
 
 struct TokenBatch {
-  torch::Tensor codes;           // (B, Q, L), 0 at padding
-  torch::Tensor memory_lengths;  // (B)
-  torch::Tensor target;          // (B, L) bool: target positions
-  torch::Tensor padding;         // (B, L) bool
+  torch::Tensor codes;        // (B, Q, L), 0 at padding
+  model::TokenLayout layout;  // memory lengths, target and padding positions
   std::vector<std::string> captions;
 };
 

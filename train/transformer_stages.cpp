@@ -53,9 +53,7 @@ TokenBatch TokenStage::batch(const TokenDataset& data, const std::vector<int64_t
   if (!with_memory) options.memory_prob = 0;
   TokenBatch b = make_batch(data, items, options);
   b.codes = b.codes.to(device_);
-  b.memory_lengths = b.memory_lengths.to(device_);
-  b.target = b.target.to(device_);
-  b.padding = b.padding.to(device_);
+  b.layout = b.layout.to(device_);
   return b;
 }
 
@@ -105,11 +103,11 @@ MaskStage::MaskStage(const config::Config& config, const c10::Device& device)
 
 std::pair<torch::Tensor, torch::Tensor> MaskStage::loss_and_accuracy(const TokenBatch& b, bool drop_condition) {
   const auto& o = model_->options;
-  const torch::Tensor ids = b.codes.select(1, 0).masked_fill(b.padding, o.pad_id());
-  const model::MaskedTokens corrupted = model::corrupt_for_training(ids, b.target, o.codebook_size(), o.mask_id());
+  const torch::Tensor ids = b.codes.select(1, 0).masked_fill(b.layout.padding, o.pad_id());
+  const model::MaskedTokens corrupted = model::corrupt_for_training(ids, b.layout.target, o.codebook_size(), o.mask_id());
   const model::TextContext text =
       condition(model_->backbone, b.captions, drop_condition ? config_.mask.condition_drop() : 0.0);
-  const torch::Tensor logits = model_(corrupted.input, b.memory_lengths, text);
+  const torch::Tensor logits = model_(corrupted.input, b.layout.memory_lengths, text);
   return classification(logits.index({corrupted.loss_mask}), ids.index({corrupted.loss_mask}));
 }
 
@@ -139,9 +137,9 @@ std::pair<torch::Tensor, torch::Tensor> ResidualStage::loss_and_accuracy(const T
   const torch::Tensor layers = torch::randint(1, q, {n}, long_options);  // one random layer per sample
   const model::TextContext text =
       condition(model_->backbone, b.captions, drop_condition ? config_.residual.condition_drop() : 0.0);
-  const torch::Tensor logits = model_(b.codes, layers, b.memory_lengths, b.padding, text);
+  const torch::Tensor logits = model_(b.codes, layers, b.layout.memory_lengths, b.layout.padding, text);
   const torch::Tensor truth = b.codes.index({torch::arange(n, long_options), layers});  // (B, L)
-  return classification(logits.index({b.target}), truth.index({b.target}));
+  return classification(logits.index({b.layout.target}), truth.index({b.layout.target}));
 }
 
 StepResult ResidualStage::train_step(const Batch& batch) {
@@ -164,7 +162,7 @@ LengthStage::LengthStage(const config::Config& config, const c10::Device& device
 }
 
 std::pair<torch::Tensor, torch::Tensor> LengthStage::loss_and_accuracy(const TokenBatch& b) {
-  const torch::Tensor tokens = b.target.sum(1).clamp_max(model_->options.max_tokens());
+  const torch::Tensor tokens = b.layout.target.sum(1).clamp_max(model_->options.max_tokens());
   return classification(model_(text_->encode(b.captions).pooled), tokens);
 }
 

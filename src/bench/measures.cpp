@@ -9,6 +9,7 @@
 #include "src/model/few_row_matmul.h"
 #include "src/model/kernel_choice.h"
 #include "src/model/onednn_kernels.h"
+#include "src/util/choice_names.h"
 #include "train/distributed.h"
 
 namespace ms::bench {
@@ -36,11 +37,8 @@ nlohmann::json thread_environment() {
 }
 
 nlohmann::json build_facts() {
-  std::string kernels;
-  for (const auto& [name, value] : model::kKernelChoices)
-    if (value == model::kernels_in_use()) kernels = name;
   return {{"libtorch", TORCH_VERSION},
-          {"kernels", kernels},
+          {"kernels", *choice_name(model::kKernelChoices, model::kernels_in_use())},
           {"onednn_kernels", model::PackedMatmul::available()},
           {"few_row_kernels", model::FewRowMatmul::supported()},
           {"nccl", train::nccl_built()},

@@ -3,9 +3,6 @@
 #include "src/bench/eval_benchmark.h"
 #include "src/cli/bench_output.h"
 #include "src/cli/command_context.h"
-#include "src/cli/process_policy.h"
-#include "src/model/kernel_choice.h"
-#include "src/model/precision.h"
 #include "src/util/compute_settings.h"
 #include "src/util/error.h"
 #include "src/util/files.h"
@@ -32,9 +29,7 @@ int run_bench_eval(int argc, char** argv) {
   const config::Resolved resolved = load_benchmark_config(args, "run_dir=" + scratch.path().string());
   config::Config c = resolved.config;
   const c10::Device device = resolve_device(c.device);
-  c.precision = model::usable_precision(c.precision, device);
-  configure_command_threads(c.threads, c.threads, c.precision);
-  model::use_kernels(c.kernels);
+  configure_process(c, device, c.threads);
   bench::EvalBenchmarkOptions eval_options;
   eval_options.motions = args["motions"].as<int>();
   if (args.count("repeats")) {

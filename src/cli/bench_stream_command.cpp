@@ -3,9 +3,6 @@
 #include "src/bench/stream_benchmark.h"
 #include "src/cli/bench_output.h"
 #include "src/cli/command_context.h"
-#include "src/cli/process_policy.h"
-#include "src/model/kernel_choice.h"
-#include "src/model/precision.h"
 #include "src/util/compute_settings.h"
 #include "src/util/files.h"
 
@@ -15,10 +12,8 @@ namespace {
 int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args) {
   config::Config c = resolved.config;
   const c10::Device device = resolve_device(c.device);
-  c.precision = model::usable_precision(c.precision, device);
   const int64_t blas_threads = args.count("blas-threads") ? args["blas-threads"].as<int64_t>() : c.threads;
-  configure_command_threads(c.threads, blas_threads, c.precision);
-  model::use_kernels(c.kernels);
+  configure_process(c, device, blas_threads);
   bench::StreamBenchmarkOptions options;
   options.instructions = args["instructions"].as<int64_t>();
   options.seconds = args["seconds"].as<double>();

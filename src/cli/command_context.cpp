@@ -43,11 +43,15 @@ config::Resolved load_benchmark_config(const cxxopts::ParseResult& args, const s
   return config::load(paper, sets);
 }
 
+void configure_process(config::Config& c, const c10::Device& device, int64_t blas_threads) {
+  c.precision = model::usable_precision(c.precision, device);
+  configure_command_threads(c.threads, blas_threads, c.precision);
+  model::use_kernels(c.kernels);
+}
+
 CommandContext::CommandContext(const cxxopts::ParseResult& args, const std::vector<std::string>& extra)
     : resolved_(load_config(args, extra)), device_(resolve_device(resolved_.config.device)) {
-  resolved_.config.precision = model::usable_precision(resolved_.config.precision, device_);
-  configure_command_threads(resolved_.config.threads, resolved_.config.threads, resolved_.config.precision);
-  model::use_kernels(resolved_.config.kernels);
+  configure_process(resolved_.config, device_, resolved_.config.threads);
   seed_everything(resolved_.config.seed);
 }
 

@@ -29,6 +29,11 @@ config::Resolved load_config(const cxxopts::ParseResult& args, const std::vector
 // ("run_dir=...") comes last: a benchmark never writes into a user's run directory.
 config::Resolved load_benchmark_config(const cxxopts::ParseResult& args, const std::string& scratch_run);
 
+// What a command sets up for the process from its config: the precision fitted to
+// `device` (written back into `c`), the thread counts and libgomp's policy for them
+// (OpenBLAS's pool sized `blas_threads`), and the CPU kernels (`kernels`).
+void configure_process(config::Config& c, const c10::Device& device, int64_t blas_threads);
+
 class CommandContext {
  public:
   // Loads the config, resolves the device and the precision it can run (config() holds

@@ -16,6 +16,8 @@
 #include <utility>
 #include <vector>
 
+#include "src/util/choice_names.h"
+
 namespace ms::config {
 
 // What a value must satisfy beyond its type.
@@ -79,8 +81,7 @@ template <typename E>
 void Schema::add_choice(const std::string& key, E* field, const std::vector<std::pair<std::string, E>>& names,
                         const std::string& help) {
   const auto name_of = [names, key](E value) {
-    for (const auto& [name, v] : names)
-      if (v == value) return name;
+    if (const std::string* name = choice_name(names, value)) return *name;
     throw std::logic_error("config option " + key + ": a value without a name");
   };
   auto option = std::make_unique<Option>();

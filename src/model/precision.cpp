@@ -9,6 +9,7 @@
 #include <regex>
 #include <sstream>
 
+#include "src/util/choice_names.h"
 #include "src/util/libtorch_compat.h"
 
 namespace ms::model {
@@ -25,9 +26,8 @@ bool products_in_bfloat16(const at::Tensor& input) {
 }
 
 std::string precision_name(Precision precision) {
-  for (const auto& [name, value] : kPrecisions)
-    if (value == precision) return name;
-  return "unknown";
+  const std::string* name = choice_name(kPrecisions, precision);
+  return name ? *name : "unknown";
 }
 
 bool cpuinfo_has_fast_bfloat16(const std::string& cpuinfo) {

@@ -22,6 +22,7 @@ struct TokenLayout {
   // L is the shortest multiple of `compression` that holds the longest row.
   static TokenLayout of(const torch::Tensor& memory_lengths, const torch::Tensor& target_lengths, int64_t compression);
   int64_t length() const { return target.size(1); }
+  TokenLayout to(const c10::Device& device) const { return {memory_lengths.to(device), target.to(device), padding.to(device)}; }
 };
 
 }  // namespace ms::model
