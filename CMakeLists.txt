@@ -112,9 +112,14 @@ ms_layer(ms_motion src/motion ms_util)
 ms_layer(ms_data src/data ms_motion)
 ms_layer(ms_synth src/synth ms_data)
 ms_layer(ms_export src/export ms_motion)
+# The model: plain LibTorch modules, in folders by what the paper names (one library).
 ms_layer(ms_model src/model ms_util)
+file(GLOB MS_MODEL_PARTS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/model/*/*.cpp)
+target_sources(ms_model PRIVATE ${MS_MODEL_PARTS})
+# The CPU kernels: a backend for the model's passes (src/kernels/cpu_backend.h).
+ms_layer(ms_kernels src/kernels ms_model)
 # oneDNN's C++ API (Debian's libdnnl-dev: the library Debian's LibTorch itself runs on)
-# packs inference weights once (src/model/onednn_kernels.h). Only with the system LibTorch,
+# packs inference weights once (src/kernels/onednn_kernels.h). Only with the system LibTorch,
 # which links that same library (an official LibTorch carries its own oneDNN), and only
 # oneDNN 2's API (Debian 12's 2.7; Debian 13's 3.x changed it). Without it, products go
 # through LibTorch: -DMS_ONEDNN=OFF chooses that path anywhere.
@@ -135,12 +140,12 @@ elseif(NOT Torch_DIR MATCHES "^/usr/lib/")
 elseif(NOT MS_DNNL_MAJOR STREQUAL "2")
   message(STATUS "oneDNN kernels off: they are written for oneDNN 2's API, found ${MS_DNNL_MAJOR}; inference products through LibTorch")
 else()
-  set_source_files_properties(${PROJECT_SOURCE_DIR}/src/model/onednn_kernels.cpp PROPERTIES
+  set_source_files_properties(${PROJECT_SOURCE_DIR}/src/kernels/onednn_kernels.cpp PROPERTIES
     COMPILE_DEFINITIONS MS_HAVE_ONEDNN=1 SKIP_PRECOMPILE_HEADERS ON)
   if(NOT MS_DNNL_INCLUDE_DIR STREQUAL "/usr/include")
-    set_property(SOURCE ${PROJECT_SOURCE_DIR}/src/model/onednn_kernels.cpp APPEND PROPERTY INCLUDE_DIRECTORIES ${MS_DNNL_INCLUDE_DIR})
+    set_property(SOURCE ${PROJECT_SOURCE_DIR}/src/kernels/onednn_kernels.cpp APPEND PROPERTY INCLUDE_DIRECTORIES ${MS_DNNL_INCLUDE_DIR})
   endif()
-  target_link_libraries(ms_model PUBLIC ${MS_DNNL_LIBRARY})
+  target_link_libraries(ms_kernels PUBLIC ${MS_DNNL_LIBRARY})
   message(STATUS "oneDNN ${MS_DNNL_MAJOR} ${MS_DNNL_LIBRARY}: inference products on packed weights")
 endif()
 ms_layer(ms_text src/text ms_model ms_data)
@@ -150,19 +155,19 @@ ms_layer(ms_runtime src/runtime ms_config ms_text ms_model ms_data)
 ms_layer(ms_pipeline src/pipeline ms_runtime)
 ms_layer(ms_stream src/stream ms_pipeline ms_export)
 ms_layer(ms_eval eval ms_stream)
-ms_layer(ms_train train ms_eval)
+ms_layer(ms_train train ms_eval ms_kernels)
 ms_layer(ms_bench src/bench ms_train)
 # The optimizer's one-pass update vectorises only where sqrt need not set errno. It and
 # dropout's mask split their loops over LibTorch's OpenMP threads (at::parallel_for runs
 # its body on one thread in code compiled without OpenMP), and so do the inference
-# kernels, through the kernel team (src/model/kernel_team.h). They skip the precompiled
+# kernels, through the kernel team (src/kernels/kernel_team.h). They skip the precompiled
 # header, compiled without these flags.
 set_source_files_properties(${PROJECT_SOURCE_DIR}/train/fused_adamw.cpp PROPERTIES
   COMPILE_OPTIONS "-fno-math-errno;${MS_OPENMP_FLAGS}" SKIP_PRECOMPILE_HEADERS ON)
-set_source_files_properties(${PROJECT_SOURCE_DIR}/src/model/dropout.cpp ${PROJECT_SOURCE_DIR}/src/model/kernel_team.cpp
+set_source_files_properties(${PROJECT_SOURCE_DIR}/src/kernels/fast_dropout.cpp ${PROJECT_SOURCE_DIR}/src/kernels/kernel_team.cpp
   PROPERTIES COMPILE_OPTIONS "${MS_OPENMP_FLAGS}" SKIP_PRECOMPILE_HEADERS ON)
 if(MS_OPENMP_FLAGS)
-  target_link_libraries(ms_model PUBLIC ${OpenMP_CXX_LIBRARIES})  # the runtime only: no flag on other files
+  target_link_libraries(ms_kernels PUBLIC ${OpenMP_CXX_LIBRARIES})  # the runtime only: no flag on other files
 endif()
 target_link_libraries(ms_train PUBLIC protobuf::libprotobuf)
 # What this LibTorch offers where its API changed (src/util/libtorch_compat.h), by compiling
@@ -259,7 +264,7 @@ if(BUILD_TESTING)
   endif()
   # The fuzz targets too: tests/fuzz_corpus_test.cpp runs them on their committed corpora.
   file(GLOB MS_FUZZ_TARGET_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tests/fuzz/*_fuzz.cpp)
-  add_executable(motionstream_tests ${MS_TEST_SOURCES} ${MS_FUZZ_TARGET_SOURCES})
+  add_executable(motionstream_tests ${MS_TEST_SOURCES} ${MS_FUZZ_TARGET_SOURCES} ${PROJECT_SOURCE_DIR}/tests/kernels_environment.cpp)
   target_link_libraries(motionstream_tests PRIVATE ms_bench ms_synth ms_experiment $<TARGET_NAME_IF_EXISTS:ms_serve>
     GTest::gtest_main)
   target_precompile_headers(motionstream_tests REUSE_FROM ms_util)

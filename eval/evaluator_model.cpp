@@ -1,7 +1,7 @@
 #include "eval/evaluator_model.h"
 
-#include "src/model/layer_norm.h"
-#include "src/model/precision.h"
+#include "src/model/nn/layer_norm.h"
+#include "src/model/nn/precision.h"
 
 namespace ms::eval {
 

@@ -11,7 +11,7 @@
 #include "eval/evaluator.h"
 #include "src/data/dataset.h"
 #include "src/data/normalization.h"
-#include "src/model/tokenizer.h"
+#include "src/model/vq/tokenizer.h"
 
 namespace ms::eval {
 

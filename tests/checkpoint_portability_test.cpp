@@ -15,8 +15,8 @@
 #include <type_traits>
 #include <vector>
 
-#include "src/model/mask_transformer.h"
-#include "src/model/tokenizer.h"
+#include "src/model/transformer/mask_transformer.h"
+#include "src/model/vq/tokenizer.h"
 #include "src/motion/skeleton.h"
 #include "src/runtime/checkpoint.h"
 #include "src/runtime/model_factory.h"

@@ -19,10 +19,10 @@
 #include <vector>
 
 #include "eval/evaluator_model.h"
-#include "src/model/length_estimator.h"
-#include "src/model/mask_transformer.h"
-#include "src/model/residual_transformer.h"
-#include "src/model/tokenizer.h"
+#include "src/model/transformer/length_estimator.h"
+#include "src/model/transformer/mask_transformer.h"
+#include "src/model/transformer/residual_transformer.h"
+#include "src/model/vq/tokenizer.h"
 #include "src/motion/skeleton.h"
 #include "src/runtime/checkpoint.h"
 #include "src/runtime/model_factory.h"

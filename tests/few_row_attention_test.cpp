@@ -1,8 +1,8 @@
-// The few-row attention kernels (src/model/few_row_attention.h): softmax(scale · q · kᵀ +
+// The few-row attention kernels (src/kernels/few_row_attention.h): softmax(scale · q · kᵀ +
 // bias) · v per (batch row, head), read through the strides of a packed projection and
 // written with the heads merged, against the float64 attention of the bfloat16 operands;
 // and MultiheadAttention's inference path on them against its float32 path.
-#include "src/model/few_row_attention.h"
+#include "src/kernels/few_row_attention.h"
 
 #include <gtest/gtest.h>
 #include <torch/torch.h>
@@ -10,14 +10,17 @@
 #include <cmath>
 #include <limits>
 
-#include "src/model/attention.h"
-#include "src/model/few_row_matmul.h"
-#include "src/model/precision.h"
+#include "src/model/inference_weights.h"
+#include "src/model/nn/attention.h"
+#include "src/kernels/few_row_matmul.h"
+#include "src/model/nn/precision.h"
 #include "tests/bfloat16_products.h"
 #include "tests/test_support.h"
 
-namespace ms::model {
+namespace ms::kernels {
 namespace {
+
+using namespace ms::model;
 
 HeadRows rows_of(const torch::Tensor& x) {  // (B, H, rows, D) bfloat16 view
   return {reinterpret_cast<const uint16_t*>(x.data_ptr()), x.stride(0), x.stride(1), x.stride(2)};
@@ -136,8 +139,7 @@ TEST(FewRowAttention, GivesMultiheadAttentionsInferenceItsFloat32Output) {
   padding.index_put_({0, 8}, true);
   const torch::Tensor hidden = padding_bias(padding, torch::kFloat);
   const torch::Tensor self_float32 = attention(x, x, causal), cross_float32 = attention(x, context, hidden);
-  attention->pack_for_inference();
-  attention->out_proj->pack_for_inference();
+  model::store_matmul_weights_for_inference(*attention, Precision::kBFloat16);
   const PrecisionScope bfloat16(Precision::kBFloat16, torch::kCPU);
   const auto relative_error = [](const torch::Tensor& got, const torch::Tensor& expected) {
     return ((got.to(torch::kFloat) - expected).norm() / expected.norm()).item<double>();
@@ -149,4 +151,4 @@ TEST(FewRowAttention, GivesMultiheadAttentionsInferenceItsFloat32Output) {
 }
 
 }  // namespace
-}  // namespace ms::model
+}  // namespace ms::kernels

@@ -1,30 +1,26 @@
-// A transformer block's inference pass on the few-row kernels (src/model/few_row_block.h):
+// A transformer block's inference pass on the few-row kernels (src/kernels/few_row_block.h):
 // the bits of the block's tensor path, which runs the same kernels operator by operator,
 // for the mask and residual transformers' blocks and CLIP's; within bfloat16's precision
 // of the float32 block; and left to the tensor path where gradients are recorded or there
 // are more rows than the kernels take.
-#include "src/model/few_row_block.h"
+#include "src/kernels/few_row_block.h"
 
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
-#include "src/model/conditioned_transformer.h"
-#include "src/model/few_row_matmul.h"
+#include "src/model/transformer/conditioned_transformer.h"
+#include "src/kernels/few_row_matmul.h"
 #include "src/model/inference_weights.h"
-#include "src/model/precision.h"
+#include "src/model/nn/precision.h"
 #include "src/text/text_transformer.h"
 
-namespace ms::model {
+namespace ms::kernels {
 namespace {
+
+using namespace ms::model;
 
 double relative_error(const torch::Tensor& got, const torch::Tensor& expected) {
   return ((got.to(torch::kFloat) - expected).norm() / expected.norm()).item<double>();
-}
-
-FewRowBlock parts_of(TransformerBlockImpl& block, const torch::Tensor& self_bias, const KeyValue* cross,
-                     const torch::Tensor& cross_bias) {
-  return {block.norm_self.get(), block.self_attention.get(), self_bias, block.norm_cross.get(), block.cross_attention.get(),
-          cross, cross_bias, block.norm_ffn.get(), block.ffn[0]->as<Linear>(), Epilogue::kGelu, block.ffn[3]->as<Linear>()};
 }
 
 TEST(FewRowBlock, GivesTheTransformerBlocksTensorPathBitForBit) {
@@ -49,7 +45,9 @@ TEST(FewRowBlock, GivesTheTransformerBlocksTensorPathBitForBit) {
   const PrecisionScope bfloat16(Precision::kBFloat16, torch::kCPU);
   const KeyValue cross = block->cross_attention->project_key_value(context);
   const torch::Tensor hidden = padding_bias(padding, cross.keys.scalar_type());
-  const torch::Tensor got = run_on_few_row_kernels(parts_of(*block, causal, &cross, hidden), x);
+  ASSERT_TRUE(block->prepared_block) << "prepared by the kernel backend";
+  const FewRowBlock& kernels = dynamic_cast<const FewRowBlock&>(*block->prepared_block);
+  const torch::Tensor got = kernels.run(x, causal, &cross, hidden);
   ASSERT_TRUE(got.defined()) << "24 rows of 128 on packed weights: the kernels take it";
 
   // The tensor path, operator by operator.
@@ -65,9 +63,9 @@ TEST(FewRowBlock, GivesTheTransformerBlocksTensorPathBitForBit) {
   // Not for more rows than the kernels take, nor where gradients are recorded.
   const torch::Tensor many = torch::randn({3, 22, 128});  // 66 rows
   const KeyValue cross3 = block->cross_attention->project_key_value(torch::randn({3, 9, 128}));
-  EXPECT_FALSE(run_on_few_row_kernels(parts_of(*block, causal_bias(22, torch::kFloat), &cross3, {}), many).defined());
+  EXPECT_FALSE(kernels.run(many, causal_bias(22, torch::kFloat), &cross3, {}).defined());
   torch::GradMode::set_enabled(true);
-  EXPECT_FALSE(run_on_few_row_kernels(parts_of(*block, causal, &cross, hidden), x.clone().requires_grad_()).defined());
+  EXPECT_FALSE(kernels.run(x.clone().requires_grad_(), causal, &cross, hidden).defined());
   torch::GradMode::set_enabled(false);
 }
 
@@ -79,9 +77,8 @@ TEST(FewRowBlock, GivesClipsBlockItsTensorPathBitForBit) {
   const torch::Tensor x = torch::randn({1, 9, 64}), causal = causal_bias(9, torch::kFloat);
   store_matmul_weights_for_inference(*block, Precision::kBFloat16);
   const PrecisionScope bfloat16(Precision::kBFloat16, torch::kCPU);
-  const FewRowBlock parts{block->ln_1.get(), block->attn.get(), causal, nullptr, nullptr, nullptr, {},
-                          block->ln_2.get(), block->mlp->c_fc.get(), Epilogue::kQuickGelu, block->mlp->c_proj.get()};
-  const torch::Tensor got = run_on_few_row_kernels(parts, x);
+  ASSERT_TRUE(block->prepared_block) << "prepared by the kernel backend";
+  const torch::Tensor got = block->prepared_block->run(x, causal, nullptr, {});
   ASSERT_TRUE(got.defined());
   const torch::Tensor h = block->ln_1->forward_for_products(x);
   const torch::Tensor y = block->attn(h, h, causal, x);
@@ -90,4 +87,4 @@ TEST(FewRowBlock, GivesClipsBlockItsTensorPathBitForBit) {
 }
 
 }  // namespace
-}  // namespace ms::model
+}  // namespace ms::kernels

@@ -1,7 +1,7 @@
-// The few-row bfloat16 kernels (src/model/few_row_matmul.h): x · Wᵀ + b of the bfloat16
+// The few-row bfloat16 kernels (src/kernels/few_row_matmul.h): x · Wᵀ + b of the bfloat16
 // operands summed in float32, through each epilogue, for every tile height, column
 // remainder and odd K, on one thread or split over two.
-#include "src/model/few_row_matmul.h"
+#include "src/kernels/few_row_matmul.h"
 
 #include <gtest/gtest.h>
 #include <torch/torch.h>
@@ -9,12 +9,14 @@
 #include <cstring>
 #include <vector>
 
-#include "src/model/kernel_team.h"
+#include "src/kernels/kernel_team.h"
 #include "tests/bfloat16_products.h"
 #include "tests/test_support.h"
 
-namespace ms::model {
+namespace ms::kernels {
 namespace {
+
+using namespace ms::model;
 
 // bfloat16 bits of a float32 tensor, rounded to nearest even as LibTorch rounds.
 std::vector<uint16_t> bits(const torch::Tensor& x) {
@@ -114,4 +116,4 @@ TEST(FewRowMatmul, GivesTheSameValuesOnTwoThreadsAndKeepsTheWeightExactly) {
 }
 
 }  // namespace
-}  // namespace ms::model
+}  // namespace ms::kernels

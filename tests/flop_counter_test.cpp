@@ -5,7 +5,7 @@
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
-#include "src/model/precision.h"
+#include "src/model/nn/precision.h"
 
 namespace ms {
 namespace {

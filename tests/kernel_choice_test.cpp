@@ -1,30 +1,32 @@
-// config `kernels` (src/model/kernel_choice.h): `reference` turns every hand-written CPU
+// config `kernels` (src/kernels/kernel_choice.h): `reference` turns every hand-written CPU
 // kernel off, and then the models run on LibTorch's operators alone; with the kernels
 // (`auto`) each model's bfloat16 inference pass equals that reference path's within
 // bfloat16 rounding, on 1 and on 2 threads. Training's pieces fall back too: dropout takes
 // LibTorch's mask and the optimizer AdamW's own step.
-#include "src/model/kernel_choice.h"
+#include "src/kernels/kernel_choice.h"
 
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
 #include <utility>
 
-#include "src/model/decoding.h"
-#include "src/model/dropout.h"
-#include "src/model/few_row_matmul.h"
+#include "src/model/transformer/decoding.h"
+#include "src/model/nn/dropout.h"
+#include "src/kernels/few_row_matmul.h"
 #include "src/model/inference_weights.h"
-#include "src/model/mask_transformer.h"
-#include "src/model/onednn_kernels.h"
-#include "src/model/precision.h"
-#include "src/model/residual_transformer.h"
-#include "src/model/tokenizer.h"
+#include "src/model/transformer/mask_transformer.h"
+#include "src/kernels/onednn_kernels.h"
+#include "src/model/nn/precision.h"
+#include "src/model/transformer/residual_transformer.h"
+#include "src/model/vq/tokenizer.h"
 #include "src/util/error.h"
 #include "tests/test_support.h"
 #include "train/fused_adamw.h"
 
 namespace ms::model {
 namespace {
+
+using namespace ms::kernels;
 
 const c10::Device kCpu(c10::kCPU);
 
@@ -146,7 +148,7 @@ TEST(KernelChoice, TrainingFallsBackToLibTorchsDropoutAndAdamW) {
   const torch::Tensor x = torch::ones({64, 64});
   const KernelsScope reference(Kernels::kReference);
   torch::manual_seed(5);
-  const torch::Tensor ours = fast_dropout(x, 0.3, true);
+  const torch::Tensor ours = model::dropout(x, 0.3, true);
   torch::manual_seed(5);
   EXPECT_TRUE(torch::equal(ours, torch::dropout(x, 0.3, true)));
 

@@ -1,9 +1,9 @@
-// src/model/kernel_team.h: inside a team, kernel_parallel_for splits a range as
+// src/kernels/kernel_team.h: inside a team, kernel_parallel_for splits a range as
 // at::parallel_for does, over the team's threads; errors in a chunk or in the span come
 // out where they were asked for and leave the team usable; LibTorch operators and nested
 // teams run on the calling thread; the caller runs the chunks of a thread that is not
 // running, each once; without a team it is at::parallel_for.
-#include "src/model/kernel_team.h"
+#include "src/kernels/kernel_team.h"
 
 #include <gtest/gtest.h>
 #include <torch/torch.h>
@@ -20,7 +20,7 @@
 #include <utility>
 #include <vector>
 
-namespace ms::model {
+namespace ms::kernels {
 namespace {
 
 using Chunks = std::vector<std::pair<int64_t, int64_t>>;
@@ -174,4 +174,4 @@ TEST_F(KernelTeam, LibTorchAndNestedTeamsRunOnTheCallingThread) {
 }
 
 }  // namespace
-}  // namespace ms::model
+}  // namespace ms::kernels

@@ -1,18 +1,21 @@
-// model::LayerNorm (src/model/layer_norm.h): a float32 island under bfloat16 autocast, and
+// model::LayerNorm (src/model/nn/layer_norm.h): a float32 island under bfloat16 autocast, and
 // forward_for_products, which normalises straight into bfloat16 where the products that
 // read it run in bfloat16 without gradients, and is forward() everywhere else.
-#include "src/model/layer_norm.h"
+#include "src/model/nn/layer_norm.h"
+#include "src/kernels/layer_norm_one_pass.h"
 
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
 #include <cmath>
 
-#include "src/model/few_row_matmul.h"
-#include "src/model/precision.h"
+#include "src/kernels/few_row_matmul.h"
+#include "src/model/nn/precision.h"
 
 namespace ms::model {
 namespace {
+
+using namespace ms::kernels;
 
 const c10::Device kCpu(c10::kCPU);
 
@@ -59,7 +62,7 @@ TEST(LayerNorm, NormalisesStraightIntoBfloat16ForBfloat16Products) {
                   .to(type);
           const PrecisionScope bfloat16(Precision::kBFloat16, kCpu);
           torch::NoGradGuard no_grad;
-          ASSERT_TRUE(norm->normalises_in_one_pass(x));
+          ASSERT_TRUE(normalises_in_one_pass(*norm, x));
           const torch::Tensor y = norm->forward_for_products(x);
           expect_bfloat16_of(y, reference(norm, x));
         }

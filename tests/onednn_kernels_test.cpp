@@ -1,21 +1,24 @@
-// Products on weights packed once for bfloat16 CPU inference (src/model/onednn_kernels.h,
-// src/model/linear.h): x · Wᵀ + b of the bfloat16-rounded operands, accumulated in
+// Products on weights packed once for bfloat16 CPU inference (src/kernels/onednn_kernels.h,
+// src/model/nn/linear.h): x · Wᵀ + b of the bfloat16-rounded operands, accumulated in
 // float32, for any row count and input shape; Linear uses the packed copy only where no
 // gradient is recorded and the products run in bfloat16.
-#include "src/model/onednn_kernels.h"
+#include "src/kernels/onednn_kernels.h"
+#include "src/kernels/cpu_backend.h"
 
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
 #include <limits>
 
-#include "src/model/few_row_matmul.h"
-#include "src/model/linear.h"
-#include "src/model/precision.h"
+#include "src/kernels/few_row_matmul.h"
+#include "src/model/nn/linear.h"
+#include "src/model/nn/precision.h"
 #include "tests/bfloat16_products.h"
 
-namespace ms::model {
+namespace ms::kernels {
 namespace {
+
+using namespace ms::model;
 
 const c10::Device kCpu(c10::kCPU);
 
@@ -153,7 +156,7 @@ TEST(Linear, UsesItsPackedWeightOnlyForBfloat16ProductsWithoutGradients) {
   const torch::Tensor x = torch::randn({2, 5, 24});
   const torch::Tensor float32_before = linear(x);
   const torch::Tensor residual = torch::randn({2, 5, 40});
-  linear->pack_for_inference();
+  linear->prepared = cpu_backend().prepare_product(linear->weight, linear->bias, {});
   // float32 products never use the packed copy; the fused forms are the compositions.
   EXPECT_TRUE(torch::equal(linear(x), float32_before));
   EXPECT_TRUE(torch::equal(linear->forward_through(x, Epilogue::kGelu), torch::gelu(float32_before)));
@@ -189,4 +192,4 @@ TEST(Linear, UsesItsPackedWeightOnlyForBfloat16ProductsWithoutGradients) {
 }
 
 }  // namespace
-}  // namespace ms::model
+}  // namespace ms::kernels

@@ -1,4 +1,4 @@
-// bfloat16 autocast (src/model/precision.h): the scopes switch autocast on and off and
+// bfloat16 autocast (src/model/nn/precision.h): the scopes switch autocast on and off and
 // restore it, the float32 islands stay float32, and every model's bfloat16 forward pass
 // stays within bfloat16's rounding of its float32 one (and differs from it: the products
 // did run in bfloat16).
@@ -6,16 +6,18 @@
 #include <torch/torch.h>
 
 #include "eval/evaluator_model.h"
-#include "src/model/decoding.h"
+#include "src/model/transformer/decoding.h"
 #include "src/model/inference_weights.h"
-#include "src/model/mask_transformer.h"
-#include "src/model/onednn_kernels.h"
-#include "src/model/precision.h"
-#include "src/model/residual_transformer.h"
-#include "src/model/tokenizer.h"
+#include "src/model/transformer/mask_transformer.h"
+#include "src/kernels/onednn_kernels.h"
+#include "src/model/nn/precision.h"
+#include "src/model/transformer/residual_transformer.h"
+#include "src/model/vq/tokenizer.h"
 
 namespace ms::model {
 namespace {
+
+using namespace ms::kernels;
 
 const c10::Device kCpu(c10::kCPU);
 

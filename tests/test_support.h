@@ -16,20 +16,20 @@
 #include <vector>
 
 #include "src/config/config.h"
-#include "src/model/kernel_team.h"
+#include "src/kernels/kernel_team.h"
 #include "src/util/files.h"
 
 namespace ms::test {
 
 // Hands tiny kernels to the open kernel team until one runs on a thread other than the
 // caller's; false where none did. The caller runs the chunks of a thread that is off
-// its core (src/model/kernel_team.h), and a thread just woken from OpenMP's sleep can
+// its core (src/kernels/kernel_team.h), and a thread just woken from OpenMP's sleep can
 // sit on the caller's core for milliseconds.
 inline bool a_second_thread_serves_the_team() {
   const std::thread::id caller = std::this_thread::get_id();
   std::atomic<bool> served{false};
   for (int attempt = 0; attempt < 200000 && !served; ++attempt)
-    model::kernel_parallel_for(0, 2, 1, [&](int64_t, int64_t) {
+    kernels::kernel_parallel_for(0, 2, 1, [&](int64_t, int64_t) {
       if (std::this_thread::get_id() != caller) served = true;
     });
   return served;
@@ -52,8 +52,8 @@ auto on_one_then_two_threads(const F& f, TwoThreads how = TwoThreads::kAsTheyCom
   auto one = f();
   at::set_num_threads(2);
   decltype(one) two;
-  if (how == TwoThreads::kOnARunningKernelTeam && model::kernels_split_over_threads())
-    model::run_with_kernel_team([&] {
+  if (how == TwoThreads::kOnARunningKernelTeam && kernels::kernels_split_over_threads())
+    kernels::run_with_kernel_team([&] {
       EXPECT_TRUE(a_second_thread_serves_the_team());
       two = f();
     });

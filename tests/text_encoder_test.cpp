@@ -13,9 +13,9 @@
 #include <string>
 #include <vector>
 
-#include "src/model/attention.h"
+#include "src/model/nn/attention.h"
 #include "src/model/inference_weights.h"
-#include "src/model/precision.h"
+#include "src/model/nn/precision.h"
 #include "src/text/clip_weights.h"
 #include "src/text/feature_cache.h"
 #include "src/util/error.h"
@@ -305,7 +305,7 @@ TEST(TextEncoder, SmallFrozenEncoderIsFixedByItsArtifacts) {
 }
 
 // With two threads a bfloat16 encoding of few tokens runs on a kernel team
-// (model/kernel_team.h): the features are those of one thread, bit for bit.
+// (kernels/kernel_team.h): the features are those of one thread, bit for bit.
 TEST(TextEncoder, Bfloat16FeaturesAreTheSameOnOneAndTwoThreads) {
   ms::test::ScratchDir dir("encoder_threads");
   text::TextEncoderOptions options = small_config();

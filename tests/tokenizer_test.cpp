@@ -1,6 +1,6 @@
 // The causal RVQ-VAE tokenizer: causal convs, streaming, residual VQ, code masking,
 // double-round training, and a tiny overfit.
-#include "src/model/tokenizer.h"
+#include "src/model/vq/tokenizer.h"
 
 #include <gtest/gtest.h>
 #include <torch/torch.h>
@@ -10,15 +10,18 @@
 #include <random>
 #include <vector>
 
-#include "src/model/causal_conv.h"
+#include "src/model/vq/causal_conv.h"
+#include "src/kernels/cpu_backend.h"
 #include "src/model/inference_weights.h"
-#include "src/model/precision.h"
-#include "src/model/rvq.h"
+#include "src/model/nn/precision.h"
+#include "src/model/vq/rvq.h"
 #include "src/util/error.h"
 #include "tests/test_support.h"
 
 namespace ms::model {
 namespace {
+
+using namespace ms::kernels;
 
 // A model small enough for many forward passes on one CPU thread.
 TokenizerOptions small_options(int64_t width = 16, double dropout = 0.2, double code_mask = 0.0) {
@@ -120,8 +123,8 @@ TEST(CausalConv1d, EqualsLibTorchsConvolutionOnTheLeftPaddedInputInBothPrecision
       EXPECT_LT(relative(grads[0], reference_grads[0]), tolerance) << precision_name(precision);
       EXPECT_LT(relative(grads[1], reference_grads[1]), tolerance) << precision_name(precision);
     }
-    // Packed for inference (src/model/onednn_kernels.h): the same window without gradients.
-    conv->pack_for_inference();
+    // Packed for inference (src/kernels/onednn_kernels.h): the same window without gradients.
+    conv->prepared = kernels::cpu_backend().prepare_product(conv->tap_major_weight(), conv->conv->bias, conv->conv->weight);
     torch::NoGradGuard no_grad;
     const PrecisionScope bfloat16(Precision::kBFloat16, torch::kCPU);
     EXPECT_LT(relative(conv(input), reference), 3e-2) << "packed";
@@ -286,7 +289,7 @@ TEST(TokenizerStreaming, TokenizeAndDetokenizeStreamsMatchWholeSequence) {
 }
 
 // With two threads a streamed chunk's bfloat16 convolutions run on a kernel team
-// (model/kernel_team.h): the frames are those of one thread, bit for bit.
+// (kernels/kernel_team.h): the frames are those of one thread, bit for bit.
 TEST(TokenizerStreaming, Bfloat16ChunksAreTheSameOnOneAndTwoThreads) {
   Tokenizer tokenizer(small_options(128, 0.0));  // products of 4 column blocks: split in two
   tokenizer->eval();

@@ -7,12 +7,12 @@
 #include <cmath>
 #include <tuple>
 
-#include "src/model/decoding.h"
+#include "src/model/transformer/decoding.h"
 #include "src/model/inference_weights.h"
-#include "src/model/length_estimator.h"
-#include "src/model/mask_transformer.h"
-#include "src/model/precision.h"
-#include "src/model/residual_transformer.h"
+#include "src/model/transformer/length_estimator.h"
+#include "src/model/transformer/mask_transformer.h"
+#include "src/model/nn/precision.h"
+#include "src/model/transformer/residual_transformer.h"
 #include "src/text/text_transformer.h"
 #include "tests/test_support.h"
 #include "train/token_dataset.h"

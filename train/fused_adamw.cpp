@@ -6,7 +6,7 @@
 #include <memory>
 #include <vector>
 
-#include "src/model/kernel_choice.h"
+#include "src/kernels/kernel_choice.h"
 #include "src/util/libtorch_compat.h"
 
 namespace ms::train {
@@ -61,7 +61,7 @@ void update(torch::Tensor& p, AdamWParamState& state, const AdamWOptions& option
     }
   });
   // As an in-place operation would: autograd's checks and packed inference copies
-  // (model/onednn_kernels.h) see that the parameter changed.
+  // (kernels/onednn_kernels.h) see that the parameter changed.
   p.unsafeGetTensorImpl()->bump_version();
 }
 
@@ -90,7 +90,7 @@ torch::Tensor FusedAdamW::step(LossClosure closure) {
       compat::OptimizerStateKey key = compat::optimizer_state_key(p);
       const auto found = state_.find(key);
       auto* state = found == state_.end() ? nullptr : static_cast<AdamWParamState*>(found->second.get());
-      if (!model::kernels_enabled() || !fusable(p, options, state)) {
+      if (!kernels::kernels_enabled() || !fusable(p, options, state)) {
         torch::optim::AdamW::step();
         return loss;
       }

@@ -9,7 +9,7 @@
 #include "src/data/normalization.h"
 #include "src/data/packed.h"
 #include "src/motion/eigen_torch.h"
-#include "src/model/token_layout.h"
+#include "src/model/transformer/token_layout.h"
 #include "src/util/error.h"
 #include "src/util/files.h"
 #include "src/util/hash.h"

@@ -22,7 +22,7 @@
 #include <vector>
 
 #include "src/config/config.h"
-#include "src/model/token_layout.h"
+#include "src/model/transformer/token_layout.h"
 
 namespace ms::train {
 

@@ -11,7 +11,7 @@
 #include "src/config/config.h"
 #include "src/data/dataset.h"
 #include "src/data/normalization.h"
-#include "src/model/tokenizer.h"
+#include "src/model/vq/tokenizer.h"
 #include "train/stage.h"
 
 namespace ms::train {

@@ -9,7 +9,7 @@
 #include <stdexcept>
 #include <unordered_set>
 
-#include "src/model/precision.h"
+#include "src/model/nn/precision.h"
 #include "src/util/error.h"
 #include "train/fused_adamw.h"
 #include "train/interrupt.h"

@@ -9,7 +9,7 @@
 #include <cstdint>
 #include <vector>
 
-#include "src/model/precision_options.h"
+#include "src/model/nn/precision_options.h"
 
 namespace ms::train {
 
@@ -34,7 +34,7 @@ struct TrainerOptions {
   // from the same config.
   int64_t seed = 0;
   c10::Device device{c10::kCPU};    // modules are moved here; stages put batches here
-  model::Precision precision = model::Precision::kFloat32;  // of the forward passes (model/precision.h)
+  model::Precision precision = model::Precision::kFloat32;  // of the forward passes (model/nn/precision.h)
 
   // UsageError naming the first field out of range (a config has been checked already;
   // this guards options built in code, and the batch's split over `world_size` ranks).

@@ -1,6 +1,6 @@
 #include "train/transformer_stages.h"
 
-#include "src/model/decoding.h"
+#include "src/model/transformer/decoding.h"
 #include "src/runtime/model_factory.h"
 #include "src/util/error.h"
 

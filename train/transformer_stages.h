@@ -10,9 +10,9 @@
 #include <utility>
 
 #include "src/config/config.h"
-#include "src/model/length_estimator.h"
-#include "src/model/mask_transformer.h"
-#include "src/model/residual_transformer.h"
+#include "src/model/transformer/length_estimator.h"
+#include "src/model/transformer/mask_transformer.h"
+#include "src/model/transformer/residual_transformer.h"
 #include "src/text/text_encoder.h"
 #include "train/stage.h"
 #include "train/token_dataset.h"

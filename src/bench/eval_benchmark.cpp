@@ -13,7 +13,7 @@
 #include "src/bench/operator_profile.h"
 #include "src/data/packed.h"
 #include "src/data/random_humanml3d.h"
-#include "src/model/precision.h"
+#include "src/model/nn/precision.h"
 #include "src/pipeline/text_to_motion.h"
 #include "src/runtime/compute_throughput.h"
 #include "src/stream/compute_bound.h"

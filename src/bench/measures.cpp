@@ -6,9 +6,9 @@
 #include <algorithm>
 #include <cstdlib>
 
-#include "src/model/few_row_matmul.h"
-#include "src/model/kernel_choice.h"
-#include "src/model/onednn_kernels.h"
+#include "src/kernels/few_row_matmul.h"
+#include "src/kernels/kernel_choice.h"
+#include "src/kernels/onednn_kernels.h"
 #include "src/util/choice_names.h"
 #include "train/distributed.h"
 
@@ -38,9 +38,9 @@ nlohmann::json thread_environment() {
 
 nlohmann::json build_facts() {
   return {{"libtorch", TORCH_VERSION},
-          {"kernels", *choice_name(model::kKernelChoices, model::kernels_in_use())},
-          {"onednn_kernels", model::PackedMatmul::available()},
-          {"few_row_kernels", model::FewRowMatmul::supported()},
+          {"kernels", *choice_name(kernels::kKernelChoices, kernels::kernels_in_use())},
+          {"onednn_kernels", kernels::PackedMatmul::available()},
+          {"few_row_kernels", kernels::FewRowMatmul::supported()},
           {"nccl", train::nccl_built()},
           {"cuda_devices", torch::cuda::device_count()}};
 }

@@ -4,7 +4,7 @@
 // median self time, not the sum: the profiler's own bookkeeping stalls single calls by
 // far more than they take, and a sum then ranks an operator by its one unlucky call.
 // Products on packed weights
-// (model/onednn_kernels.h) run outside LibTorch's dispatcher and are not listed;
+// (kernels/onednn_kernels.h) run outside LibTorch's dispatcher and are not listed;
 // `ONEDNN_VERBOSE=1` times those.
 #pragma once
 #include <string>

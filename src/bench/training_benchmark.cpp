@@ -6,7 +6,7 @@
 
 #include "src/bench/measures.h"
 #include "src/bench/operator_profile.h"
-#include "src/model/precision.h"
+#include "src/model/nn/precision.h"
 #include "src/runtime/compute_throughput.h"
 #include "src/util/error.h"
 #include "src/util/files.h"

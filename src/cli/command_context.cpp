@@ -3,8 +3,8 @@
 #include <filesystem>
 
 #include "src/cli/process_policy.h"
-#include "src/model/kernel_choice.h"
-#include "src/model/precision.h"
+#include "src/kernels/kernel_choice.h"
+#include "src/model/nn/precision.h"
 #include "src/pipeline/text_to_motion.h"
 #include "src/util/error.h"
 #include "src/util/compute_settings.h"
@@ -46,7 +46,7 @@ config::Resolved load_benchmark_config(const cxxopts::ParseResult& args, const s
 void configure_process(config::Config& c, const c10::Device& device, int64_t blas_threads) {
   c.precision = model::usable_precision(c.precision, device);
   configure_command_threads(c.threads, blas_threads, c.precision);
-  model::use_kernels(c.kernels);
+  kernels::use_kernels(c.kernels);
 }
 
 CommandContext::CommandContext(const cxxopts::ParseResult& args, const std::vector<std::string>& extra)

@@ -2,7 +2,7 @@
 #pragma once
 #include <cstdint>
 
-#include "src/model/precision_options.h"
+#include "src/model/nn/precision_options.h"
 
 namespace ms::cli {
 

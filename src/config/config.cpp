@@ -58,7 +58,7 @@ void declare(Config& c, Schema& s) {
                "Forward passes of training and inference: float32, or bfloat16 autocast (float32 weights, optimiser "
                "state, losses, softmax, layer norms and codebook distances); float32 where the device has no fast "
                "bfloat16.");
-  s.add_choice("kernels", &c.kernels, model::kKernelChoices,
+  s.add_choice("kernels", &c.kernels, kernels::kKernelChoices,
                "The hand-written CPU kernels: auto (where the build and the CPU support them), reference (LibTorch's "
                "operators only) or cpu (as auto; an error on a CPU without AVX-512 BF16): docs/performance.md, "
                "\"CPU kernels\".");

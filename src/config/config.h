@@ -15,11 +15,11 @@
 
 #include "eval/evaluator_options.h"
 #include "src/data/data_options.h"
-#include "src/model/generation_options.h"
-#include "src/model/kernel_options.h"
-#include "src/model/precision_options.h"
-#include "src/model/tokenizer_options.h"
-#include "src/model/transformer_options.h"
+#include "src/model/transformer/generation_options.h"
+#include "src/kernels/kernel_options.h"
+#include "src/model/nn/precision_options.h"
+#include "src/model/vq/tokenizer_options.h"
+#include "src/model/transformer/transformer_options.h"
 #include "src/text/text_encoder_options.h"
 #include "train/trainer_options.h"
 
@@ -59,7 +59,7 @@ struct Config {
   std::string run_dir = "runs/humanml3d";
   std::string device = "auto";  // auto | cpu | cuda[:N]
   model::Precision precision = model::Precision::kFloat32;
-  model::Kernels kernels = model::Kernels::kAuto;
+  kernels::Kernels kernels = kernels::Kernels::kAuto;
   int64_t threads = 1;
   int64_t seed = 1234;
   Data data;

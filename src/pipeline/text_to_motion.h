@@ -12,12 +12,12 @@
 
 #include "src/config/config.h"
 #include "src/data/normalization.h"
-#include "src/model/decoding.h"
-#include "src/model/length_estimator.h"
-#include "src/model/mask_transformer.h"
-#include "src/model/precision.h"
-#include "src/model/residual_transformer.h"
-#include "src/model/tokenizer.h"
+#include "src/model/transformer/decoding.h"
+#include "src/model/transformer/length_estimator.h"
+#include "src/model/transformer/mask_transformer.h"
+#include "src/model/nn/precision.h"
+#include "src/model/transformer/residual_transformer.h"
+#include "src/model/vq/tokenizer.h"
 #include "src/text/text_encoder.h"
 
 namespace ms::pipeline {

@@ -5,8 +5,8 @@
 #include <chrono>
 
 #include "src/model/inference_weights.h"
-#include "src/model/linear.h"
-#include "src/model/precision.h"
+#include "src/model/nn/linear.h"
+#include "src/model/nn/precision.h"
 
 namespace ms::runtime {
 

@@ -5,7 +5,7 @@
 
 #include <cstdint>
 
-#include "src/model/precision_options.h"
+#include "src/model/nn/precision_options.h"
 
 namespace ms::runtime {
 

@@ -2,7 +2,7 @@
 
 #include <filesystem>
 
-#include "src/model/token_layout.h"
+#include "src/model/transformer/token_layout.h"
 #include "src/text/text_encoder.h"
 
 namespace ms::runtime {

@@ -11,7 +11,7 @@
 #include <vector>
 
 #include "src/config/config.h"
-#include "src/model/transformer_options.h"
+#include "src/model/transformer/transformer_options.h"
 
 namespace ms::text {
 class TextEncoder;

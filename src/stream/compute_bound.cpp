@@ -1,6 +1,6 @@
 #include "src/stream/compute_bound.h"
 
-#include "src/model/token_layout.h"
+#include "src/model/transformer/token_layout.h"
 
 namespace ms::stream {
 

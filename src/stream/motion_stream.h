@@ -20,7 +20,7 @@
 #include <vector>
 
 #include "src/export/html_viewer.h"
-#include "src/model/motion_decoder.h"
+#include "src/model/vq/motion_decoder.h"
 #include "src/motion/features.h"
 #include "src/pipeline/text_to_motion.h"
 

@@ -2,7 +2,7 @@
 
 #include <algorithm>
 
-#include "src/model/kernel_team.h"
+#include "src/model/nn/backend.h"
 #include "src/text/clip_weights.h"
 #include "src/text/feature_cache.h"
 #include "src/util/error.h"
@@ -153,7 +153,7 @@ TextFeatures TextEncoder::run_model(const std::vector<std::string>& captions) {
   std::optional<torch::NoGradGuard> no_grad;
   if (!trainable_) no_grad.emplace();
   TextFeatures f;
-  model::run_few_row_work(model->text_projection, padded.numel(),
+  model::backend().run_span(model->text_projection, padded.numel(),
                           [&] { f = model->forward(padded.to(device), ends.to(device)); });
   f.tokens = f.tokens.masked_fill(f.padding_mask.unsqueeze(-1), 0.0);
   return f;

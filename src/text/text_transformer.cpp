@@ -2,8 +2,7 @@
 
 #include <cmath>
 
-#include "src/model/few_row_block.h"
-#include "src/model/precision.h"
+#include "src/model/nn/precision.h"
 
 namespace ms::text {
 
@@ -29,15 +28,26 @@ void ResidualAttentionBlockImpl::reset() {
   attn = register_module("attn", model::MultiheadAttention(model::AttentionOptions(width, heads)));
   ln_2 = register_module("ln_2", model::LayerNorm(torch::nn::LayerNormOptions({width})));
   mlp = register_module("mlp", ClipMlp(width));
+  prepared_block.reset();
+}
+
+std::optional<model::BlockParts> ResidualAttentionBlockImpl::block_parts() {
+  model::BlockParts parts;
+  parts.norm_self = ln_1.get();
+  parts.self_attention = attn.get();
+  parts.norm_ffn = ln_2.get();
+  parts.up = mlp->c_fc.get();
+  parts.activation = model::Epilogue::kQuickGelu;
+  parts.down = mlp->c_proj.get();
+  return parts;
 }
 
 torch::Tensor ResidualAttentionBlockImpl::forward(const torch::Tensor& x, const torch::Tensor& attention_bias) {
   // CLIP's blocks have no dropout: each residual add runs inside the product that ends its
   // branch (Linear::forward_plus), and each norm feeds products only; in inference all on
-  // the few-row kernels where they take it.
-  const model::FewRowBlock kernels{ln_1.get(), attn.get(), attention_bias, nullptr, nullptr, nullptr, {},
-                                   ln_2.get(), mlp->c_fc.get(), model::Epilogue::kQuickGelu, mlp->c_proj.get()};
-  if (torch::Tensor y = model::run_on_few_row_kernels(kernels, x); y.defined()) return y;
+  // the backend's block pass where it takes it.
+  if (prepared_block)
+    if (torch::Tensor y = prepared_block->run(x, attention_bias, nullptr, {}); y.defined()) return y;
   const torch::Tensor h = ln_1->forward_for_products(x);
   const torch::Tensor y = attn(h, h, attention_bias, x);
   return mlp(ln_2->forward_for_products(y), y);

@@ -10,11 +10,13 @@
 #include <torch/torch.h>
 
 #include <cstdint>
+#include <optional>
 
-#include "src/model/attention.h"
-#include "src/model/layer_norm.h"
-#include "src/model/linear.h"
-#include "src/model/text_features.h"
+#include "src/model/nn/attention.h"
+#include "src/model/nn/backend.h"
+#include "src/model/nn/layer_norm.h"
+#include "src/model/nn/linear.h"
+#include "src/model/transformer/text_features.h"
 
 namespace ms::text {
 
@@ -42,10 +44,11 @@ class ClipMlpImpl : public torch::nn::Cloneable<ClipMlpImpl> {
 };
 TORCH_MODULE(ClipMlp);
 
-class ResidualAttentionBlockImpl : public torch::nn::Cloneable<ResidualAttentionBlockImpl> {
+class ResidualAttentionBlockImpl : public torch::nn::Cloneable<ResidualAttentionBlockImpl>, public model::PreparableBlock {
  public:
   ResidualAttentionBlockImpl(int64_t width, int64_t heads);
   void reset() override;
+  std::optional<model::BlockParts> block_parts() override;
   torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& attention_bias);
 
   int64_t width, heads;

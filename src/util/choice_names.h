@@ -1,5 +1,5 @@
 // The name a config writes for an enum value, from the (name, value) list that declares
-// the choice (model::kPrecisions, model::kKernelChoices, ...).
+// the choice (model::kPrecisions, kernels::kKernelChoices, ...).
 #pragma once
 #include <string>
 #include <utility>
