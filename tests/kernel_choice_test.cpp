@@ -9,8 +9,11 @@
 #include <torch/torch.h>
 
 #include <utility>
+#include <vector>
 
 #include "src/model/transformer/decoding.h"
+#include "src/model/transformer/length_estimator.h"
+#include "src/text/text_transformer.h"
 #include "src/model/nn/dropout.h"
 #include "src/kernels/few_row_matmul.h"
 #include "src/model/inference_weights.h"
@@ -65,22 +68,22 @@ TransformerOptions backbone() {
       .text_width(32).text_pooled_dim(16);
 }
 
-// Under `choice`: a model built from `seed`, its products' weights stored for bfloat16
-// inference, then `run` on 1 and on 2 threads; with the kernel time each took.
+// Under `choice`: a model built from `seed`, its products' weights stored for inference in
+// `precision`, then `run` on 1 and on 2 threads; with the kernel time each took.
 struct Outputs {
   torch::Tensor one, two;
   double kernel_seconds = 0;
 };
 
 template <typename Build, typename Run>
-Outputs infer(Kernels choice, const Build& build, const Run& run) {
+Outputs infer(Kernels choice, const Build& build, const Run& run, Precision precision) {
   const KernelsScope scope(choice);
   torch::manual_seed(7);
   auto model = build();
   model->eval();
   torch::NoGradGuard no_grad;
-  const PrecisionScope bfloat16(Precision::kBFloat16, kCpu);
-  store_matmul_weights_for_inference(*model, Precision::kBFloat16);
+  const PrecisionScope in_precision(precision, kCpu);
+  store_matmul_weights_for_inference(*model, precision);
   const double before = kernel_seconds_on_this_thread();
   auto [one, two] = test::on_one_then_two_threads([&] { return run(model).to(torch::kFloat); });
   return {one, two, kernel_seconds_on_this_thread() - before};
@@ -97,6 +100,23 @@ void expect_parity(const Outputs& reference, const Outputs& kernels) {
   EXPECT_TRUE(torch::equal(kernels.one, kernels.two));
 }
 
+// In bfloat16 as above; in float32, where the backend takes only decoding's draws (none
+// of them here), the kernels' outputs are the reference path's bit for bit.
+template <typename Build, typename Run>
+void expect_parity_in_every_precision(const Build& build, const Run& run) {
+  {
+    SCOPED_TRACE("bfloat16");
+    expect_parity(infer(Kernels::kReference, build, run, Precision::kBFloat16),
+                  infer(Kernels::kAuto, build, run, Precision::kBFloat16));
+  }
+  SCOPED_TRACE("float32");
+  const Outputs reference = infer(Kernels::kReference, build, run, Precision::kFloat32);
+  const Outputs kernels = infer(Kernels::kAuto, build, run, Precision::kFloat32);
+  EXPECT_EQ(kernels.kernel_seconds, 0);
+  EXPECT_TRUE(torch::equal(kernels.one, reference.one));
+  EXPECT_TRUE(torch::equal(kernels.two, reference.two));
+}
+
 TextFeatures random_text() {
   torch::manual_seed(11);
   TextFeatures f;
@@ -111,7 +131,7 @@ TEST(KernelChoice, TheMaskTransformersLogitsOnTheKernelsAreTheReferencePaths) {
   const torch::Tensor ids = torch::randint(32, {2, 16}, torch::kInt64), memory = torch::tensor({int64_t{0}, int64_t{4}});
   const auto build = [] { return MaskTransformer(MaskTransformerOptions().codebook_size(32).backbone(backbone())); };
   const auto run = [&](MaskTransformer& m) { return m(ids, memory, m->backbone->encode_text(text)); };
-  expect_parity(infer(Kernels::kReference, build, run), infer(Kernels::kAuto, build, run));
+  expect_parity_in_every_precision(build, run);
 }
 
 TEST(KernelChoice, TheResidualTransformersLogitsOnTheKernelsAreTheReferencePaths) {
@@ -124,7 +144,7 @@ TEST(KernelChoice, TheResidualTransformersLogitsOnTheKernelsAreTheReferencePaths
   const auto run = [&](ResidualTransformer& r) {
     return r(codes, one_layer, memory, padding, r->backbone->encode_text(text));
   };
-  expect_parity(infer(Kernels::kReference, build, run), infer(Kernels::kAuto, build, run));
+  expect_parity_in_every_precision(build, run);
 }
 
 TEST(KernelChoice, TheTokenizersStreamedDecodingOnTheKernelsIsTheReferencePaths) {
@@ -141,7 +161,30 @@ TEST(KernelChoice, TheTokenizersStreamedDecodingOnTheKernelsIsTheReferencePaths)
     return torch::cat({t->detokenize_stream(codes.narrow(2, 0, 3), state), t->detokenize_stream(codes.narrow(2, 3, 5), state)},
                       1);
   };
-  expect_parity(infer(Kernels::kReference, build, run), infer(Kernels::kAuto, build, run));
+  expect_parity_in_every_precision(build, run);
+}
+
+TEST(KernelChoice, TheTextTowersFeaturesOnTheKernelsAreTheReferencePaths) {
+  const torch::Tensor ids = torch::tensor(std::vector<int64_t>{1, 5, 9, 2, 0, 0, 1, 7, 3, 8, 4, 2}).view({2, 6});
+  const torch::Tensor ends = torch::tensor({int64_t{3}, int64_t{5}});
+  const auto build = [] {
+    return text::TextTransformer(
+        text::TextTransformerOptions().vocab_size(16).context_length(8).width(64).layers(2).heads(4).embed_dim(32));
+  };
+  const auto run = [&](text::TextTransformer& t) {
+    const TextFeatures f = t(ids, ends);
+    return torch::cat({f.pooled.flatten(), f.tokens.masked_fill(f.padding_mask.unsqueeze(-1), 0.0).flatten()});
+  };
+  expect_parity_in_every_precision(build, run);
+}
+
+TEST(KernelChoice, TheLengthEstimatorsLogitsOnTheKernelsAreTheReferencePaths) {
+  const torch::Tensor pooled = torch::randn({3, 16});
+  const auto build = [] {
+    return LengthEstimator(LengthEstimatorOptions().text_dim(16).hidden(64).max_tokens(12).dropout(0.0));
+  };
+  const auto run = [&](LengthEstimator& m) { return m(pooled); };
+  expect_parity_in_every_precision(build, run);
 }
 
 TEST(KernelChoice, TrainingFallsBackToLibTorchsDropoutAndAdamW) {
