@@ -92,11 +92,17 @@ function(ms_layer name folder)
   endif()
 endfunction()
 
+# Each third-party library is linked by the lowest layer that uses it (and so reaches the
+# layers above it): LibTorch, logging (spdlog, fmt), zlib and libzip (.npz) from ms_util.
+# Their compile flags (HDF5's definitions, RE2's -pthread, utf8proc's definition) are all
+# ms_util's: GCC uses the one precompiled header only where a file compiles with the
+# flags it was made with.
 ms_layer(ms_util src/util)
-target_include_directories(ms_util PUBLIC ${PROJECT_SOURCE_DIR} ${CXXOPTS_INCLUDE_DIR} ${HDF5_INCLUDE_DIRS})
-target_link_libraries(ms_util PUBLIC ${TORCH_LIBRARIES} Eigen3::Eigen yaml-cpp nlohmann_json::nlohmann_json
-  spdlog::spdlog fmt::fmt ${HDF5_CXX_LIBRARIES} ${HDF5_LIBRARIES} ZLIB::ZLIB PkgConfig::RE2 PkgConfig::UTF8PROC PkgConfig::LIBZIP)
+target_include_directories(ms_util PUBLIC ${PROJECT_SOURCE_DIR} ${CXXOPTS_INCLUDE_DIR})
+target_link_libraries(ms_util PUBLIC ${TORCH_LIBRARIES} spdlog::spdlog fmt::fmt ZLIB::ZLIB PkgConfig::LIBZIP)
 target_compile_definitions(ms_util PUBLIC ${HDF5_CXX_DEFINITIONS} SPDLOG_FMT_EXTERNAL)
+target_compile_options(ms_util PUBLIC $<TARGET_PROPERTY:PkgConfig::RE2,INTERFACE_COMPILE_OPTIONS>
+  $<TARGET_PROPERTY:PkgConfig::UTF8PROC,INTERFACE_COMPILE_OPTIONS>)
 # Debian's LibTorch multiplies through libblas.so.3, which the system's alternatives point at
 # one BLAS. OpenBLAS's OpenMP build runs on LibTorch's own OpenMP threads, one pool instead of
 # two fighting over the cores (docs/performance.md, "Threads"): every binary finds it first through an RPATH
@@ -108,16 +114,32 @@ if(Torch_DIR MATCHES "^/usr/lib/" AND EXISTS ${MS_OPENBLAS_OPENMP_DIR}/libblas.s
 else()
   message(STATUS "BLAS: the system's libblas.so.3 (libopenblas0-openmp puts LibTorch's products on its OpenMP threads)")
 endif()
-ms_layer(ms_motion src/motion ms_util)
-ms_layer(ms_data src/data ms_motion)
+ms_layer(ms_motion src/motion ms_util Eigen3::Eigen)
+ms_layer(ms_data src/data ms_motion nlohmann_json::nlohmann_json ${HDF5_CXX_LIBRARIES} ${HDF5_LIBRARIES})
+target_include_directories(ms_data PUBLIC ${HDF5_INCLUDE_DIRS})
 ms_layer(ms_synth src/synth ms_data)
-ms_layer(ms_export src/export ms_motion)
+ms_layer(ms_export src/export ms_motion nlohmann_json::nlohmann_json)
 # The model: plain LibTorch modules, in folders by what the paper names (one library).
 ms_layer(ms_model src/model ms_util)
 file(GLOB MS_MODEL_PARTS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/model/*/*.cpp)
 target_sources(ms_model PRIVATE ${MS_MODEL_PARTS})
-# The CPU kernels: a backend for the model's passes (src/kernels/cpu_backend.h).
-ms_layer(ms_kernels src/kernels ms_model)
+# The CPU kernels: a backend for the model's passes (src/kernels/cpu_backend.h). Without
+# them (-DMS_KERNELS=OFF) the layer is only the `kernels` choice, and every pass runs on
+# LibTorch's operators.
+option(MS_KERNELS "The hand-written CPU kernels (src/kernels) as the models' backend" ON)
+if(MS_KERNELS)
+  set(MS_HAVE_KERNELS 1)
+  ms_layer(ms_kernels src/kernels ms_model)
+else()
+  set(MS_HAVE_KERNELS 0)
+  add_library(ms_kernels STATIC ${PROJECT_SOURCE_DIR}/src/kernels/kernel_choice.cpp)
+  target_link_libraries(ms_kernels PUBLIC ms_model)
+  target_compile_options(ms_kernels PRIVATE -Wall -Wextra -Wno-missing-field-initializers)
+  target_precompile_headers(ms_kernels REUSE_FROM ms_util)
+  message(STATUS "CPU kernels off (MS_KERNELS=OFF): the models run on LibTorch's operators")
+endif()
+configure_file(src/kernels/kernels_built.h.in ${PROJECT_BINARY_DIR}/generated/src/kernels/kernels_built.h @ONLY)
+target_include_directories(ms_kernels PUBLIC ${PROJECT_BINARY_DIR}/generated)
 # oneDNN's C++ API (Debian's libdnnl-dev: the library Debian's LibTorch itself runs on)
 # packs inference weights once (src/kernels/onednn_kernels.h). Only with the system LibTorch,
 # which links that same library (an official LibTorch carries its own oneDNN), and only
@@ -131,7 +153,9 @@ if(MS_DNNL_INCLUDE_DIR AND EXISTS ${MS_DNNL_INCLUDE_DIR}/oneapi/dnnl/dnnl_versio
   file(STRINGS ${MS_DNNL_INCLUDE_DIR}/oneapi/dnnl/dnnl_version.h MS_DNNL_MAJOR REGEX "#define DNNL_VERSION_MAJOR ")
   string(REGEX REPLACE ".*DNNL_VERSION_MAJOR ([0-9]+).*" "\\1" MS_DNNL_MAJOR "${MS_DNNL_MAJOR}")
 endif()
-if(NOT MS_ONEDNN)
+if(NOT MS_KERNELS)
+  # nothing to pack for
+elseif(NOT MS_ONEDNN)
   message(STATUS "oneDNN kernels off (MS_ONEDNN=OFF): inference products through LibTorch")
 elseif(NOT (MS_DNNL_INCLUDE_DIR AND MS_DNNL_LIBRARY))
   message(STATUS "oneDNN's C++ API not found (libdnnl-dev): inference products through LibTorch")
@@ -148,8 +172,8 @@ else()
   target_link_libraries(ms_kernels PUBLIC ${MS_DNNL_LIBRARY})
   message(STATUS "oneDNN ${MS_DNNL_MAJOR} ${MS_DNNL_LIBRARY}: inference products on packed weights")
 endif()
-ms_layer(ms_text src/text ms_model ms_data)
-ms_layer(ms_config src/config ms_util)
+ms_layer(ms_text src/text ms_model ms_data PkgConfig::RE2 PkgConfig::UTF8PROC)
+ms_layer(ms_config src/config ms_util yaml-cpp)
 target_sources(ms_config PRIVATE ${PROJECT_BINARY_DIR}/generated/embedded_config.cpp)
 ms_layer(ms_runtime src/runtime ms_config ms_text ms_model ms_data)
 ms_layer(ms_pipeline src/pipeline ms_runtime)
@@ -166,7 +190,7 @@ set_source_files_properties(${PROJECT_SOURCE_DIR}/train/fused_adamw.cpp PROPERTI
   COMPILE_OPTIONS "-fno-math-errno;${MS_OPENMP_FLAGS}" SKIP_PRECOMPILE_HEADERS ON)
 set_source_files_properties(${PROJECT_SOURCE_DIR}/src/kernels/fast_dropout.cpp ${PROJECT_SOURCE_DIR}/src/kernels/kernel_team.cpp
   PROPERTIES COMPILE_OPTIONS "${MS_OPENMP_FLAGS}" SKIP_PRECOMPILE_HEADERS ON)
-if(MS_OPENMP_FLAGS)
+if(MS_OPENMP_FLAGS AND MS_KERNELS)
   target_link_libraries(ms_kernels PUBLIC ${OpenMP_CXX_LIBRARIES})  # the runtime only: no flag on other files
 endif()
 target_link_libraries(ms_train PUBLIC protobuf::libprotobuf)
@@ -259,6 +283,11 @@ if(BUILD_TESTING)
   set(MS_TEST_ENV ENVIRONMENT "OMP_WAIT_POLICY=PASSIVE" ENVIRONMENT_MODIFICATION "MS_SOURCE_DIR=set:${PROJECT_SOURCE_DIR}")
   file(GLOB MS_TEST_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tests/*_test.cpp)
   list(REMOVE_ITEM MS_TEST_SOURCES ${PROJECT_SOURCE_DIR}/tests/pipeline_smoke_test.cpp)
+  if(NOT MS_KERNELS)  # the kernels' own tests; tests/kernel_choice_test.cpp holds for both builds
+    foreach(name few_row_attention few_row_block few_row_matmul kernel_team layer_norm onednn_kernels)
+      list(REMOVE_ITEM MS_TEST_SOURCES ${PROJECT_SOURCE_DIR}/tests/${name}_test.cpp)
+    endforeach()
+  endif()
   if(NOT MS_HAVE_STUDIO)
     list(REMOVE_ITEM MS_TEST_SOURCES ${PROJECT_SOURCE_DIR}/tests/serve_test.cpp)
   endif()
@@ -279,7 +308,8 @@ if(BUILD_TESTING)
   # The smoke run of the whole pipeline: its stages share one run directory and run in
   # order in one process, so it is one ctest test.
   add_executable(motionstream_smoke ${PROJECT_SOURCE_DIR}/tests/pipeline_smoke_test.cpp)
-  target_link_libraries(motionstream_smoke PRIVATE ms_util GTest::gtest_main)
+  target_link_libraries(motionstream_smoke PRIVATE ms_util nlohmann_json::nlohmann_json GTest::gtest_main)
+  target_include_directories(motionstream_smoke PRIVATE ${PROJECT_BINARY_DIR}/generated)  # tests/test_support.h
   if(MS_HAVE_STUDIO)  # its Serve stage drives the studio over HTTP
     target_link_libraries(motionstream_smoke PRIVATE ${MS_HTTPLIB})
     target_compile_definitions(motionstream_smoke PRIVATE MS_HAVE_STUDIO)

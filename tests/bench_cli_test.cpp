@@ -14,7 +14,7 @@
 #include <torch/version.h>
 
 #include "src/config/config.h"
-#include "src/kernels/onednn_kernels.h"
+#include "src/kernels/kernel_choice.h"
 #include "src/util/files.h"
 
 #include "tests/test_support.h"
@@ -52,7 +52,7 @@ TEST_F(BenchCli, StreamNeverTouchesTheRunDirectory) {
   EXPECT_TRUE(result.contains("latency_p50_s"));
   // What the numbers were measured with: this LibTorch, and its kernels as the test sees them.
   EXPECT_EQ(result["build"]["libtorch"], TORCH_VERSION);
-  EXPECT_EQ(result["build"]["onednn_kernels"], kernels::PackedMatmul::available());
+  EXPECT_EQ(result["build"]["onednn_kernels"], kernels::kernel_support().onednn_products);
   EXPECT_EQ(result["build"]["cuda_devices"], torch::cuda::device_count());
 }
 
@@ -82,7 +82,7 @@ TEST_F(BenchCli, StreamReportsEachLatencyWindowMediansAndTheKernelsShare) {
     EXPECT_FALSE(result["latency_window_p50_s"].contains("50"));
     EXPECT_DOUBLE_EQ(result["latency_last_over_first"].get<double>(), median_of_nine(3) / median_of_nine(0));
     const double kernels = result["kernels_p50_s"].get<double>();
-    if (result["precision"] == "bfloat16" && kernels::PackedMatmul::available()) {
+    if (result["precision"] == "bfloat16" && kernels::kernel_support().onednn_products) {
       EXPECT_GT(kernels, 0.0);
       EXPECT_LT(kernels, result["latency_p50_s"].get<double>());
     } else {

@@ -15,10 +15,9 @@
 #include "src/model/transformer/length_estimator.h"
 #include "src/text/text_transformer.h"
 #include "src/model/nn/dropout.h"
-#include "src/kernels/few_row_matmul.h"
 #include "src/model/inference_weights.h"
 #include "src/model/transformer/mask_transformer.h"
-#include "src/kernels/onednn_kernels.h"
+#include "src/model/nn/backend.h"
 #include "src/model/nn/precision.h"
 #include "src/model/transformer/residual_transformer.h"
 #include "src/model/vq/tokenizer.h"
@@ -46,18 +45,22 @@ double relative_difference(const torch::Tensor& a, const torch::Tensor& b) {
 }
 
 TEST(KernelChoice, ReferenceTurnsEveryKernelOffAndAutoBackOn) {
+  const KernelSupport in_this_build = kernel_support();
   {
     const KernelsScope reference(Kernels::kReference);
     EXPECT_FALSE(kernels_enabled());
-    EXPECT_FALSE(FewRowMatmul::supported());
-    EXPECT_FALSE(PackedMatmul::available());
-    EXPECT_EQ(PackedMatmul::for_inference(torch::randn({8, 8}), torch::Tensor()), nullptr);
+    EXPECT_STREQ(backend().name(), "reference");
+    const KernelSupport off = kernel_support();
+    EXPECT_FALSE(off.few_row_kernels);
+    EXPECT_FALSE(off.onednn_products);
+    EXPECT_EQ(backend().prepare_product(torch::randn({8, 8}), torch::Tensor(), torch::Tensor()), nullptr);
   }
   EXPECT_EQ(kernels_in_use(), Kernels::kAuto);
-  EXPECT_EQ(FewRowMatmul::supported(), FewRowMatmul::cpu_has_instructions());
-  if (FewRowMatmul::cpu_has_instructions()) {
+  EXPECT_EQ(kernels_enabled(), in_this_build.built);
+  EXPECT_STREQ(backend().name(), in_this_build.built ? "cpu" : "reference");
+  if (in_this_build.few_row_kernels) {
     const KernelsScope cpu(Kernels::kCpu);
-    EXPECT_TRUE(FewRowMatmul::supported());
+    EXPECT_TRUE(kernel_support().few_row_kernels);
   } else {
     EXPECT_THROW(use_kernels(Kernels::kCpu), UsageError);
   }
@@ -84,9 +87,9 @@ Outputs infer(Kernels choice, const Build& build, const Run& run, Precision prec
   torch::NoGradGuard no_grad;
   const PrecisionScope in_precision(precision, kCpu);
   store_matmul_weights_for_inference(*model, precision);
-  const double before = kernel_seconds_on_this_thread();
+  const double before = kernel_activity().seconds_on_this_thread;
   auto [one, two] = test::on_one_then_two_threads([&] { return run(model).to(torch::kFloat); });
-  return {one, two, kernel_seconds_on_this_thread() - before};
+  return {one, two, kernel_activity().seconds_on_this_thread - before};
 }
 
 // The kernels ran (where this CPU has them) and their result is the reference path's
@@ -94,7 +97,8 @@ Outputs infer(Kernels choice, const Build& build, const Run& run, Precision prec
 void expect_parity(const Outputs& reference, const Outputs& kernels) {
   EXPECT_EQ(reference.kernel_seconds, 0);
   EXPECT_TRUE(torch::equal(reference.one, reference.two));
-  if (FewRowMatmul::cpu_has_instructions() || PackedMatmul::available()) EXPECT_GT(kernels.kernel_seconds, 0);
+  const KernelSupport support = kernel_support();
+  if (support.few_row_kernels || support.onednn_products) EXPECT_GT(kernels.kernel_seconds, 0);
   EXPECT_LT(relative_difference(kernels.one, reference.one), 0.01);
   EXPECT_LT(relative_difference(kernels.two, reference.one), 0.01);
   EXPECT_TRUE(torch::equal(kernels.one, kernels.two));

@@ -9,7 +9,7 @@
 #include "src/model/transformer/decoding.h"
 #include "src/model/inference_weights.h"
 #include "src/model/transformer/mask_transformer.h"
-#include "src/kernels/onednn_kernels.h"
+#include "src/kernels/kernel_choice.h"
 #include "src/model/nn/precision.h"
 #include "src/model/transformer/residual_transformer.h"
 #include "src/model/vq/tokenizer.h"
@@ -33,7 +33,7 @@ void expect_bfloat16_close(const torch::Tensor& bfloat16, const torch::Tensor& f
 // Weights stored in bfloat16 once give what autocast computed: bit for bit, or within
 // bfloat16 rounding of it (1 % relative L2) where the CPU products run on packed weights.
 void expect_stored_weights_match(const torch::Tensor& stored, const torch::Tensor& autocast) {
-  if (!PackedMatmul::available()) {
+  if (!kernel_support().onednn_products) {
     EXPECT_TRUE(torch::equal(stored, autocast));
     return;
   }

@@ -17,10 +17,12 @@
 
 #include "src/config/config.h"
 #include "src/kernels/kernel_team.h"
+#include "src/kernels/kernels_built.h"  // generated: MS_HAVE_KERNELS
 #include "src/util/files.h"
 
 namespace ms::test {
 
+#if MS_HAVE_KERNELS
 // Hands tiny kernels to the open kernel team until one runs on a thread other than the
 // caller's; false where none did. The caller runs the chunks of a thread that is off
 // its core (src/kernels/kernel_team.h), and a thread just woken from OpenMP's sleep can
@@ -34,6 +36,7 @@ inline bool a_second_thread_serves_the_team() {
     });
   return served;
 }
+#endif
 
 // How on_one_then_two_threads runs f the second time: with two threads, or also inside a
 // kernel team whose second thread is running, for work made of few-row kernels (bfloat16
@@ -43,7 +46,7 @@ enum class TwoThreads { kAsTheyCome, kOnARunningKernelTeam };
 // f() with one LibTorch intra-op thread, then with two: both results. The thread count is
 // restored afterwards, also when f throws.
 template <typename F>
-auto on_one_then_two_threads(const F& f, TwoThreads how = TwoThreads::kAsTheyCome) {
+auto on_one_then_two_threads(const F& f, [[maybe_unused]] TwoThreads how = TwoThreads::kAsTheyCome) {
   struct Restore {
     int threads = at::get_num_threads();
     ~Restore() { at::set_num_threads(threads); }
@@ -52,12 +55,14 @@ auto on_one_then_two_threads(const F& f, TwoThreads how = TwoThreads::kAsTheyCom
   auto one = f();
   at::set_num_threads(2);
   decltype(one) two;
+#if MS_HAVE_KERNELS
   if (how == TwoThreads::kOnARunningKernelTeam && kernels::kernels_split_over_threads())
     kernels::run_with_kernel_team([&] {
       EXPECT_TRUE(a_second_thread_serves_the_team());
       two = f();
     });
   else
+#endif
     two = f();
   return std::make_pair(std::move(one), std::move(two));
 }

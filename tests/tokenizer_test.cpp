@@ -11,8 +11,8 @@
 #include <vector>
 
 #include "src/model/vq/causal_conv.h"
-#include "src/kernels/cpu_backend.h"
 #include "src/model/inference_weights.h"
+#include "src/model/nn/backend.h"
 #include "src/model/nn/precision.h"
 #include "src/model/vq/rvq.h"
 #include "src/util/error.h"
@@ -123,8 +123,8 @@ TEST(CausalConv1d, EqualsLibTorchsConvolutionOnTheLeftPaddedInputInBothPrecision
       EXPECT_LT(relative(grads[0], reference_grads[0]), tolerance) << precision_name(precision);
       EXPECT_LT(relative(grads[1], reference_grads[1]), tolerance) << precision_name(precision);
     }
-    // Packed for inference (src/kernels/onednn_kernels.h): the same window without gradients.
-    conv->prepared = kernels::cpu_backend().prepare_product(conv->tap_major_weight(), conv->conv->bias, conv->conv->weight);
+    // Prepared for inference by the backend (packed by the kernels): the same window without gradients.
+    conv->prepared = backend().prepare_product(conv->tap_major_weight(), conv->conv->bias, conv->conv->weight);
     torch::NoGradGuard no_grad;
     const PrecisionScope bfloat16(Precision::kBFloat16, torch::kCPU);
     EXPECT_LT(relative(conv(input), reference), 3e-2) << "packed";

@@ -6,9 +6,7 @@
 #include <algorithm>
 #include <cstdlib>
 
-#include "src/kernels/few_row_matmul.h"
 #include "src/kernels/kernel_choice.h"
-#include "src/kernels/onednn_kernels.h"
 #include "src/util/choice_names.h"
 #include "train/distributed.h"
 
@@ -37,10 +35,12 @@ nlohmann::json thread_environment() {
 }
 
 nlohmann::json build_facts() {
+  const kernels::KernelSupport support = kernels::kernel_support();
   return {{"libtorch", TORCH_VERSION},
           {"kernels", *choice_name(kernels::kKernelChoices, kernels::kernels_in_use())},
-          {"onednn_kernels", kernels::PackedMatmul::available()},
-          {"few_row_kernels", kernels::FewRowMatmul::supported()},
+          {"kernels_built", support.built},
+          {"onednn_kernels", support.onednn_products},
+          {"few_row_kernels", support.few_row_kernels},
           {"nccl", train::nccl_built()},
           {"cuda_devices", torch::cuda::device_count()}};
 }

@@ -6,8 +6,7 @@
 
 #include "src/bench/measures.h"
 #include "src/bench/operator_profile.h"
-#include "src/kernels/kernel_team.h"
-#include "src/kernels/onednn_kernels.h"
+#include "src/kernels/kernel_choice.h"
 #include "src/model/nn/precision.h"
 #include "src/pipeline/text_to_motion.h"
 #include "src/runtime/compute_throughput.h"
@@ -42,16 +41,16 @@ nlohmann::json benchmark_stream(const config::Config& c, const c10::Device& devi
   stream::MotionStream motion_stream(*generator, {2}, [&](const stream::FrameChunk& chunk) {
     if (chunk.segment == last_segment) return;
     last_segment = chunk.segment;
-    kernel_s_at_first_chunk = kernels::kernel_seconds_on_this_thread();
+    kernel_s_at_first_chunk = kernels::kernel_activity().seconds_on_this_thread;
   });
 
   const double warmup = motion_stream.generate({kPrompts[0], seconds}).to_first_frame_s;  // allocations, caches
   std::vector<double> first, kernels_s, text_s, base_s, residual_s, chunk_s;
   double motion_s = 0, compute_s = 0;
   OperatorProfile profile(options.profile);
-  const kernels::KernelTeamCounts team_before = kernels::kernel_team_counts();
+  const kernels::KernelActivity team_before = kernels::kernel_activity();
   for (int64_t i = 0; i < count; ++i) {
-    const double kernel_s_before = kernels::kernel_seconds_on_this_thread();
+    const double kernel_s_before = kernels::kernel_activity().seconds_on_this_thread;
     const stream::SegmentTiming t = motion_stream.generate({kPrompts[static_cast<size_t>(i) % kPrompts.size()], seconds});
     first.push_back(t.to_first_frame_s);
     kernels_s.push_back(kernel_s_at_first_chunk - kernel_s_before);
@@ -63,7 +62,7 @@ nlohmann::json benchmark_stream(const config::Config& c, const c10::Device& devi
     compute_s += t.to_last_frame_s;
   }
   profile.write("instruction", static_cast<double>(count));
-  const kernels::KernelTeamCounts team_after = kernels::kernel_team_counts();
+  const kernels::KernelActivity team_after = kernels::kernel_activity();
   double text_tokens = 0;
   for (const auto& p : kPrompts) text_tokens += static_cast<double>(generator->mask_text().token_ids(p).size());
   text_tokens /= static_cast<double>(kPrompts.size());

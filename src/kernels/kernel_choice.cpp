@@ -2,10 +2,16 @@
 
 #include <atomic>
 
-#include "src/kernels/cpu_backend.h"
-#include "src/kernels/few_row_matmul.h"
+#include "src/kernels/kernels_built.h"  // generated: MS_HAVE_KERNELS
 #include "src/model/nn/backend.h"
 #include "src/util/error.h"
+
+#if MS_HAVE_KERNELS
+#include "src/kernels/cpu_backend.h"
+#include "src/kernels/few_row_matmul.h"
+#include "src/kernels/kernel_team.h"
+#include "src/kernels/onednn_kernels.h"
+#endif
 
 namespace ms::kernels {
 namespace {
@@ -13,14 +19,37 @@ std::atomic<Kernels> chosen{Kernels::kReference};
 }  // namespace
 
 void use_kernels(Kernels choice) {
+#if MS_HAVE_KERNELS
   if (choice == Kernels::kCpu && !FewRowMatmul::cpu_has_instructions())
     throw UsageError("kernels: cpu: this CPU has no AVX-512 BF16, which the few-row kernels need; use auto or reference");
   chosen = choice;
   model::use_backend(choice == Kernels::kReference ? model::reference_backend() : cpu_backend());
+#else
+  if (choice == Kernels::kCpu)
+    throw UsageError("kernels: cpu: this build has no CPU kernels (configured with -DMS_KERNELS=OFF); use auto or reference");
+  chosen = choice;
+#endif
 }
 
 Kernels kernels_in_use() { return chosen; }
 
-bool kernels_enabled() { return chosen != Kernels::kReference; }
+bool kernels_enabled() { return MS_HAVE_KERNELS && chosen != Kernels::kReference; }
+
+KernelSupport kernel_support() {
+#if MS_HAVE_KERNELS
+  return {true, PackedMatmul::available(), FewRowMatmul::supported()};
+#else
+  return {};
+#endif
+}
+
+KernelActivity kernel_activity() {
+#if MS_HAVE_KERNELS
+  const KernelTeamCounts team = kernel_team_counts();
+  return {kernel_seconds_on_this_thread(), team.kernels_split, team.chunks_taken_over};
+#else
+  return {};
+#endif
+}
 
 }  // namespace ms::kernels

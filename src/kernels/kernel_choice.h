@@ -2,16 +2,39 @@
 // it installs the kernel backend (cpu_backend.h) as the process's model::Backend, or the
 // reference one. The kernels used outside the models' passes (the fused AdamW update of
 // train/fused_adamw.h) ask kernels_enabled(). Process-wide: set it before models are
-// prepared for inference or trained.
+// prepared for inference or trained. A build configured with -DMS_KERNELS=OFF has no
+// kernels: `auto` is then the reference path, and this header all that is left of them.
 #pragma once
+#include <cstdint>
+
 #include "src/kernels/kernel_options.h"
 
 namespace ms::kernels {
 
-// Applies the choice; kCpu on a CPU without AVX-512 BF16 is a UsageError saying so.
+// Applies the choice; kCpu on a CPU without AVX-512 BF16, or in a build without the
+// kernels, is a UsageError saying so.
 void use_kernels(Kernels choice);
 Kernels kernels_in_use();
-// False under Kernels::kReference.
+// Whether the kernels may run: false under Kernels::kReference and in a build without them.
 bool kernels_enabled();
+
+// What this build's kernels can run on this CPU under the current choice, for the facts a
+// benchmark reports.
+struct KernelSupport {
+  bool built = false;            // configured with MS_KERNELS=ON (the default)
+  bool onednn_products = false;  // oneDNN-packed products (kernels/onednn_kernels.h)
+  bool few_row_kernels = false;  // AVX-512 BF16 few-row kernels (kernels/few_row_matmul.h)
+};
+KernelSupport kernel_support();
+
+// What the kernels have done so far, for `bench stream` to split its time by: the seconds
+// the calling thread has spent inside the product and attention kernels, and the kernel
+// teams' counts (kernels/kernel_team.h). Zeros in a build without them.
+struct KernelActivity {
+  double seconds_on_this_thread = 0;
+  int64_t kernels_split = 0;      // by the teams closed so far
+  int64_t chunks_taken_over = 0;  // run by a caller for a thread that had not claimed them in time
+};
+KernelActivity kernel_activity();
 
 }  // namespace ms::kernels
