@@ -190,8 +190,11 @@ set_source_files_properties(${PROJECT_SOURCE_DIR}/train/fused_adamw.cpp PROPERTI
   COMPILE_OPTIONS "-fno-math-errno;${MS_OPENMP_FLAGS}" SKIP_PRECOMPILE_HEADERS ON)
 set_source_files_properties(${PROJECT_SOURCE_DIR}/src/kernels/fast_dropout.cpp ${PROJECT_SOURCE_DIR}/src/kernels/kernel_team.cpp
   PROPERTIES COMPILE_OPTIONS "${MS_OPENMP_FLAGS}" SKIP_PRECOMPILE_HEADERS ON)
-if(MS_OPENMP_FLAGS AND MS_KERNELS)
-  target_link_libraries(ms_kernels PUBLIC ${OpenMP_CXX_LIBRARIES})  # the runtime only: no flag on other files
+if(MS_OPENMP_FLAGS)  # the runtime only, for the layers of those files: no flag on other files
+  target_link_libraries(ms_train PUBLIC ${OpenMP_CXX_LIBRARIES})
+  if(MS_KERNELS)
+    target_link_libraries(ms_kernels PUBLIC ${OpenMP_CXX_LIBRARIES})
+  endif()
 endif()
 target_link_libraries(ms_train PUBLIC protobuf::libprotobuf)
 # What this LibTorch offers where its API changed (src/util/libtorch_compat.h), by compiling

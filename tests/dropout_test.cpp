@@ -5,6 +5,7 @@
 
 #include <cmath>
 
+#include "src/kernels/kernel_choice.h"
 #include "src/model/nn/dropout.h"
 #include "tests/test_support.h"
 
@@ -74,6 +75,7 @@ TEST(Dropout, TheMaskDoesNotDependOnTheNumberOfThreads) {
 // same mask in every type (double always takes the scalar loop, the others the AVX-512 one
 // where the CPU has it), tails included.
 TEST(Dropout, EveryPathDrawsTheSameStream) {
+  if (!kernels::kernel_support().built) GTEST_SKIP() << "the SplitMix64 stream is the kernels' (-DMS_KERNELS=OFF)";
   std::vector<torch::Tensor> masks;
   for (const auto type : {torch::kDouble, torch::kFloat, torch::kBFloat16, torch::kHalf}) {
     torch::manual_seed(13);
