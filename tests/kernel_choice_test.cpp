@@ -8,6 +8,8 @@
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
+#include <atomic>
+#include <thread>
 #include <utility>
 #include <vector>
 
@@ -136,6 +138,42 @@ TEST(KernelChoice, TheMaskTransformersLogitsOnTheKernelsAreTheReferencePaths) {
   const auto build = [] { return MaskTransformer(MaskTransformerOptions().codebook_size(32).backbone(backbone())); };
   const auto run = [&](MaskTransformer& m) { return m(ids, memory, m->backbone->encode_text(text)); };
   expect_parity_in_every_precision(build, run);
+}
+
+// The backend's concurrency contract (docs/architecture.md, "The kernel backend"): threads
+// that run one prepared model at once each get what it gives alone, bit for bit, on the
+// few-row kernels (a pass of decoding's size) and on oneDNN's cached primitives (a pass
+// of more than 64 rows).
+TEST(KernelChoice, ThreadsRunOnePreparedModelAtOnce) {
+  torch::manual_seed(7);
+  MaskTransformer model(MaskTransformerOptions().codebook_size(32).backbone(backbone()));
+  model->eval();
+  store_matmul_weights_for_inference(*model, Precision::kBFloat16);
+  const TextFeatures two = random_text();
+  const auto batch_of = [&](int64_t copies) {
+    TextFeatures f{two.pooled.repeat({copies, 1}), two.tokens.repeat({copies, 1, 1}),
+                   two.padding_mask.repeat({copies, 1})};
+    return std::make_pair(f, torch::randint(32, {2 * copies, 24}, torch::kInt64));
+  };
+  const auto small = batch_of(1), large = batch_of(5);  // 24 and 120 compressed rows
+  const auto logits = [&](const std::pair<TextFeatures, torch::Tensor>& batch) {
+    torch::NoGradGuard no_grad;  // both thread-local, as autocast's state
+    const PrecisionScope bfloat16(Precision::kBFloat16, kCpu);
+    const torch::Tensor memory = torch::zeros({batch.second.size(0)}, torch::kInt64);
+    return model(batch.second, memory, model->backbone->encode_text(batch.first)).to(torch::kFloat);
+  };
+  const torch::Tensor small_alone = logits(small), large_alone = logits(large);
+  std::atomic<int> differing{0};
+  std::vector<std::thread> threads;
+  for (int t = 0; t < 2; ++t)
+    threads.emplace_back([&, t] {
+      for (int i = 0; i < 10; ++i) {
+        const bool is_small = (i + t) % 2 == 0;
+        if (!torch::equal(logits(is_small ? small : large), is_small ? small_alone : large_alone)) ++differing;
+      }
+    });
+  for (auto& thread : threads) thread.join();
+  EXPECT_EQ(differing.load(), 0);
 }
 
 TEST(KernelChoice, TheResidualTransformersLogitsOnTheKernelsAreTheReferencePaths) {
