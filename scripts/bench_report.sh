@@ -140,6 +140,25 @@ for i in "${!binaries[@]}"; do
   fi
 done
 
+# Each hook of the kernel backend declined in turn (`bench stream --kernels-off`), in
+# bfloat16, in rounds that alternate with every hook taken: what each pays on its own.
+# Dropout's is a training hook and does not run in streaming.
+hooks="products blocks attention layer_norm spans decoding"
+hook_rounds=$([ $quick = 1 ] && echo 1 || echo 3)
+for round in $(seq "$hook_rounds"); do
+  for hook in none $hooks; do
+    echo "bench_report: main: stream, --kernels-off $hook, round $round" >&2
+    off=$hook; [ "$hook" = none ] && off=""
+    quietly "$ms" bench stream --instructions $instructions --set threads="$threads" --set precision=bfloat16 \
+      --kernels-off "$off" --json "$work/b0/hook_${hook}_$round.json"
+  done
+done
+# The median over the rounds of KEY in $work/b0/hook_HOOK_*.json.
+hook_median() {
+  for f in "$work"/b0/hook_"$1"_*.json; do field "$f" "$2"; done | sort -g |
+    awk '{ v[NR] = $1 } END { print (NR % 2 ? v[(NR + 1) / 2] : (v[NR / 2] + v[NR / 2 + 1]) / 2) }'
+}
+
 # A key of a nested object of the binary's pretty-printed JSON ("build", "thread_environment").
 nested() { sed -n "s/^    \"$2\": \(.*\)$/\1/p" "$1" | sed 's/,$//; s/"//g' | head -1; }
 # A number scaled: scaled FILE KEY DIVISOR
@@ -225,6 +244,19 @@ block=$work/block.md
   for i in "${!binaries[@]}"; do
     d=$work/b$i s=$work/b$i/stream_${threads}
     echo "| ${labels[$i]} (\`${binaries[$i]}\`) | $(nested "${s}_bfloat16.json" libtorch) | $(nested "${s}_bfloat16.json" kernels) | $(nested "${s}_bfloat16.json" onednn_kernels) | $(nested "${s}_bfloat16.json" few_row_kernels) | $(field "${s}_bfloat16.json" latency_p50_s) | $(field "${s}_float32.json" latency_p50_s) | $(field "$d/train_tiny_tokenizer_bfloat16.json" seconds_per_step_p50) | $(field "$d/train_tiny_tokenizer_float32.json" seconds_per_step_p50) | $(field "$d/train_tiny_mask_bfloat16.json" seconds_per_step_p50) | $(field "$d/train_tiny_mask_float32.json" seconds_per_step_p50) |"
+  done
+  echo
+  echo "### Kernels one by one"
+  echo
+  echo "\`bench stream --kernels-off HOOK\`, $threads threads, bfloat16, $instructions instructions: each hook of the kernel backend declined alone, the median p50 of $hook_rounds rounds that alternate with every hook taken. A whole block's pass runs its own norms, products and attention, so those hooks show only what runs outside blocks while \`blocks\` is taken; blocks need \`products\`."
+  echo
+  echo "| hook declined | stream p50 (s) | against every hook taken |"
+  echo "|---|---|---|"
+  all=$(hook_median none latency_p50_s)
+  echo "| none | $all | 1.00 |"
+  for hook in $hooks; do
+    p50=$(hook_median "$hook" latency_p50_s)
+    echo "| $hook | $p50 | $(awk -v a="$p50" -v b="$all" 'BEGIN { printf "%.2f", a / b }') |"
   done
   echo
   echo "$end"

@@ -3,17 +3,42 @@
 #include "src/bench/stream_benchmark.h"
 #include "src/cli/bench_output.h"
 #include "src/cli/command_context.h"
+#include "src/kernels/kernel_choice.h"
+#include "src/util/error.h"
 #include "src/util/compute_settings.h"
 #include "src/util/files.h"
 
 namespace ms::cli {
 namespace {
 
+// "a,b" -> the hooks of those names (kernels::kKernelHooks); a UsageError for another name.
+std::vector<kernels::KernelHook> hooks_named(const std::string& list) {
+  std::vector<kernels::KernelHook> hooks;
+  std::vector<std::string> names;
+  for (const auto& [name, hook] : kernels::kKernelHooks) names.push_back(name);
+  for (size_t begin = 0; begin < list.size();) {
+    const size_t end = std::min(list.find(',', begin), list.size());
+    const std::string name = list.substr(begin, end - begin);
+    bool known = false;
+    for (const auto& [hook_name, hook] : kernels::kKernelHooks)
+      if (hook_name == name) hooks.push_back(hook), known = true;
+    if (!known) {
+      std::string all;
+      for (const std::string& n : names) all += (all.empty() ? "" : ", ") + n;
+      throw UsageError("--kernels-off: no kernel hook '" + name + "' (the hooks: " + all + ")");
+    }
+    begin = end + 1;
+  }
+  return hooks;
+}
+
 int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args) {
   config::Config c = resolved.config;
   const c10::Device device = resolve_device(c.device);
   const int64_t blas_threads = args.count("blas-threads") ? args["blas-threads"].as<int64_t>() : c.threads;
   configure_process(c, device, blas_threads);
+  const std::string off = args["kernels-off"].as<std::string>();
+  if (!off.empty()) kernels::use_kernels(c.kernels, hooks_named(off));
   bench::StreamBenchmarkOptions options;
   options.instructions = args["instructions"].as<int64_t>();
   options.seconds = args["seconds"].as<double>();
@@ -21,6 +46,7 @@ int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args)
   nlohmann::json report = bench::benchmark_stream(c, device, options);
   report["config"] = resolved.source;
   report["blas_threads"] = blas_threads;
+  report["kernels_off"] = off;
   print_and_save_json(report, args);
   return 0;
 }
@@ -35,7 +61,9 @@ int run_bench_stream(int argc, char** argv) {
       "blas-threads", "OpenBLAS threads (default: the config's threads; OpenBLAS's OpenMP build follows threads)", cxxopts::value<int64_t>())(
       "json", "Also write the result as JSON to this file", cxxopts::value<std::string>())(
       "profile", "Also write LibTorch's operator profile of the timed instructions to this file",
-      cxxopts::value<std::string>()->default_value(""));
+      cxxopts::value<std::string>()->default_value(""))(
+      "kernels-off", "Kernel backend hooks left to the reference path, comma-separated (products, blocks, attention, "
+      "layer_norm, spans, decoding, dropout): what each pays", cxxopts::value<std::string>()->default_value(""));
   auto args = parse_or_throw(options, argc, argv);
   // A benchmark never writes into a run directory of the user's: its text artifacts (a
   // vocabulary of its prompts) go to a scratch directory, removed afterwards.

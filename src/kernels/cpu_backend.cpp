@@ -2,6 +2,8 @@
 
 #include <spdlog/spdlog.h>
 
+#include <atomic>
+#include <cstdint>
 #include <mutex>
 
 #include "src/kernels/attention_views.h"
@@ -47,12 +49,17 @@ const FewRowMatmul* CpuProduct::few_row_kernels(const torch::Tensor& probe, int6
 
 namespace {
 
+std::atomic<uint32_t> declined{0};  // a bit per KernelHook
+
+bool takes(KernelHook hook) { return (declined.load(std::memory_order_relaxed) & (1u << static_cast<unsigned>(hook))) == 0; }
+
 class CpuBackend final : public model::Backend {
  public:
   const char* name() const override { return "cpu"; }
 
   std::shared_ptr<const model::PreparedProduct> prepare_product(const torch::Tensor& weight, const torch::Tensor& bias,
                                                                 const torch::Tensor& made_from) const override {
+    if (!takes(KernelHook::kProducts)) return nullptr;
     auto packed = made_from.defined() ? PackedMatmul::for_inference(weight, bias, made_from)
                                       : PackedMatmul::for_inference(weight, bias);
     if (!packed) return nullptr;
@@ -60,20 +67,25 @@ class CpuBackend final : public model::Backend {
   }
 
   std::shared_ptr<const model::PreparedBlock> prepare_block(const model::BlockParts& parts) const override {
+    if (!takes(KernelHook::kBlocks)) return nullptr;
     return FewRowBlock::prepare(parts);
   }
 
   void run_span(const torch::Tensor& states, int64_t rows, const std::function<void()>& work) const override {
-    run_few_row_work(states, rows, work);
+    if (takes(KernelHook::kSpans))
+      run_few_row_work(states, rows, work);
+    else
+      work();
   }
 
   torch::Tensor normalise_for_products(const model::LayerNormImpl& norm, const torch::Tensor& input) const override {
-    return normalise_in_one_pass(norm, input);
+    return takes(KernelHook::kLayerNorm) ? normalise_in_one_pass(norm, input) : torch::Tensor();
   }
 
   torch::Tensor attend(const torch::Tensor& q, const model::KeyValue& kv, const torch::Tensor& bias,
                        double scale) const override {
-    if (!PackedMatmul::available() || !q.is_cpu() || !model::products_in_bfloat16(q)) return {};
+    if (!takes(KernelHook::kAttention) || !PackedMatmul::available() || !q.is_cpu() || !model::products_in_bfloat16(q))
+      return {};
     if (torch::Tensor merged = few_row_attention_merged(q, kv, bias, scale); merged.defined()) return merged;
     const int64_t b = q.size(0), heads = q.size(1), t = q.size(2), d = q.size(3), s = kv.keys.size(2);
     const auto as_batch = [&](const torch::Tensor& x) { return x.reshape({b * heads, x.size(2), d}); };
@@ -84,27 +96,35 @@ class CpuBackend final : public model::Backend {
   }
 
   std::optional<std::pair<torch::Tensor, torch::Tensor>> top_k(const torch::Tensor& logits, int64_t k) const override {
+    if (!takes(KernelHook::kDecoding)) return std::nullopt;
     return top_k_rows(logits, k);
   }
 
   torch::Tensor lowest_scored(const torch::Tensor& scores, const torch::Tensor& count,
                               const torch::Tensor& target) const override {
-    return lowest_scored_on_rows(scores, count, target);
+    return takes(KernelHook::kDecoding) ? lowest_scored_on_rows(scores, count, target) : torch::Tensor();
   }
 
   std::optional<std::pair<torch::Tensor, torch::Tensor>> draw_guided_codes(
       const torch::Tensor& both, double scale, double temperature, int64_t k, const torch::Tensor& needed,
       const torch::Tensor& current, bool with_confidence) const override {
+    if (!takes(KernelHook::kDecoding)) return std::nullopt;
     return draw_guided_on_rows(both, scale, temperature, k, needed, current, with_confidence);
   }
 
   torch::Tensor dropout(const torch::Tensor& x, double p) const override {
     // CUDA's own kernel already draws its mask in parallel (Philox): only the CPU's is slow.
-    return x.device().is_cpu() ? fast_dropout(x, p) : torch::Tensor();
+    return takes(KernelHook::kDropout) && x.device().is_cpu() ? fast_dropout(x, p) : torch::Tensor();
   }
 };
 
 }  // namespace
+
+void leave_to_reference(const std::vector<KernelHook>& hooks) {
+  uint32_t bits = 0;
+  for (const KernelHook hook : hooks) bits |= 1u << static_cast<unsigned>(hook);
+  declined.store(bits, std::memory_order_relaxed);
+}
 
 const model::Backend& cpu_backend() {
   static const CpuBackend backend;

@@ -22,7 +22,9 @@
 
 #include <cstdint>
 #include <memory>
+#include <vector>
 
+#include "src/kernels/kernel_choice.h"
 #include "src/kernels/onednn_kernels.h"
 #include "src/model/nn/backend.h"
 
@@ -32,6 +34,8 @@ class FewRowMatmul;
 
 // The backend of `kernels: auto | cpu`.
 const model::Backend& cpu_backend();
+// From now on the backend declines `hooks` (kernel_choice.h), and takes every other.
+void leave_to_reference(const std::vector<KernelHook>& hooks);
 
 // A weight as the kernel backend prepared it: packed for oneDNN and the few-row kernels.
 class CpuProduct final : public model::PreparedProduct {

@@ -18,11 +18,12 @@ namespace {
 std::atomic<Kernels> chosen{Kernels::kReference};
 }  // namespace
 
-void use_kernels(Kernels choice) {
+void use_kernels(Kernels choice, [[maybe_unused]] const std::vector<KernelHook>& left_to_reference) {
 #if MS_HAVE_KERNELS
   if (choice == Kernels::kCpu && !FewRowMatmul::cpu_has_instructions())
     throw UsageError("kernels: cpu: this CPU has no AVX-512 BF16, which the few-row kernels need; use auto or reference");
   chosen = choice;
+  leave_to_reference(left_to_reference);
   model::use_backend(choice == Kernels::kReference ? model::reference_backend() : cpu_backend());
 #else
   if (choice == Kernels::kCpu)

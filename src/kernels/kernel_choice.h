@@ -6,14 +6,28 @@
 // kernels: `auto` is then the reference path, and this header all that is left of them.
 #pragma once
 #include <cstdint>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include "src/kernels/kernel_options.h"
 
 namespace ms::kernels {
 
-// Applies the choice; kCpu on a CPU without AVX-512 BF16, or in a build without the
-// kernels, is a UsageError saying so.
-void use_kernels(Kernels choice);
+// The kernel backend's hooks (model/nn/backend.h) by the names `bench stream
+// --kernels-off` takes, to measure what each pays: prepared products (oneDNN and the
+// few-row products), whole blocks, the attention core, the one-pass layer norm, kernel
+// teams for spans, decoding's draws, dropout's mask. Blocks need products.
+enum class KernelHook { kProducts, kBlocks, kAttention, kLayerNorm, kSpans, kDecoding, kDropout };
+inline const std::vector<std::pair<std::string, KernelHook>> kKernelHooks = {
+    {"products", KernelHook::kProducts}, {"blocks", KernelHook::kBlocks},   {"attention", KernelHook::kAttention},
+    {"layer_norm", KernelHook::kLayerNorm}, {"spans", KernelHook::kSpans}, {"decoding", KernelHook::kDecoding},
+    {"dropout", KernelHook::kDropout}};
+
+// Applies the choice, with `left_to_reference` hooks declined by the kernel backend (for
+// models prepared afterwards); kCpu on a CPU without AVX-512 BF16, or in a build without
+// the kernels, is a UsageError saying so.
+void use_kernels(Kernels choice, const std::vector<KernelHook>& left_to_reference = {});
 Kernels kernels_in_use();
 // Whether the kernels may run: false under Kernels::kReference and in a build without them.
 bool kernels_enabled();

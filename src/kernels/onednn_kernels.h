@@ -14,8 +14,8 @@
 //
 // attention_core: softmax(scale · q · kᵀ + bias) · v in three oneDNN primitives, faster
 // than LibTorch's baddbmm, softmax and bmm at streaming sizes (docs/performance.md,
-// "CPU kernels"). MultiheadAttention runs it where few_row_attention.h's kernels do not
-// take the shape.
+// "CPU kernels"). The backend's attention hook (cpu_backend.h) runs it where
+// few_row_attention.h's kernels do not take the shape.
 #pragma once
 #include <chrono>
 #include <cstddef>
