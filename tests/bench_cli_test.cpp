@@ -91,6 +91,23 @@ TEST_F(BenchCli, StreamReportsEachLatencyWindowMediansAndTheKernelsShare) {
   }
 }
 
+// --kernels-off declines hooks of the kernel backend: with every streaming hook declined no
+// kernel runs in bfloat16 (kernel time 0), and an unknown hook is refused with the names.
+TEST_F(BenchCli, StreamDeclinesTheKernelHooksItIsTold) {
+  const fs::path json = dir / "declined.json";
+  auto bench = test::run_cli("bench stream --config " + tiny_config() + " --run-dir " + run.string() +
+                             " --instructions 2 --seconds 1 --set precision=bfloat16 --kernels-off "
+                             "products,blocks,attention,layer_norm,spans,decoding --json " + json.string());
+  ASSERT_EQ(bench.exit_code, 0) << bench.output;
+  const auto result = nlohmann::json::parse(read_file(json));
+  EXPECT_EQ(result["kernels_off"], "products,blocks,attention,layer_norm,spans,decoding");
+  EXPECT_EQ(result["kernels_p50_s"].get<double>(), 0.0);
+  auto unknown = test::run_cli("bench stream --config " + tiny_config() + " --instructions 1 --kernels-off blocks,gemm");
+  EXPECT_EQ(unknown.exit_code, 2);
+  EXPECT_NE(unknown.output.find("no kernel hook 'gemm' (the hooks: products, blocks, attention"), std::string::npos)
+      << unknown.output;
+}
+
 // More than one thread: the binary restarts itself with OMP_WAIT_POLICY=PASSIVE, and in
 // bfloat16, or where OpenBLAS runs on OpenMP, with a short spin (GOMP_SPINCOUNT), where
 // they are unset; a user's value stands.
