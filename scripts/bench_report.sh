@@ -155,7 +155,7 @@ for round in $(seq "$hook_rounds"); do
 done
 # The median over the rounds of KEY in $work/b0/hook_HOOK_*.json.
 hook_median() {
-  for f in "$work"/b0/hook_"$1"_*.json; do field "$f" "$2"; done | sort -g |
+  for f in "$work"/b0/hook_"$1"_*.json; do echo "$(field "$f" "$2")"; done | sort -g |
     awk '{ v[NR] = $1 } END { print (NR % 2 ? v[(NR + 1) / 2] : (v[NR / 2] + v[NR / 2 + 1]) / 2) }'
 }
 
