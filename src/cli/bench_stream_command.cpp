@@ -4,6 +4,7 @@
 #include "src/cli/bench_output.h"
 #include "src/cli/command_context.h"
 #include "src/kernels/kernel_choice.h"
+#include "src/util/choice_names.h"
 #include "src/util/error.h"
 #include "src/util/compute_settings.h"
 #include "src/util/files.h"
@@ -11,22 +12,22 @@
 namespace ms::cli {
 namespace {
 
+// "a, b, c": the kernel hooks' names.
+std::string hook_names() {
+  std::string all;
+  for (const std::string& name : choice_names(kernels::kKernelHooks)) all += (all.empty() ? "" : ", ") + name;
+  return all;
+}
+
 // "a,b" -> the hooks of those names (kernels::kKernelHooks); a UsageError for another name.
 std::vector<kernels::KernelHook> hooks_named(const std::string& list) {
   std::vector<kernels::KernelHook> hooks;
-  std::vector<std::string> names;
-  for (const auto& [name, hook] : kernels::kKernelHooks) names.push_back(name);
   for (size_t begin = 0; begin < list.size();) {
     const size_t end = std::min(list.find(',', begin), list.size());
     const std::string name = list.substr(begin, end - begin);
-    bool known = false;
-    for (const auto& [hook_name, hook] : kernels::kKernelHooks)
-      if (hook_name == name) hooks.push_back(hook), known = true;
-    if (!known) {
-      std::string all;
-      for (const std::string& n : names) all += (all.empty() ? "" : ", ") + n;
-      throw UsageError("--kernels-off: no kernel hook '" + name + "' (the hooks: " + all + ")");
-    }
+    const kernels::KernelHook* hook = choice_value(kernels::kKernelHooks, name);
+    if (!hook) throw UsageError("--kernels-off: no kernel hook '" + name + "' (the hooks: " + hook_names() + ")");
+    hooks.push_back(*hook);
     begin = end + 1;
   }
   return hooks;
@@ -62,8 +63,8 @@ int run_bench_stream(int argc, char** argv) {
       "json", "Also write the result as JSON to this file", cxxopts::value<std::string>())(
       "profile", "Also write LibTorch's operator profile of the timed instructions to this file",
       cxxopts::value<std::string>()->default_value(""))(
-      "kernels-off", "Kernel backend hooks left to the reference path, comma-separated (products, blocks, attention, "
-      "layer_norm, spans, decoding, dropout): what each pays", cxxopts::value<std::string>()->default_value(""));
+      "kernels-off", "Kernel backend hooks left to the reference path, comma-separated (" + hook_names() +
+                         "): what each pays", cxxopts::value<std::string>()->default_value(""));
   auto args = parse_or_throw(options, argc, argv);
   // A benchmark never writes into a run directory of the user's: its text artifacts (a
   // vocabulary of its prompts) go to a scratch directory, removed afterwards.

@@ -87,18 +87,14 @@ void Schema::add_choice(const std::string& key, E* field, const std::vector<std:
   auto option = std::make_unique<Option>();
   option->key = key;
   option->help = help;
-  std::vector<std::string> all;
-  for (const auto& entry : names) all.push_back(entry.first);
+  const std::vector<std::string> all = choice_names(names);
   option->type_name = "one of " + alternatives(all);
   option->default_text = name_of(*field);
   option->assign = [field, names, all, key](const YAML::Node& node, const std::string& at) {
     const std::string value = node.IsScalar() ? node.Scalar() : std::string("a non-scalar value");
-    for (const auto& [name, v] : names)
-      if (name == value) {
-        *field = v;
-        return;
-      }
-    not_one_of(key, all, value, at);
+    const E* chosen = choice_value(names, value);
+    if (!chosen) not_one_of(key, all, value, at);
+    *field = *chosen;
   };
   option->value = [field, name_of] { return YAML::Node(name_of(*field)); };
   option->validate_final = [](const std::string&) {};
