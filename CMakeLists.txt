@@ -175,11 +175,11 @@ endif()
 ms_layer(ms_text src/text ms_model ms_data PkgConfig::RE2 PkgConfig::UTF8PROC)
 ms_layer(ms_config src/config ms_util yaml-cpp)
 target_sources(ms_config PRIVATE ${PROJECT_BINARY_DIR}/generated/embedded_config.cpp)
-ms_layer(ms_runtime src/runtime ms_config ms_text ms_model ms_data)
+ms_layer(ms_runtime src/runtime ms_text ms_model ms_data)
 ms_layer(ms_pipeline src/pipeline ms_runtime)
 ms_layer(ms_stream src/stream ms_pipeline ms_export)
 ms_layer(ms_eval eval ms_stream)
-ms_layer(ms_train train ms_eval ms_kernels)
+ms_layer(ms_train train ms_eval ms_kernels ms_config)
 ms_layer(ms_bench src/bench ms_train)
 # The optimizer's one-pass update vectorises only where sqrt need not set errno. It and
 # dropout's mask split their loops over LibTorch's OpenMP threads (at::parallel_for runs
@@ -227,7 +227,7 @@ if(MS_TORCH_HAS_NCCL)
 else()
   message(STATUS "NCCL: not in this LibTorch (a CUDA build with NCCL has it); data-parallel runs use Gloo")
 endif()
-ms_layer(ms_experiment src/experiment ms_eval)
+ms_layer(ms_experiment src/experiment ms_train)
 # The live studio (src/serve, `motionstream serve`) is the one layer that needs cpp-httplib,
 # so a machine without it still builds everything else. Debian's libcpp-httplib-dev ships a
 # pkg-config module; cpp-httplib's own CMake install, the package httplib.
@@ -335,7 +335,7 @@ endif()
 # fuzz_<name>, linked with the layer holding that parser only (fewer libraries to build
 # before fuzzing starts), run by scripts/fuzz.sh on its corpus tests/fuzz/corpus/<name>.
 if(MS_FUZZ)
-  foreach(entry npy:ms_util caption_line:ms_data babel_json:ms_data packed:ms_data config:ms_config
+  foreach(entry npy:ms_util caption_line:ms_data babel_json:ms_data packed:ms_data config:ms_train
                 bvh:ms_export prompts:ms_stream pickle:ms_eval checkpoint:ms_runtime)
     string(REPLACE ":" ";" parts ${entry})
     list(GET parts 0 name)

@@ -1,8 +1,9 @@
 # The layers of motionstream and what each may include (DAG, lowest first). Run at
 # configure time: a backward include fails the build before anything compiles.
 #   folder : the folders its files may include (besides itself)
-# Options headers (*_options.h) include no project header but other options headers, so
-# the config layer can gather every layer's options without depending on those layers.
+# Options headers (*_options.h) include no project header but other options headers and the
+# declaration API (src/util/option_declarations.h): the run's config (train/run_config.h)
+# gathers them all, and they stay free of LibTorch but for torch/arg.h.
 set(MS_LAYERS
   "src/util:"
   "src/motion:src/util"
@@ -16,14 +17,14 @@ set(MS_LAYERS
   "src/kernels:src/util,src/model/nn,src/model/vq,src/model/transformer,src/model"
   "src/text:src/util,src/motion,src/data,src/model/nn,src/model/vq,src/model/transformer,src/model"
   "src/config:src/util"
-  "src/runtime:src/util,src/motion,src/data,src/model/nn,src/model/vq,src/model/transformer,src/model,src/text,src/config"
-  "src/pipeline:src/util,src/motion,src/data,src/model/nn,src/model/vq,src/model/transformer,src/model,src/text,src/config,src/runtime"
-  "src/stream:src/util,src/motion,src/data,src/model/nn,src/model/vq,src/model/transformer,src/model,src/text,src/config,src/runtime,src/pipeline,src/export"
-  "eval:src/util,src/motion,src/data,src/model/nn,src/model/vq,src/model/transformer,src/model,src/text,src/config,src/runtime,src/pipeline,src/stream,src/export"
+  "src/runtime:src/util,src/motion,src/data,src/model/nn,src/model/vq,src/model/transformer,src/model,src/text"
+  "src/pipeline:src/util,src/motion,src/data,src/model/nn,src/model/vq,src/model/transformer,src/model,src/text,src/runtime"
+  "src/stream:src/util,src/motion,src/data,src/model/nn,src/model/vq,src/model/transformer,src/model,src/text,src/runtime,src/pipeline,src/export"
+  "eval:src/util,src/motion,src/data,src/model/nn,src/model/vq,src/model/transformer,src/model,src/text,src/runtime,src/pipeline,src/stream,src/export"
   "train:src/util,src/motion,src/data,src/model/nn,src/model/vq,src/model/transformer,src/model,src/text,src/config,src/runtime,src/pipeline,src/stream,src/export,eval,src/kernels"
   "src/bench:src/util,src/motion,src/data,src/model/nn,src/model/vq,src/model/transformer,src/model,src/text,src/config,src/runtime,src/pipeline,src/stream,src/export,eval,train,src/kernels"
-  "src/experiment:src/util,src/config,eval"
-  "src/serve:src/util,src/motion,src/data,src/model/nn,src/model/vq,src/model/transformer,src/model,src/text,src/config,src/runtime,src/pipeline,src/stream,src/export"
+  "src/experiment:src/util,src/config,eval,train"
+  "src/serve:src/util,src/motion,src/data,src/model/nn,src/model/vq,src/model/transformer,src/model,src/text,src/runtime,src/pipeline,src/stream,src/export"
 )
 
 function(ms_check_layers root)
@@ -46,10 +47,9 @@ function(ms_check_layers root)
       foreach(line ${includes})
         string(REGEX REPLACE "^#include \"([^\"]+)\".*" "\\1" header "${line}")
         get_filename_component(header_dir "${header}" DIRECTORY)
-        if(name MATCHES "_options\\.h$" AND NOT header MATCHES "_options\\.h$")
-          list(APPEND problems "${folder}/${name} includes ${header}: an options header includes only options headers")
-        elseif(folder STREQUAL "src/config" AND header MATCHES "_options\\.h$")
-          # the config layer gathers every layer's options
+        if(name MATCHES "_options\\.h$" AND NOT header MATCHES "_options\\.h$"
+           AND NOT header STREQUAL "src/util/option_declarations.h")
+          list(APPEND problems "${folder}/${name} includes ${header}: an options header includes only options headers and src/util/option_declarations.h")
         elseif(NOT header_dir IN_LIST allowed)
           list(APPEND problems "${folder}/${name} includes ${header}: ${folder} may include only ${allowed_text}")
         endif()

@@ -45,37 +45,37 @@ motion::FeatureMatrix random_crop(const motion::FeatureMatrix& frames, int64_t w
   return frames.middleRows(start, window);
 }
 
-void add_humanml3d_references(CompositionReferences& refs, const config::Config& c,
+void add_humanml3d_references(CompositionReferences& refs, const EvaluationOptions& o,
                               const data::MotionDataset& dataset, const std::string& split, std::mt19937_64& rng) {
-  data::DataOptions bounds = c.data;
-  bounds.min_frames = static_cast<int>(c.eval.reference_min_frames);
-  bounds.max_source_frames = bounds.max_frames = static_cast<int>(c.eval.reference_max_frames);
+  data::DataOptions bounds = o.data;
+  bounds.min_frames = static_cast<int>(o.protocol.reference_min_frames);
+  bounds.max_source_frames = bounds.max_frames = static_cast<int>(o.protocol.reference_max_frames);
   for (const auto& item : data::training_items(dataset, split, bounds)) {
     const auto& caption = item.captions[static_cast<size_t>(uniform_index(rng, static_cast<int64_t>(item.captions.size())))];
     refs.segments.push_back(data::item_features(dataset, item));
     refs.texts.push_back(caption.text);
     refs.tokens.push_back(caption.tokens);
   }
-  bounds.min_frames = static_cast<int>(c.eval.transition_window);
+  bounds.min_frames = static_cast<int>(o.protocol.transition_window);
   for (const auto& item : data::training_items(dataset, split, bounds))
-    refs.transitions.push_back(random_crop(data::item_features(dataset, item), c.eval.transition_window, true, rng));
+    refs.transitions.push_back(random_crop(data::item_features(dataset, item), o.protocol.transition_window, true, rng));
 }
 
-void add_babel_references(CompositionReferences& refs, const config::Config& c, const data::MotionDataset& dataset,
+void add_babel_references(CompositionReferences& refs, const EvaluationOptions& o, const data::MotionDataset& dataset,
                           const std::string& split, std::mt19937_64& rng) {
-  if (c.data.sequences.empty()) throw UsageError("data.sequences: eval.composition_data=babel needs sequences");
+  if (o.data.sequences.empty()) throw UsageError("data.sequences: eval.composition_data=babel needs sequences");
   data::BabelOptions options;
-  options.features_dir = std::filesystem::path(c.data.sequences) / "features";
-  options.fps = c.data.fps;
+  options.features_dir = std::filesystem::path(o.data.sequences) / "features";
+  options.fps = o.data.fps;
   options.keep_transitions = false;
-  options.on_bad_features = c.data.on_bad_clip;
-  const data::BabelDataset babel = data::load_babel(std::filesystem::path(c.data.sequences) / (split + ".json"), options);
+  options.on_bad_features = o.data.on_bad_clip;
+  const data::BabelDataset babel = data::load_babel(std::filesystem::path(o.data.sequences) / (split + ".json"), options);
   const CaptionTokens tokens_of(dataset);
-  const int64_t window = c.eval.transition_window;
+  const int64_t window = o.protocol.transition_window;
   for (const auto& sequence : babel.sequences) {
     if (!sequence.frame_labelled) continue;  // FlowMDM skips sequences without frame labels
     for (const auto& segment : sequence.segments) {
-      if (segment.length() < c.eval.reference_min_frames || segment.length() > c.eval.reference_max_frames) continue;
+      if (segment.length() < o.protocol.reference_min_frames || segment.length() > o.protocol.reference_max_frames) continue;
       refs.segments.push_back(sequence.features.middleRows(segment.start_frame, segment.length()));
       refs.texts.push_back(segment.text);
       refs.tokens.push_back(tokens_of(segment.text));
@@ -177,19 +177,19 @@ void write_compositions(const std::vector<Composition>& compositions, const std:
   write_file_atomic(file, [&](std::ostream& out) { out << root.dump(1) << "\n"; });
 }
 
-CompositionReferences composition_references(const config::Config& c, const data::MotionDataset& dataset,
+CompositionReferences composition_references(const EvaluationOptions& o, const data::MotionDataset& dataset,
                                              const std::string& split, std::mt19937_64& rng) {
   CompositionReferences refs;
-  if (c.eval.composition_data == CompositionData::kBabel)
-    add_babel_references(refs, c, dataset, split, rng);
+  if (o.protocol.composition_data == CompositionData::kBabel)
+    add_babel_references(refs, o, dataset, split, rng);
   else
-    add_humanml3d_references(refs, c, dataset, split, rng);
+    add_humanml3d_references(refs, o, dataset, split, rng);
   if (refs.segments.size() < 3 || refs.transitions.size() < 2)
     throw DataError("composition references of split " + split + ": " + std::to_string(refs.segments.size()) +
-                    " real subsequences of " + std::to_string(c.eval.reference_min_frames) + ".." +
-                    std::to_string(c.eval.reference_max_frames) + " frames and " +
+                    " real subsequences of " + std::to_string(o.protocol.reference_min_frames) + ".." +
+                    std::to_string(o.protocol.reference_max_frames) + " frames and " +
                     std::to_string(refs.transitions.size()) + " transition crops of " +
-                    std::to_string(c.eval.transition_window) + " frames; need at least 3 and 2");
+                    std::to_string(o.protocol.transition_window) + " frames; need at least 3 and 2");
   return refs;
 }
 
@@ -220,37 +220,37 @@ CompositionLayout composition_layout(const std::vector<int64_t>& lengths, int wi
   return layout;
 }
 
-ProtocolReport evaluate_composition(const config::Config& c, pipeline::TextToMotion& generator,
+ProtocolReport evaluate_composition(const EvaluationOptions& o, pipeline::TextToMotion& generator,
                                     TextMotionEvaluator& evaluator, const data::MotionDataset& dataset,
                                     const std::string& split) {
-  std::mt19937_64 rng(static_cast<uint64_t>(c.seed));
-  const CompositionReferences refs = composition_references(c, dataset, split, rng);
+  std::mt19937_64 rng(static_cast<uint64_t>(o.seed));
+  const CompositionReferences refs = composition_references(o, dataset, split, rng);
   const std::vector<Composition> compositions =
-      c.eval.compositions.empty()
-          ? draw_compositions(refs, c.eval.composition_count, c.eval.composition_segments, rng)
-          : read_compositions(c.eval.compositions, c.eval.scenario);
+      o.protocol.compositions.empty()
+          ? draw_compositions(refs, o.protocol.composition_count, o.protocol.composition_segments, rng)
+          : read_compositions(o.protocol.compositions, o.protocol.scenario);
   const CaptionTokens tokens_of(dataset);
-  const int window = static_cast<int>(c.eval.transition_window);
-  const int batch = static_cast<int>(c.eval.batch_size);
-  const int pairs = static_cast<int>(c.eval.diversity_pairs);
+  const int window = static_cast<int>(o.protocol.transition_window);
+  const int batch = static_cast<int>(o.protocol.batch_size);
+  const int pairs = static_cast<int>(o.protocol.diversity_pairs);
 
   const Eigen::MatrixXd real_segments = evaluator.embed_motions(refs.segments);
   const Eigen::MatrixXd real_texts = evaluator.embed_texts(refs.tokens);
   const Eigen::MatrixXd real_windows = evaluator.embed_motions(refs.transitions);
   const std::vector<Eigen::MatrixXd> real_joints = joints_of(refs.transitions);
-  const double gt_jerk = c.eval.gt_jerk > 0 ? c.eval.gt_jerk : mean_jerk(real_joints);
+  const double gt_jerk = o.protocol.gt_jerk > 0 ? o.protocol.gt_jerk : mean_jerk(real_joints);
 
   RepeatedMetrics runs;
   int64_t segments_scored = 0;
-  for (int64_t repeat = 0; repeat < c.eval.composition_repeats; ++repeat) {
-    const uint64_t seed = static_cast<uint64_t>(c.seed + repeat);
+  for (int64_t repeat = 0; repeat < o.protocol.composition_repeats; ++repeat) {
+    const uint64_t seed = static_cast<uint64_t>(o.seed + repeat);
     seed_everything(static_cast<int64_t>(seed));
     std::vector<motion::FeatureMatrix> segments, windows;
     std::vector<std::string> texts;
     std::vector<std::vector<std::string>> tokens;
     int64_t short_segments = 0, left_out = 0;
     for (const Composition& composition : compositions) {
-      GeneratedComposition g = generate_composition(generator, composition, c.data.fps, window);
+      GeneratedComposition g = generate_composition(generator, composition, o.data.fps, window);
       for (size_t i = 0; i < g.segments.size(); ++i) {
         segments.push_back(std::move(g.segments[i]));
         texts.push_back(composition.texts[g.segment_index[i]]);
@@ -290,7 +290,7 @@ ProtocolReport evaluate_composition(const config::Config& c, pipeline::TextToMot
     g["windows_left_out"] = static_cast<double>(left_out);
     runs.add(g, r);
     spdlog::info("eval composition repeat {}/{}: subsequence FID {:.4f}, transition FID {:.4f}, PJ {:.4f}, AUJ {:.4f}",
-                 repeat + 1, c.eval.composition_repeats, g["subseq_fid"], g["trans_fid"], g["peak_jerk"], g["auj"]);
+                 repeat + 1, o.protocol.composition_repeats, g["subseq_fid"], g["trans_fid"], g["peak_jerk"], g["auj"]);
   }
   return runs.report(segments_scored);
 }

@@ -51,7 +51,7 @@ struct CompositionReferences {
 
 // The references of eval.composition_data for `split` (BABEL: data.sequences/<split>.json),
 // drawn with `rng` (captions and crops). DataError when too few remain to evaluate.
-CompositionReferences composition_references(const config::Config& config, const data::MotionDataset& dataset,
+CompositionReferences composition_references(const EvaluationOptions& options, const data::MotionDataset& dataset,
                                              const std::string& split, std::mt19937_64& rng);
 
 // `count` compositions of `segments` segments, each a uniformly drawn reference's
@@ -67,7 +67,7 @@ struct CompositionLayout {
 };
 CompositionLayout composition_layout(const std::vector<int64_t>& lengths, int window);
 
-ProtocolReport evaluate_composition(const config::Config& config, pipeline::TextToMotion& generator,
+ProtocolReport evaluate_composition(const EvaluationOptions& options, pipeline::TextToMotion& generator,
                                     TextMotionEvaluator& evaluator, const data::MotionDataset& dataset,
                                     const std::string& split);
 

@@ -101,23 +101,24 @@ TextMotionEvaluator::TextMotionEvaluator(const EvaluatorOptions& options, std::v
       normalizer_(std::move(normalizer)),
       padded_frames_(max_frames / kUnitLength * kUnitLength) {}
 
-TextMotionEvaluator TextMotionEvaluator::create(const config::Config& c, const data::FeatureStatistics& statistics,
+TextMotionEvaluator TextMotionEvaluator::create(const TextMotionEvaluatorOptions& options, int64_t max_frames,
+                                                const data::FeatureStatistics& statistics,
                                                 const std::vector<std::vector<std::string>>& train_tokens,
                                                 const fs::path& dir) {
-  const data::Normalizer normalizer = data::Normalizer(statistics).with_feat_bias(c.evaluator.feat_bias);
+  const data::Normalizer normalizer = data::Normalizer(statistics).with_feat_bias(options.feat_bias);
   fs::create_directories(dir);
-  write_sizes(dir / "sizes.json", c.evaluator.network);
+  write_sizes(dir / "sizes.json", options.network);
   write_npy<float>(dir / "mean.npy", {motion::kFeatureDim}, normalizer.mean().data());
   write_npy<float>(dir / "std.npy", {motion::kFeatureDim}, normalizer.std().data());
-  if (c.evaluator.glove.empty()) {
+  if (options.glove.empty()) {
     std::vector<std::string> words = glove_free_vocabulary(train_tokens);
     write_words(dir / "words.json", words);
-    return TextMotionEvaluator(c.evaluator.network, std::move(words), normalizer, c.data.max_frames);
+    return TextMotionEvaluator(options.network, std::move(words), normalizer, max_frames);
   }
-  const WordVectors glove = load_glove(c.evaluator.glove);
+  const WordVectors glove = load_glove(options.glove);
   write_words(dir / "words.json", glove.words);
-  TextMotionEvaluator evaluator(c.evaluator.network, glove.words, normalizer, c.data.max_frames);
-  set_word_vectors(evaluator.model, glove, c.evaluator.glove);
+  TextMotionEvaluator evaluator(options.network, glove.words, normalizer, max_frames);
+  set_word_vectors(evaluator.model, glove, options.glove);
   return evaluator;
 }
 
@@ -137,8 +138,8 @@ void TextMotionEvaluator::import_official(const fs::path& finest, const fs::path
   runtime::write_archive(dir / "checkpoints" / "best.pt", archive);
 }
 
-TextMotionEvaluator TextMotionEvaluator::load(const config::Config& c, const c10::Device& device) {
-  fs::path dir = c.eval.evaluator.empty() ? fs::path(c.run_dir) / "evaluator" : fs::path(c.eval.evaluator);
+TextMotionEvaluator TextMotionEvaluator::load(const fs::path& location, int64_t max_frames, const c10::Device& device) {
+  fs::path dir = location;
   fs::path checkpoint;
   if (dir.extension() == ".pt") {
     checkpoint = dir;
@@ -147,7 +148,7 @@ TextMotionEvaluator TextMotionEvaluator::load(const config::Config& c, const c10
     checkpoint = runtime::trained_checkpoint(dir, "evaluator");
   }
   TextMotionEvaluator evaluator(read_sizes(dir / "sizes.json"), read_words(dir / "words.json"),
-                                data::load_normalizer(dir / "mean.npy", dir / "std.npy"), c.data.max_frames);
+                                data::load_normalizer(dir / "mean.npy", dir / "std.npy"), max_frames);
   runtime::load_module_weights(checkpoint, {{"evaluator", evaluator.model.ptr()}}, device);
   evaluator.model->to(device);
   evaluator.model->eval();

@@ -14,7 +14,7 @@
 
 #include "eval/evaluator_model.h"
 #include "eval/word_vectorizer.h"
-#include "src/config/config.h"
+#include "eval/evaluator_options.h"
 #include "src/data/dataset.h"
 #include "src/data/normalization.h"
 
@@ -26,15 +26,17 @@ constexpr int64_t kUnitLength = 4;
 
 class TextMotionEvaluator {
  public:
-  // A new evaluator for training: vocabulary from GloVe (evaluator.glove, frozen vectors)
-  // or from `train_tokens` (learned), statistics from `statistics` with evaluator.feat_bias.
-  // Writes its artifacts to `dir`.
-  static TextMotionEvaluator create(const config::Config& config, const data::FeatureStatistics& statistics,
+  // A new evaluator for training on motions of at most `max_frames`: vocabulary from GloVe
+  // (options.glove, frozen vectors) or from `train_tokens` (learned), statistics from
+  // `statistics` with options.feat_bias. Writes its artifacts to `dir`.
+  static TextMotionEvaluator create(const TextMotionEvaluatorOptions& options, int64_t max_frames,
+                                    const data::FeatureStatistics& statistics,
                                     const std::vector<std::vector<std::string>>& train_tokens,
                                     const std::filesystem::path& dir);
-  // The trained evaluator eval.evaluator names (a run directory or a checkpoint inside
-  // one; empty: RUN_DIR/evaluator). UsageError when there is none.
-  static TextMotionEvaluator load(const config::Config& config, const c10::Device& device);
+  // The trained evaluator at `location` (an evaluator run directory or a checkpoint inside
+  // one), scoring motions of at most `max_frames`. UsageError when there is none.
+  static TextMotionEvaluator load(const std::filesystem::path& location, int64_t max_frames,
+                                  const c10::Device& device);
   // An evaluator run directory `dir` from the official assets: finest.tar, the GloVe
   // subset folder and the evaluator's own mean/std (Comp_v6_KLD01/meta, i.e. MDM's
   // t2m_mean.npy / t2m_std.npy). Score with it through eval.evaluator=dir.

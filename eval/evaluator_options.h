@@ -1,6 +1,6 @@
 // Options of the text-motion evaluator and of the evaluation protocols. Each default is
 // written here once, as the field's initial value (the official T2M evaluator's sizes
-// and protocol constants); src/config binds them to `evaluator.*` and `eval.*`.
+// and protocol constants); declare() gives them their `evaluator.*` and `eval.*` keys.
 #pragma once
 #include <torch/arg.h>
 
@@ -8,6 +8,9 @@
 #include <string>
 #include <utility>
 #include <vector>
+
+#include "src/data/data_options.h"
+#include "src/util/option_declarations.h"
 
 namespace ms::eval {
 
@@ -21,6 +24,14 @@ struct EvaluatorOptions {
   TORCH_ARG(int64_t, text_hidden) = 512;
   TORCH_ARG(int64_t, motion_hidden) = 1024;
   TORCH_ARG(int64_t, embedding_dim) = 512;
+
+ public:
+  void declare(const OptionDeclarations& d) {
+    d.add("movement_width", &movement_width_, "Movement encoder width (T2M: 512).", {{4}, {}});
+    d.add("text_hidden", &text_hidden_, "Text bi-GRU hidden size (T2M: 512).", {{4}, {}});
+    d.add("motion_hidden", &motion_hidden_, "Motion bi-GRU hidden size (T2M: 1024).", {{4}, {}});
+    d.add("embedding_dim", &embedding_dim_, "Embedding size (T2M: 512).", {{2}, {}});
+  }
 };
 
 // The evaluator a run trains (`train evaluator`) and scores with.
@@ -28,6 +39,16 @@ struct TextMotionEvaluatorOptions {
   std::string glove;       // folder with our_vab_{data.npy,words.pkl,idx.pkl}; "" = learned word embedding
   double feat_bias = 25.0;  // its own normalisation: Std.npy with the root/foot dims divided by this
   EvaluatorOptions network;
+
+  void declare(const OptionDeclarations& d) {
+    d.add("glove", &glove,
+          "GloVe subset folder (our_vab_data.npy, our_vab_words.pkl, our_vab_idx.pkl); empty = a word "
+          "embedding learned over the training captions.",
+          {{}, {}, {}, "", "", true});
+    d.add("feat_bias", &feat_bias,
+          "The evaluator's own normalisation: root and foot-contact std divided by this (T2M: 25).", {{1e-6}, {1e6}});
+    network.declare(d);
+  }
 };
 
 // Where the composition protocol takes its segments and real references from.
@@ -56,6 +77,48 @@ struct ProtocolOptions {
   // Real subsequences: lengths within [min, max] frames (HumanML3D 70 ≤ T < 200; BABEL 30–200).
   int64_t reference_min_frames = 70, reference_max_frames = 199;
   double gt_jerk = 0;  // AUJ's reference jerk; 0 = measured on the real transition windows
+
+  void declare(const OptionDeclarations& d) {
+    d.add("evaluator", &evaluator,
+          "Evaluator run directory or checkpoint scoring this run (empty = RUN_DIR/evaluator), so one "
+          "evaluator can score every variant of a sweep.");
+    d.add("repeats", &repeats, "Repetitions of a protocol (mean and 95% interval).", {{1}, {}});
+    d.add("batch_size", &batch_size, "R-precision batch (rows per distance matrix).", {{2}, {}});
+    d.add("diversity_pairs", &diversity_pairs, "Random pairs for Diversity.", {{1}, {}});
+    d.add("mm_samples", &mm_samples, "Captions used for MultiModality (0 = skip it).", {{0}, {}});
+    d.add("mm_repeats", &mm_repeats, "Motions generated per MultiModality caption.", {{2}, {}});
+    d.add("mm_pairs", &mm_pairs, "Pairs per caption for MultiModality.", {{1}, {}});
+    d.add("composition_repeats", &composition_repeats, "Repetitions of the composition protocol.", {{1}, {}});
+    d.add("transition_window", &transition_window,
+          "Frames of each transition window, centred on a boundary (HumanML3D 60 at 20 fps, BABEL 30).", {{4}, {}});
+    d.add_choice("composition_data", &composition_data, kCompositionData,
+                 "Composition segments and real references: humanml3d (data.root's split: clips and sub-clips) or "
+                 "babel (data.sequences/<split>.json, frame labels without 'transition').");
+    d.add("compositions", &compositions,
+          "FlowMDM evaluation file (JSON list of {id, text[], lengths[], scenario}) to generate; empty = "
+          "draw eval.composition_count compositions from the data with the run's seed.",
+          {{}, {}, {}, "", "", true});
+    d.add("scenario", &scenario, "Only the evaluation file's entries of this scenario (empty = all).");
+    d.add("composition_count", &composition_count, "Compositions drawn when no file is given.", {{1}, {}});
+    d.add("composition_segments", &composition_segments, "Segments per drawn composition.", {{2}, {}});
+    d.add("reference_min_frames", &reference_min_frames,
+          "Shortest real subsequence and drawn segment (FlowMDM: HumanML3D 70, BABEL 30).", {{4}, {}});
+    d.add("reference_max_frames", &reference_max_frames,
+          "Longest real subsequence and drawn segment (FlowMDM: HumanML3D 199, BABEL 200).", {{4}, {}});
+    d.add("gt_jerk", &gt_jerk,
+          "AUJ's reference jerk; 0 = the mean jerk of the real transition windows (FlowMDM's constants: "
+          "0.033031363 HumanML3D, 0.016383045 BABEL).",
+          {{0.0}, {}});
+  }
+};
+
+// What a protocol runs with besides the generator and the evaluator: its own options, the
+// run's data options (where the data is, its window and frame rate) and the seed of its
+// first repetition.
+struct EvaluationOptions {
+  ProtocolOptions protocol;
+  data::DataOptions data;
+  int64_t seed = 0;
 };
 
 }  // namespace ms::eval

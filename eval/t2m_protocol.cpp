@@ -111,27 +111,27 @@ std::map<std::string, double> matching_scores(const Eigen::MatrixXd& text, const
   return out;
 }
 
-ProtocolReport evaluate_text_to_motion(const config::Config& c, pipeline::TextToMotion& generator,
+ProtocolReport evaluate_text_to_motion(const EvaluationOptions& o, pipeline::TextToMotion& generator,
                                        TextMotionEvaluator& evaluator, const data::MotionDataset& dataset,
                                        const std::vector<data::TrainingItem>& items) {
-  const int batch = static_cast<int>(c.eval.batch_size);
+  const int batch = static_cast<int>(o.protocol.batch_size);
   if (static_cast<int64_t>(items.size()) < batch)
-    throw DataError(c.data.root + ": the protocol needs at least eval.batch_size = " + std::to_string(batch) +
+    throw DataError(o.data.root + ": the protocol needs at least eval.batch_size = " + std::to_string(batch) +
                     " test items, the split has " + std::to_string(items.size()));
   std::vector<motion::FeatureMatrix> features;
   std::vector<int64_t> frames, caption_counts;
   for (const auto& item : items) {
     const motion::FeatureMatrix f = data::item_features(dataset, item);
-    features.push_back(f.topRows(std::min<int64_t>(f.rows(), c.data.max_frames)));
+    features.push_back(f.topRows(std::min<int64_t>(f.rows(), o.data.max_frames)));
     frames.push_back(features.back().rows());
     caption_counts.push_back(static_cast<int64_t>(item.captions.size()));
   }
-  const int pairs = static_cast<int>(c.eval.diversity_pairs);
+  const int pairs = static_cast<int>(o.protocol.diversity_pairs);
 
   RepeatedMetrics runs;
   int64_t scored = 0;
-  for (int64_t repeat = 0; repeat < c.eval.repeats; ++repeat) {
-    const uint64_t seed = static_cast<uint64_t>(c.seed + repeat);
+  for (int64_t repeat = 0; repeat < o.protocol.repeats; ++repeat) {
+    const uint64_t seed = static_cast<uint64_t>(o.seed + repeat);
     seed_everything(static_cast<int64_t>(seed));
     std::mt19937_64 rng(seed);
     const EvaluationSet set = draw_evaluation_set(frames, caption_counts, batch, kUnitLength, rng);
@@ -148,21 +148,21 @@ ProtocolReport evaluate_text_to_motion(const config::Config& c, pipeline::TextTo
     g["fid"] = frechet_distance(generated, real);
     r["fid"] = frechet_distance(real, evaluator.embed_motions(real_crops(second, features)));
 
-    const int64_t mm_items = std::min<int64_t>(c.eval.mm_samples, scored);
+    const int64_t mm_items = std::min<int64_t>(o.protocol.mm_samples, scored);
     if (mm_items > 0) {
       std::vector<Eigen::MatrixXd> per_text;
       for (int64_t i : sample_without_replacement(scored, mm_items, rng)) {
         const size_t at = static_cast<size_t>(i);
-        const std::vector<std::string> same(static_cast<size_t>(c.eval.mm_repeats), drawn.captions[at]);
+        const std::vector<std::string> same(static_cast<size_t>(o.protocol.mm_repeats), drawn.captions[at]);
         const std::vector<int64_t> lengths(same.size(), drawn.tokens[at]);
         per_text.push_back(evaluator.embed_motions(generate_motions(generator, same, lengths, batch)));
       }
       g["multimodality"] =
-          multimodality(per_text, static_cast<int>(std::min(c.eval.mm_pairs, c.eval.mm_repeats)), seed);
+          multimodality(per_text, static_cast<int>(std::min(o.protocol.mm_pairs, o.protocol.mm_repeats)), seed);
     }
     runs.add(g, r);
     spdlog::info("eval t2m repeat {}/{}: FID {:.4f}, top-1 {:.3f} (real {:.3f}), MM-Dist {:.3f}", repeat + 1,
-                 c.eval.repeats, g["fid"], g["r_precision_top1"], r["r_precision_top1"], g["mm_dist"]);
+                 o.protocol.repeats, g["fid"], g["r_precision_top1"], r["r_precision_top1"], g["mm_dist"]);
   }
   return runs.report(scored);
 }

@@ -74,7 +74,7 @@ std::map<std::string, double> matching_scores(const Eigen::MatrixXd& text, const
 std::vector<motion::FeatureMatrix> generate_motions(pipeline::TextToMotion& generator, const std::vector<std::string>& captions,
                                                     const std::vector<int64_t>& tokens, int64_t batch);
 
-ProtocolReport evaluate_text_to_motion(const config::Config& config, pipeline::TextToMotion& generator,
+ProtocolReport evaluate_text_to_motion(const EvaluationOptions& options, pipeline::TextToMotion& generator,
                                        TextMotionEvaluator& evaluator, const data::MotionDataset& dataset,
                                        const std::vector<data::TrainingItem>& items);
 

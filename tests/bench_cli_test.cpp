@@ -13,7 +13,7 @@
 #include <nlohmann/json.hpp>
 #include <torch/version.h>
 
-#include "src/config/config.h"
+#include "train/run_config.h"
 #include "src/kernels/kernel_choice.h"
 #include "src/util/files.h"
 
@@ -187,7 +187,7 @@ TEST_F(BenchCli, EvalRunsTheWholeProtocolOnTheAskedTestSize) {
   ASSERT_EQ(bench.exit_code, 0) << bench.output;
   expect_run_directory_untouched();
   const auto result = nlohmann::json::parse(read_file(dir / "bench.json"));
-  const config::Config tiny = config::load(tiny_config(), {}).config;
+  const train::RunConfig tiny = train::load_config(tiny_config(), {}).config;
   ASSERT_EQ(tiny.eval.batch_size, 32);
   EXPECT_EQ(result["test_items"], 70);
   EXPECT_EQ(result["scored_per_repeat"], 64);  // whole batches of 32, as T2M's loader drops the last

@@ -26,7 +26,7 @@ TEST(Bench, PercentilesInterpolateBetweenNeighbours) {
 
 TEST(Bench, AStreamBenchmarkTimesEveryInstructionAgainstItsBound) {
   test::ScratchDir dir("bench_stream_library");
-  const config::Config c = test::tiny_config(dir / "run");
+  const train::RunConfig c = test::tiny_config(dir / "run");
   bench::StreamBenchmarkOptions options;
   options.instructions = 3;
   options.seconds = 1;

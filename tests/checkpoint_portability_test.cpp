@@ -33,7 +33,7 @@ namespace fs = std::filesystem;
 fs::path fixture_dir() { return test::source_dir() / "tests" / "fixtures" / "checkpoint_libtorch_1_13"; }
 
 // The tiny config at narrower widths, so that the fixture stays well under 1 MiB.
-config::Config fixture_config(const fs::path& run_dir) {
+train::RunConfig fixture_config(const fs::path& run_dir) {
   return test::tiny_config(run_dir, {"tokenizer.width=16", "text.width=32", "text.layers=1", "text.heads=2",
                                      "text.embed_dim=32", "mask.width=32", "mask.layers=1", "mask.heads=2",
                                      "mask.ffn_width=64"});
@@ -96,12 +96,12 @@ void write_checkpoint(const fs::path& stage_dir, const runtime::NamedModules& mo
 TEST(CheckpointPortability, DISABLED_WriteFixture) {
   const fs::path dir = fixture_dir();
   for (const char* stage : {"tokenizer", "mask", "text"}) fs::remove_all(dir / stage);
-  const config::Config c = fixture_config(dir);
-  model::Tokenizer tokenizer(runtime::tokenizer_options(c));
+  const train::RunConfig c = fixture_config(dir);
+  model::Tokenizer tokenizer(c.tokenizer);
   tokenizer->eval();
-  const auto text = runtime::create_text_encoder(c, kCaptions, torch::kCPU);  // writes text/vocabulary.json
+  const auto text = runtime::create_text_encoder(train::run_models(c), kCaptions, torch::kCPU);  // writes text/vocabulary.json
   text->model->eval();
-  model::MaskTransformer mask(runtime::mask_options(c, *text));
+  model::MaskTransformer mask(runtime::mask_options(train::run_models(c), *text));
   mask->eval();
   write_checkpoint(dir / "tokenizer", {{"tokenizer", tokenizer.ptr()}});
   write_checkpoint(dir / "mask", {{"mask", mask.ptr()}, {"text", text->model.ptr()}});
@@ -134,13 +134,13 @@ TEST(CheckpointPortability, ALibTorch113CheckpointLoadsWithEqualOutputs) {
   // A copy: whatever the readers write into a run directory stays out of the source tree.
   test::ScratchDir run("checkpoint_portability");
   fs::copy(fixture_dir(), run.path(), fs::copy_options::recursive);
-  const config::Config c = fixture_config(run.path());
-  model::Tokenizer tokenizer = runtime::load_trained_tokenizer(c, torch::kCPU);
+  const train::RunConfig c = fixture_config(run.path());
+  model::Tokenizer tokenizer = runtime::load_trained_tokenizer(train::run_models(c), torch::kCPU);
   std::shared_ptr<text::TextEncoder> frozen;
-  const auto text = runtime::stage_text_encoder(c, frozen, torch::kCPU);
+  const auto text = runtime::stage_text_encoder(train::run_models(c), frozen, torch::kCPU);
   ASSERT_TRUE(text->trainable());  // its weights come from the mask checkpoint
-  model::MaskTransformer mask(runtime::mask_options(c, *text));
-  runtime::load_trained_stage(c, "mask", mask.ptr(), *text, torch::kCPU);
+  model::MaskTransformer mask(runtime::mask_options(train::run_models(c), *text));
+  runtime::load_trained_stage(train::run_models(c), "mask", mask.ptr(), *text, torch::kCPU);
 
   const Inputs inputs{load<float>(run / "features.npy"), load<int64_t>(run / "mask_ids.npy")};
   const Outputs got = run_models(tokenizer, *text, mask, inputs);

@@ -1,9 +1,11 @@
-#include "src/config/config.h"
+#include "train/run_config.h"
 
+#include <algorithm>
 #include <fstream>
 #include <set>
 #include <sstream>
 
+#include "src/config/loader.h"
 #include "src/config/schema.h"
 #include "src/util/error.h"
 #include "tests/test_support.h"
@@ -18,7 +20,7 @@ void write(const fs::path& path, const std::string& text) { std::ofstream(path) 
 // The UsageError message of loading `file` with `overrides` ("" if none was thrown).
 std::string error_of(const fs::path& file, const std::vector<std::string>& overrides = {}) {
   try {
-    load(file, overrides);
+    train::load_config(file, overrides);
   } catch (const UsageError& e) {
     return e.what();
   }
@@ -26,7 +28,7 @@ std::string error_of(const fs::path& file, const std::vector<std::string>& overr
 }
 
 TEST(Config, BuiltInDefaultsArePaperValues) {
-  Config c = defaults();
+  train::RunConfig c;
   EXPECT_EQ(c.device, "auto");
   EXPECT_EQ(c.threads, 1);
   EXPECT_EQ(c.train.tokenizer.batch_size, 256);
@@ -53,26 +55,26 @@ TEST(Config, PaperFileStatesTheBuiltInDefaults) {
   // Every value configs/humanml3d/paper.yaml writes is the built-in default, but for
   // what only a real run has: the data and model files, the run directory, the CLIP
   // encoder, how often to checkpoint, and the FlowMDM jerk constant of real HumanML3D.
-  Resolved paper = load(ms::test::source_dir() / "configs/humanml3d/paper.yaml", {});
+  train::ResolvedConfig paper = train::load_config(ms::test::source_dir() / "configs/humanml3d/paper.yaml", {});
   test::ScratchDir dir("empty_config");
   { std::ofstream(dir / "empty.yaml") << "{}\n"; }
-  Resolved built_in = load(dir / "empty.yaml", {});
+  train::ResolvedConfig built_in = train::load_config(dir / "empty.yaml", {});
   const std::set<std::string> differ_on_purpose = {"run_dir", "data.root", "text.encoder", "text.clip_weights",
                                                    "text.merges", "text.cache", "eval.gt_jerk"};
   int compared = 0;
-  std::istringstream keys(describe_keys());
+  std::istringstream keys(train::describe_config_keys());
   for (std::string line; std::getline(keys, line);) {
     const std::string key = line.substr(0, line.find(' '));
     if (key.empty() || differ_on_purpose.count(key) || key.find("checkpoint_every") != std::string::npos) continue;
-    EXPECT_EQ(get_value(paper, key), get_value(built_in, key)) << key;
+    EXPECT_EQ(get_value(paper.yaml, key), get_value(built_in.yaml, key)) << key;
     ++compared;
   }
   EXPECT_GT(compared, 80);
 }
 
 TEST(Config, EmbeddedTinyConfigIsTheDefaultAndMatchesTheFile) {
-  Resolved embedded = load("", {});
-  Resolved file = load(ms::test::source_dir() / "configs/tiny.yaml", {});
+  train::ResolvedConfig embedded = train::load_config("", {});
+  train::ResolvedConfig file = train::load_config(ms::test::source_dir() / "configs/tiny.yaml", {});
   EXPECT_EQ(embedded.config.run_dir, "runs/tiny");
   EXPECT_EQ(embedded.config.device, "cpu");
   EXPECT_EQ(embedded.config.train.tokenizer.steps, 1500);
@@ -89,7 +91,7 @@ TEST(Config, EveryShippedConfigLoads) {
     ++count;
   }
   EXPECT_GE(count, 3);
-  Resolved babel = load(ms::test::source_dir() / "configs/babel/paper.yaml", {});
+  train::ResolvedConfig babel = train::load_config(ms::test::source_dir() / "configs/babel/paper.yaml", {});
   EXPECT_DOUBLE_EQ(babel.config.data.fps, 30.0);                  // its own value
   EXPECT_EQ(babel.config.train.tokenizer.batch_size, 256);         // from its base
 }
@@ -99,7 +101,7 @@ TEST(Config, LayersApplyInOrderDefaultsBaseFileOverrides) {
   fs::create_directories(dir / "sub");
   write(dir / "base.yaml", "seed: 7\nthreads: 2\ntrain:\n  mask:\n    steps: 10\n");
   write(dir / "sub/run.yaml", "base: ../base.yaml\nthreads: 3\n");
-  Resolved r = load(dir / "sub/run.yaml", {"train.mask.steps=99", "data.root=elsewhere"});
+  train::ResolvedConfig r = train::load_config(dir / "sub/run.yaml", {"train.mask.steps=99", "data.root=elsewhere"});
   EXPECT_EQ(r.config.seed, 7);                    // base
   EXPECT_EQ(r.config.threads, 3);                 // file over base
   EXPECT_EQ(r.config.train.mask.steps, 99);       // --set over both
@@ -109,9 +111,9 @@ TEST(Config, LayersApplyInOrderDefaultsBaseFileOverrides) {
 
 TEST(Config, ResolvedYamlReloadsToTheSameConfig) {
   test::ScratchDir dir("config");
-  Resolved first = load("", {"train.mask.lr=0.00031"});
-  write_resolved(first, dir.path());
-  Resolved again = load(dir / "config.yaml", {});
+  train::ResolvedConfig first = train::load_config("", {"train.mask.lr=0.00031"});
+  write_resolved(first.yaml, dir.path());
+  train::ResolvedConfig again = train::load_config(dir / "config.yaml", {});
   EXPECT_DOUBLE_EQ(again.config.train.mask.lr, 0.00031);
   EXPECT_EQ(first.yaml.substr(first.yaml.find('\n')), again.yaml.substr(again.yaml.find('\n')));
   EXPECT_NE(first.yaml.find("# Peak learning rate"), std::string::npos);  // help travels with it
@@ -168,7 +170,7 @@ TEST(Config, MissingFilesAndBadYamlAreNamed) {
 
 TEST(Config, DefaultsAreTheOptionsStructsOwn) {
   // One source: the config's defaults are the initial values of each layer's Options.
-  const Config c = defaults();
+  const train::RunConfig c;
   EXPECT_DOUBLE_EQ(c.tokenizer.quantizer().ema_decay(), model::ResidualVQOptions().ema_decay());
   EXPECT_EQ(c.tokenizer.conv().width(), model::MotionConvOptions().width());
   EXPECT_DOUBLE_EQ(c.train.mask.grad_clip, train::TrainerOptions().grad_clip);
@@ -177,7 +179,7 @@ TEST(Config, DefaultsAreTheOptionsStructsOwn) {
   EXPECT_EQ(c.train.length.steps, train::LengthTrainingOptions().steps);
   EXPECT_EQ(c.eval.repeats, eval::ProtocolOptions().repeats);
   // And a resolved file sets the Options fields themselves.
-  const Config tiny = load("", {"tokenizer.codebook_mode=loss", "mask.condition=adaln_zero"}).config;
+  const train::RunConfig tiny = train::load_config("", {"tokenizer.codebook_mode=loss", "mask.condition=adaln_zero"}).config;
   EXPECT_EQ(tiny.tokenizer.quantizer().codebook_mode(), model::CodebookMode::kLoss);
   EXPECT_EQ(tiny.mask.backbone().condition(), model::ConditionMode::kAdaLnZero);
   EXPECT_EQ(tiny.tokenizer.quantizer().codebook_size(), 256);
@@ -186,15 +188,15 @@ TEST(Config, DefaultsAreTheOptionsStructsOwn) {
 }
 
 TEST(Config, EnumKeysReadAndWriteTheirNames) {
-  EXPECT_EQ(load("", {"tokenizer.codebook_mode=ema"}).config.tokenizer.quantizer().codebook_mode(), model::CodebookMode::kEma);
-  const Resolved loss = load("", {"tokenizer.codebook_mode=loss"});
+  EXPECT_EQ(train::load_config("", {"tokenizer.codebook_mode=ema"}).config.tokenizer.quantizer().codebook_mode(), model::CodebookMode::kEma);
+  const train::ResolvedConfig loss = train::load_config("", {"tokenizer.codebook_mode=loss"});
   EXPECT_EQ(loss.config.tokenizer.quantizer().codebook_mode(), model::CodebookMode::kLoss);
   EXPECT_NE(loss.yaml.find("codebook_mode: loss\n"), std::string::npos);
   EXPECT_NE(error_of("", {"tokenizer.codebook_mode=EMA"}).find("must be one of ema | loss, got 'EMA'"), std::string::npos);
 }
 
 TEST(Config, KeysAreListedAsTheyWouldBeWritten) {
-  const std::string keys = describe_keys();
+  const std::string keys = train::describe_config_keys();
   EXPECT_NE(keys.find("tokenizer.ema_decay  (a number, default 0.99)"), std::string::npos) << keys;
   EXPECT_NE(keys.find("train.tokenizer.lr  (a number, default 0.0002)"), std::string::npos);
   EXPECT_NE(keys.find("(a list of integers, default [])"), std::string::npos);
@@ -203,7 +205,7 @@ TEST(Config, KeysAreListedAsTheyWouldBeWritten) {
   EXPECT_NE(keys.find("data.fps  (a number, default 20.0)"), std::string::npos);  // not 2e+01
   EXPECT_NE(keys.find("data.feat_bias  (a number, default 5.0)"), std::string::npos);
   // The resolved YAML writes numbers the same way, and reads back to the same values.
-  const Resolved r = load("", {"train.mask.lr=0.0003", "generate.top_k_fraction=0.15"});
+  const train::ResolvedConfig r = train::load_config("", {"train.mask.lr=0.0003", "generate.top_k_fraction=0.15"});
   EXPECT_NE(r.yaml.find("top_k_fraction: 0.15\n"), std::string::npos);
 }
 
@@ -218,6 +220,31 @@ TEST(Config, RelationsBetweenKeysAreCheckedWithTheKeysNamed) {
   EXPECT_NE(error_of("", {"train.mask.lr_milestones=[100, 50]"}).find("train.mask.lr_milestones"), std::string::npos);
   EXPECT_NE(error_of("", {"data.min_frames=300"}).find("data.min_frames (300) is larger than data.max_frames"),
             std::string::npos);
+}
+
+TEST(ConfigSchema, AComponentDeclaresItsKeysIntoASection) {
+  // The tokenizer's Options, declared alone: its keys under the section it is given, its
+  // initial values the defaults, a --set reaching its own fields.
+  model::TokenizerOptions tokenizer;
+  Schema s;
+  tokenizer.declare(OptionDeclarations(s).section("vq"));
+  const std::vector<std::string> keys = s.keys();
+  EXPECT_EQ(keys.front(), "vq.width");
+  EXPECT_NE(std::find(keys.begin(), keys.end(), "vq.code_mask_fraction"), keys.end());
+  EXPECT_EQ(std::find(keys.begin(), keys.end(), "vq.input_dim"), keys.end());  // not configurable
+  EXPECT_NE(s.describe().find("vq.stride  (an integer, default 2)"), std::string::npos) << s.describe();
+  s.apply_override("vq.stride=4");
+  s.apply_override("vq.codebook_mode=loss");
+  EXPECT_EQ(tokenizer.conv().stride(), 4);
+  EXPECT_EQ(tokenizer.quantizer().codebook_mode(), model::CodebookMode::kLoss);
+  try {
+    s.apply_override("vq.stride=5");
+    ADD_FAILURE() << "stride 5 accepted";
+  } catch (const UsageError& e) {
+    EXPECT_NE(std::string(e.what()).find("'vq.stride' must be in [2, 4], got 5"), std::string::npos) << e.what();
+  }
+  // Declaring a key twice is a programming error, caught at once.
+  EXPECT_THROW(tokenizer.declare(OptionDeclarations(s).section("vq")), std::logic_error);
 }
 
 TEST(ConfigSchema, ExistingPathConstraintIsCheckedAfterAllLayers) {

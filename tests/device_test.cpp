@@ -118,14 +118,14 @@ class DeviceParity : public ::testing::Test {
 
   // The run's text encoder on the CPU, in eval mode (RUN_DIR/text gets its vocabulary).
   std::shared_ptr<text::TextEncoder> text_encoder() {
-    auto encoder = runtime::create_text_encoder(config_, kCaptions, torch::kCPU);
+    auto encoder = runtime::create_text_encoder(train::run_models(config_), kCaptions, torch::kCPU);
     encoder->model->eval();
     return encoder;
   }
 
   const torch::Device cuda_{torch::kCUDA};
   test::ScratchDir dir_{"device_parity"};
-  config::Config config_;
+  train::RunConfig config_;
   torch::NoGradGuard no_grad_;
 
  private:
@@ -133,7 +133,7 @@ class DeviceParity : public ::testing::Test {
 };
 
 TEST_F(DeviceParity, TokenizerEncodesAndDecodesAsOnTheCpu) {
-  model::Tokenizer cpu(runtime::tokenizer_options(config_));
+  model::Tokenizer cpu(config_.tokenizer);
   cpu->eval();
   model::Tokenizer cuda = copy_to(cpu, cuda_);
   const torch::Tensor features = torch::randn({kBatch, kFrames, cpu->options.conv().input_dim()});
@@ -159,7 +159,7 @@ TEST_F(DeviceParity, TokenizerEncodesAndDecodesAsOnTheCpu) {
 
 TEST_F(DeviceParity, TextEncoderEncodesAsOnTheCpu) {
   const auto cpu = text_encoder();
-  const auto cuda = runtime::create_text_encoder(config_, {}, torch::kCPU);  // the vocabulary cpu wrote
+  const auto cuda = runtime::create_text_encoder(train::run_models(config_), {}, torch::kCPU);  // the vocabulary cpu wrote
   cuda->model = copy_to(cpu->model, cuda_);
   const model::TextFeatures expected = cpu->encode(kCaptions), got = cuda->encode(kCaptions);
   expect_same(expected.pooled, got.pooled, "pooled");
@@ -169,7 +169,7 @@ TEST_F(DeviceParity, TextEncoderEncodesAsOnTheCpu) {
 
 TEST_F(DeviceParity, MaskTransformerPredictsAsOnTheCpu) {
   const auto text = text_encoder();
-  model::MaskTransformer cpu(runtime::mask_options(config_, *text));
+  model::MaskTransformer cpu(runtime::mask_options(train::run_models(config_), *text));
   cpu->eval();
   model::MaskTransformer cuda = copy_to(cpu, cuda_);
   const model::TextFeatures features = random_text(text->width(), text->pooled_dim());
@@ -187,7 +187,7 @@ TEST_F(DeviceParity, MaskTransformerPredictsAsOnTheCpu) {
 
 TEST_F(DeviceParity, ResidualTransformerPredictsAsOnTheCpu) {
   const auto text = text_encoder();
-  model::ResidualTransformer cpu(runtime::residual_options(config_, *text));
+  model::ResidualTransformer cpu(runtime::residual_options(train::run_models(config_), *text));
   cpu->eval();
   model::ResidualTransformer cuda = copy_to(cpu, cuda_);
   const model::TextFeatures features = random_text(text->width(), text->pooled_dim());
@@ -206,7 +206,7 @@ TEST_F(DeviceParity, ResidualTransformerPredictsAsOnTheCpu) {
 
 TEST_F(DeviceParity, LengthEstimatorPredictsAsOnTheCpu) {
   const auto text = text_encoder();
-  model::LengthEstimator cpu(runtime::length_options(config_, *text));
+  model::LengthEstimator cpu(runtime::length_options(train::run_models(config_), *text));
   cpu->eval();
   model::LengthEstimator cuda = copy_to(cpu, cuda_);
   const torch::Tensor pooled = torch::randn({kBatch, text->pooled_dim()});

@@ -11,7 +11,7 @@
 #include <sstream>
 #include <thread>
 
-#include "src/config/config.h"
+#include "train/run_config.h"
 #include "src/util/error.h"
 #include "tests/test_support.h"
 
@@ -23,10 +23,10 @@ const std::vector<std::string> kCaptions = {"a person walks forward", "a person 
 struct Pipeline {
   explicit Pipeline(const std::string& name) : dir(name) {
     config = test::tiny_config(dir.path());
-    generator = pipeline::TextToMotion::untrained(config, c10::Device(c10::kCPU), kCaptions);
+    generator = pipeline::TextToMotion::untrained(train::text_to_motion_options(config), c10::Device(c10::kCPU), kCaptions);
   }
   test::ScratchDir dir;
-  config::Config config;
+  train::RunConfig config;
   std::unique_ptr<pipeline::TextToMotion> generator;
 };
 
@@ -64,8 +64,8 @@ TEST(MotionStream, LongestSegmentsFollowMemoryWhateverEachTransformersCompressio
   // transformer's 1 or 2): the residual transformer takes memory plus target only.
   for (const char* residual_r : {"1", "2"}) {
     test::ScratchDir dir(std::string("stream_longest_") + residual_r);
-    const config::Config config = test::tiny_config(dir.path(), {"residual.compression=" + std::string(residual_r)});
-    auto generator = pipeline::TextToMotion::untrained(config, c10::Device(c10::kCPU), kCaptions);
+    const train::RunConfig config = test::tiny_config(dir.path(), {"residual.compression=" + std::string(residual_r)});
+    auto generator = pipeline::TextToMotion::untrained(train::text_to_motion_options(config), c10::Device(c10::kCPU), kCaptions);
     Recording recording;
     MotionStream stream(*generator, {}, [&](const FrameChunk& chunk) { recording.append(chunk); });
     const double longest = 10.0 * config.data.max_frames / config.data.fps;  // clamped to the longest

@@ -33,7 +33,7 @@ struct Studio {
   explicit Studio(const std::string& name, StudioOptions studio = no_pacing(), ServerOptions server = any_port())
       : dir(name),
         config(test::tiny_config(dir.path())),
-        generator(pipeline::TextToMotion::untrained(config, c10::Device(c10::kCPU), kCaptions)),
+        generator(pipeline::TextToMotion::untrained(train::text_to_motion_options(config), c10::Device(c10::kCPU), kCaptions)),
         session(*generator, studio),
         http(session, server),
         serving([this] { http.run(); }),
@@ -60,7 +60,7 @@ struct Studio {
   }
 
   test::ScratchDir dir;
-  config::Config config;
+  train::RunConfig config;
   std::unique_ptr<pipeline::TextToMotion> generator;
   StudioSession session;
   StudioServer http;

@@ -11,7 +11,7 @@
 #include <nlohmann/json.hpp>
 #include <set>
 
-#include "src/config/config.h"
+#include "train/run_config.h"
 #include "src/util/error.h"
 #include "tests/test_support.h"
 
@@ -66,7 +66,7 @@ TEST(T2mProtocolSet, ShuffledWholeBatchesDifferEachRepetition) {
 TEST(T2mProtocolGeneration, GeneratesLongestFirstAndReturnsTheCaptionsOrder) {
   test::ScratchDir dir("t2m_generate_order");
   const std::vector<std::string> captions = {"a", "b", "c", "d", "e", "f"};
-  auto generator = pipeline::TextToMotion::untrained(test::tiny_config(dir.path()), c10::Device(c10::kCPU), captions);
+  auto generator = pipeline::TextToMotion::untrained(train::text_to_motion_options(test::tiny_config(dir.path())), c10::Device(c10::kCPU), captions);
   const std::vector<int64_t> tokens = {3, 9, 2, 12, 5, 7};
   torch::manual_seed(5);
   const std::vector<motion::FeatureMatrix> motions = generate_motions(*generator, captions, tokens, 2);

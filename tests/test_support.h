@@ -15,7 +15,7 @@
 #include <utility>
 #include <vector>
 
-#include "src/config/config.h"
+#include "train/run_config.h"
 #include "src/kernels/kernel_team.h"
 #include "src/kernels/kernels_built.h"  // generated: MS_HAVE_KERNELS
 #include "src/util/files.h"
@@ -140,9 +140,9 @@ class ScratchDir : public ScratchDirectory {
 };
 
 // The embedded tiny config on the CPU with its run directory at `run_dir`, `overrides` last.
-inline config::Config tiny_config(const std::filesystem::path& run_dir, std::vector<std::string> overrides = {}) {
+inline train::RunConfig tiny_config(const std::filesystem::path& run_dir, std::vector<std::string> overrides = {}) {
   overrides.insert(overrides.begin(), {"run_dir=" + run_dir.string(), "device=cpu"});
-  return config::load("", overrides).config;
+  return train::load_config("", overrides).config;
 }
 
 struct CommandResult {

@@ -7,7 +7,7 @@
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
-#include "src/config/config.h"
+#include "train/run_config.h"
 #include "src/util/error.h"
 #include "tests/test_support.h"
 
@@ -18,7 +18,7 @@ const std::vector<std::string> kCaptions = {"a person walks forward", "a person 
 
 TEST(TextToMotion, GeneratesOneMotionPerCaptionOfTheAskedTokens) {
   test::ScratchDir dir("t2m_lengths");
-  auto g = TextToMotion::untrained(test::tiny_config(dir.path()), c10::Device(c10::kCPU), kCaptions);
+  auto g = TextToMotion::untrained(train::text_to_motion_options(test::tiny_config(dir.path())), c10::Device(c10::kCPU), kCaptions);
   const std::vector<motion::FeatureMatrix> motions = g->generate(kCaptions, torch::tensor({2, 7, 12}, torch::kInt64));
   ASSERT_EQ(motions.size(), 3u);
   EXPECT_EQ(motions[0].rows(), 2 * g->frames_per_token());
@@ -33,7 +33,7 @@ TEST(TextToMotion, GeneratesOneMotionPerCaptionOfTheAskedTokens) {
 
 TEST(TextToMotion, KeepsTheMemoryCodesAndPadsBeyondEachLength) {
   test::ScratchDir dir("t2m_memory");
-  auto g = TextToMotion::untrained(test::tiny_config(dir.path()), c10::Device(c10::kCPU), kCaptions);
+  auto g = TextToMotion::untrained(train::text_to_motion_options(test::tiny_config(dir.path())), c10::Device(c10::kCPU), kCaptions);
   const int64_t q = g->tokenizer()->options.quantizer().num_quantizers();
   const torch::Tensor memory = torch::randint(200, {2, q, 4}, torch::kInt64);
   const torch::Tensor codes = g->generate_codes({kCaptions[0], kCaptions[1]}, torch::tensor({3, 6}, torch::kInt64), memory);
@@ -46,7 +46,7 @@ TEST(TextToMotion, KeepsTheMemoryCodesAndPadsBeyondEachLength) {
 
 TEST(TextToMotion, SameSeedSameMotion) {
   test::ScratchDir dir("t2m_seed");
-  auto g = TextToMotion::untrained(test::tiny_config(dir.path()), c10::Device(c10::kCPU), kCaptions);
+  auto g = TextToMotion::untrained(train::text_to_motion_options(test::tiny_config(dir.path())), c10::Device(c10::kCPU), kCaptions);
   const auto draw = [&](int64_t seed) {
     torch::manual_seed(static_cast<uint64_t>(seed));
     return g->generate({kCaptions[2]}, torch::tensor({8}, torch::kInt64)).front();
@@ -58,8 +58,9 @@ TEST(TextToMotion, SameSeedSameMotion) {
 
 TEST(TextToMotion, FramesPerTokenFollowTheTokenizer) {
   test::ScratchDir dir("t2m_stride");
-  auto g = TextToMotion::untrained(test::tiny_config(dir.path(), {"tokenizer.down_t=1", "train.tokenizer.window=64"}),
-                                   c10::Device(c10::kCPU), kCaptions);
+  auto g = TextToMotion::untrained(
+      train::text_to_motion_options(test::tiny_config(dir.path(), {"tokenizer.down_t=1", "train.tokenizer.window=64"})),
+      c10::Device(c10::kCPU), kCaptions);
   EXPECT_EQ(g->frames_per_token(), 2);
   EXPECT_EQ(g->tokens_for(1.0), 10);
   EXPECT_EQ(g->max_tokens(), 98);
@@ -69,7 +70,7 @@ TEST(TextToMotion, FramesPerTokenFollowTheTokenizer) {
 TEST(TextToMotion, AnUntrainedRunDirectoryNamesTheCommandThatTrainsIt) {
   test::ScratchDir dir("t2m_missing");
   try {
-    TextToMotion g(test::tiny_config(dir.path()), c10::Device(c10::kCPU));
+    TextToMotion g(train::text_to_motion_options(test::tiny_config(dir.path())), c10::Device(c10::kCPU));
     FAIL() << "an empty run directory must be a UsageError";
   } catch (const UsageError& e) {
     EXPECT_NE(std::string(e.what()).find("motionstream train tokenizer"), std::string::npos) << e.what();

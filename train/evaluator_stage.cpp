@@ -23,15 +23,16 @@ std::vector<std::vector<std::string>> token_lists(const std::vector<data::Traini
 
 }  // namespace
 
-EvaluatorStage::EvaluatorStage(const config::Config& config, const c10::Device& device)
+EvaluatorStage::EvaluatorStage(const RunConfig& config, const c10::Device& device)
     : config_(config), device_(device), dataset_(data::load_dataset(config.data.root, config.data)) {
   const data::DataOptions& options = config.data;
   train_items_ = data::training_items(dataset_, "train", options);
   val_items_ = data::training_items(dataset_, "val", options);
   if (train_items_.empty() || val_items_.size() < 3)
     throw DataError(config.data.root + ": the evaluator needs training items and at least 3 val items");
-  evaluator_ = std::make_unique<eval::TextMotionEvaluator>(eval::TextMotionEvaluator::create(
-      config, dataset_.statistics, token_lists(train_items_), fs::path(config.run_dir) / "evaluator"));
+  evaluator_ = std::make_unique<eval::TextMotionEvaluator>(
+      eval::TextMotionEvaluator::create(config.evaluator, config.data.max_frames, dataset_.statistics,
+                                        token_lists(train_items_), fs::path(config.run_dir) / "evaluator"));
   evaluator_->model->to(device);
 }
 

@@ -7,7 +7,7 @@
 #include <vector>
 
 #include "eval/evaluator.h"
-#include "src/config/config.h"
+#include "train/run_config.h"
 #include "src/data/dataset.h"
 #include "train/stage.h"
 
@@ -19,14 +19,14 @@ namespace ms::train {
 // Validation: R-precision and MM-Dist on the val split.
 class EvaluatorStage : public Stage {
  public:
-  EvaluatorStage(const config::Config& config, const c10::Device& device);
+  EvaluatorStage(const RunConfig& config, const c10::Device& device);
   NamedModules modules() override { return {{"evaluator", evaluator_->model.ptr()}}; }
   int64_t num_train_items() const override { return static_cast<int64_t>(train_items_.size()); }
   StepResult train_step(const Batch& batch) override;
   std::optional<Validation> validate(int64_t step) override;
 
  private:
-  config::Config config_;
+  RunConfig config_;
   c10::Device device_;
   data::MotionDataset dataset_;
   std::vector<data::TrainingItem> train_items_, val_items_;

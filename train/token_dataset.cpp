@@ -26,7 +26,7 @@ constexpr const char* kFormat = "motionstream-token-dataset";
 constexpr int64_t kFormatVersion = 1;
 
 // Everything the items depend on besides the split: a cache made under other settings is rebuilt.
-std::string identity_of(const config::Config& c, const fs::path& checkpoint) {
+std::string identity_of(const RunConfig& c, const fs::path& checkpoint) {
   const std::string weights = read_file(checkpoint);
   return "tokenizer-" + hex64(fnv1a64(weights.data(), weights.size())) + " data=" + c.data.root +
          " sequences=" + c.data.sequences + " frames=" + std::to_string(c.data.min_frames) + ".." +
@@ -98,9 +98,9 @@ std::vector<std::string> TokenDataset::captions() const {
   return all;
 }
 
-TokenDataset load_token_dataset(const config::Config& c, const std::string& split, const c10::Device& device) {
+TokenDataset load_token_dataset(const RunConfig& c, const std::string& split, const c10::Device& device) {
   fs::path checkpoint;
-  model::Tokenizer tokenizer = runtime::load_trained_tokenizer(c, device, &checkpoint);
+  model::Tokenizer tokenizer = runtime::load_trained_tokenizer(run_models(c), device, &checkpoint);
   const std::string identity = identity_of(c, checkpoint);
   const fs::path path = fs::path(c.run_dir) / "tokens" / (split + ".h5");
   if (fs::exists(path)) {
@@ -117,7 +117,7 @@ TokenDataset load_token_dataset(const config::Config& c, const std::string& spli
   const data::MotionDataset dataset = data::load_dataset(c.data.root, options);
   const data::Normalizer normalizer = data::Normalizer(dataset.statistics).with_feat_bias(c.data.feat_bias);
   // Generation de-normalises with exactly these statistics, without the dataset.
-  const fs::path folder = runtime::run_statistics_dir(c);
+  const fs::path folder = runtime::run_statistics_dir(run_models(c));
   fs::create_directories(folder);
   write_npy<float>((folder / "mean.npy").string(), {motion::kFeatureDim}, normalizer.mean().data());
   write_npy<float>((folder / "std.npy").string(), {motion::kFeatureDim}, normalizer.std().data());

@@ -21,7 +21,7 @@
 #include <string>
 #include <vector>
 
-#include "src/config/config.h"
+#include "train/run_config.h"
 #include "src/model/transformer/token_layout.h"
 
 namespace ms::train {
@@ -42,7 +42,7 @@ struct TokenDataset {
 
 // Loads RUN_DIR/tokens/<split>.h5 if it was made by the same tokenizer checkpoint from the
 // same data settings, else tokenises `split` and writes it.
-TokenDataset load_token_dataset(const config::Config& config, const std::string& split, const c10::Device& device);
+TokenDataset load_token_dataset(const RunConfig& config, const std::string& split, const c10::Device& device);
 
 struct TokenBatch {
   torch::Tensor codes;        // (B, Q, L), 0 at padding

@@ -46,12 +46,12 @@ TokenizerLoss tokenizer_loss(model::Tokenizer& tokenizer, const torch::Tensor& w
   return loss;
 }
 
-TokenizerStage::TokenizerStage(const config::Config& config, const c10::Device& device)
+TokenizerStage::TokenizerStage(const RunConfig& config, const c10::Device& device)
     : settings_(config.train.tokenizer),
       device_(device),
       dataset_(data::load_dataset(config.data.root, config.data)),
       normalizer_(data::Normalizer(dataset_.statistics).with_feat_bias(config.data.feat_bias)),
-      tokenizer_(runtime::tokenizer_options(config)) {
+      tokenizer_(config.tokenizer) {
   const data::DataOptions& options = config.data;
   for (const auto& item : data::training_items(dataset_, "train", options))
     if (item.length() >= settings_.window)

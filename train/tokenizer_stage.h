@@ -8,7 +8,7 @@
 #include <map>
 #include <memory>
 
-#include "src/config/config.h"
+#include "train/run_config.h"
 #include "src/data/dataset.h"
 #include "src/data/normalization.h"
 #include "src/model/vq/tokenizer.h"
@@ -30,7 +30,7 @@ TokenizerLoss tokenizer_loss(model::Tokenizer& tokenizer, const torch::Tensor& w
 
 class TokenizerStage : public Stage {
  public:
-  TokenizerStage(const config::Config& config, const c10::Device& device);
+  TokenizerStage(const RunConfig& config, const c10::Device& device);
 
   NamedModules modules() override { return {{"tokenizer", tokenizer_.ptr()}}; }
   int64_t num_train_items() const override { return static_cast<int64_t>(train_windows_.size()); }

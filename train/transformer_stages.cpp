@@ -14,10 +14,10 @@ constexpr int64_t kValidationSeed = 20240229;  // fixed draws: validations are c
 
 }  // namespace
 
-std::shared_ptr<text::TextEncoder> make_text_encoder(const config::Config& c, const TokenDataset& train,
+std::shared_ptr<text::TextEncoder> make_text_encoder(const RunConfig& c, const TokenDataset& train,
                                                      const TokenDataset& val, const c10::Device& device) {
   const fs::path artifacts = fs::path(c.run_dir) / "text";
-  auto encoder = runtime::create_text_encoder(c, train.captions(), device);
+  auto encoder = runtime::create_text_encoder(run_models(c), train.captions(), device);
   if (!encoder->trainable() && c.text.cache) {
     std::vector<std::string> captions = train.captions();
     const std::vector<std::string> more = val.captions();
@@ -29,7 +29,7 @@ std::shared_ptr<text::TextEncoder> make_text_encoder(const config::Config& c, co
 
 // ------------------------------------------------------------------------------ TokenStage
 
-TokenStage::TokenStage(const config::Config& config, const c10::Device& device, int64_t compression,
+TokenStage::TokenStage(const RunConfig& config, const c10::Device& device, int64_t compression,
                        double memory_prob)
     : config_(config),
       device_(device),
@@ -39,7 +39,7 @@ TokenStage::TokenStage(const config::Config& config, const c10::Device& device, 
   batch_options_.memory_prob = memory_prob;
   batch_options_.memory_tokens = config.generate.memory_tokens;
   batch_options_.compression = compression;
-  batch_options_.max_target_tokens = runtime::max_target_tokens(config);
+  batch_options_.max_target_tokens = runtime::max_target_tokens(run_models(config));
 }
 
 NamedModules TokenStage::with_text(const std::string& name, std::shared_ptr<torch::nn::Module> module) {
@@ -95,9 +95,9 @@ std::pair<torch::Tensor, torch::Tensor> TokenStage::classification(const torch::
 
 // --------------------------------------------------------------------------- MaskStage
 
-MaskStage::MaskStage(const config::Config& config, const c10::Device& device)
+MaskStage::MaskStage(const RunConfig& config, const c10::Device& device)
     : TokenStage(config, device, config.mask.backbone().compression(), config.train.mask.memory_prob),
-      model_(runtime::mask_options(config, *text_)) {
+      model_(runtime::mask_options(run_models(config), *text_)) {
   model_->to(device);
 }
 
@@ -125,9 +125,9 @@ std::optional<Validation> MaskStage::validate(int64_t) {
 
 // ----------------------------------------------------------------------- ResidualStage
 
-ResidualStage::ResidualStage(const config::Config& config, const c10::Device& device)
+ResidualStage::ResidualStage(const RunConfig& config, const c10::Device& device)
     : TokenStage(config, device, config.residual.backbone().compression(), config.train.residual.memory_prob),
-      model_(runtime::residual_options(config, *text_)) {
+      model_(runtime::residual_options(run_models(config), *text_)) {
   model_->to(device);
 }
 
@@ -156,8 +156,8 @@ std::optional<Validation> ResidualStage::validate(int64_t) {
 
 // ------------------------------------------------------------------------- LengthStage
 
-LengthStage::LengthStage(const config::Config& config, const c10::Device& device)
-    : TokenStage(config, device, 1, 0.0), model_(runtime::length_options(config, *text_)) {
+LengthStage::LengthStage(const RunConfig& config, const c10::Device& device)
+    : TokenStage(config, device, 1, 0.0), model_(runtime::length_options(run_models(config), *text_)) {
   model_->to(device);
 }
 

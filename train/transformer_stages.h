@@ -9,7 +9,7 @@
 #include <memory>
 #include <utility>
 
-#include "src/config/config.h"
+#include "train/run_config.h"
 #include "src/model/transformer/length_estimator.h"
 #include "src/model/transformer/mask_transformer.h"
 #include "src/model/transformer/residual_transformer.h"
@@ -20,13 +20,13 @@
 namespace ms::train {
 
 // The text encoder of a run (RUN_DIR/text), its cache attached when frozen and enabled.
-std::shared_ptr<text::TextEncoder> make_text_encoder(const config::Config& config, const TokenDataset& train,
+std::shared_ptr<text::TextEncoder> make_text_encoder(const RunConfig& config, const TokenDataset& train,
                                                      const TokenDataset& val, const c10::Device& device);
 
 // What the three stages share: data, text encoder, batching.
 class TokenStage : public Stage {
  public:
-  TokenStage(const config::Config& config, const c10::Device& device, int64_t compression, double memory_prob);
+  TokenStage(const RunConfig& config, const c10::Device& device, int64_t compression, double memory_prob);
   int64_t num_train_items() const override { return static_cast<int64_t>(train_.items.size()); }
 
  protected:
@@ -47,7 +47,7 @@ class TokenStage : public Stage {
   // Cross-entropy and accuracy of `logits` (N, K) against `truth` (N).
   static std::pair<torch::Tensor, torch::Tensor> classification(const torch::Tensor& logits, const torch::Tensor& truth);
 
-  config::Config config_;
+  RunConfig config_;
   c10::Device device_;
   TokenDataset train_, val_;
   std::shared_ptr<text::TextEncoder> text_;
@@ -56,7 +56,7 @@ class TokenStage : public Stage {
 
 class MaskStage : public TokenStage {
  public:
-  MaskStage(const config::Config& config, const c10::Device& device);
+  MaskStage(const RunConfig& config, const c10::Device& device);
   NamedModules modules() override { return with_text("mask", model_.ptr()); }
   StepResult train_step(const Batch& batch) override;
   std::optional<Validation> validate(int64_t step) override;
@@ -69,7 +69,7 @@ class MaskStage : public TokenStage {
 
 class ResidualStage : public TokenStage {
  public:
-  ResidualStage(const config::Config& config, const c10::Device& device);
+  ResidualStage(const RunConfig& config, const c10::Device& device);
   NamedModules modules() override { return with_text("residual", model_.ptr()); }
   StepResult train_step(const Batch& batch) override;
   std::optional<Validation> validate(int64_t step) override;
@@ -81,7 +81,7 @@ class ResidualStage : public TokenStage {
 
 class LengthStage : public TokenStage {
  public:
-  LengthStage(const config::Config& config, const c10::Device& device);
+  LengthStage(const RunConfig& config, const c10::Device& device);
   NamedModules modules() override { return with_text("length", model_.ptr()); }
   StepResult train_step(const Batch& batch) override;
   std::optional<Validation> validate(int64_t step) override;

@@ -26,7 +26,7 @@ namespace ms::bench {
 
 namespace fs = std::filesystem;
 
-nlohmann::json benchmark_eval(config::Config c, const c10::Device& device, const EvalBenchmarkOptions& options,
+nlohmann::json benchmark_eval(train::RunConfig c, const c10::Device& device, const EvalBenchmarkOptions& options,
                               const fs::path& scratch) {
   const int motions = options.motions;
   const int64_t repeats = options.repeats > 0 ? options.repeats : c.eval.repeats;
@@ -61,14 +61,15 @@ nlohmann::json benchmark_eval(config::Config c, const c10::Device& device, const
     }
   c.evaluator.glove = "";  // a learned vocabulary of the captions: the same network
   eval::TextMotionEvaluator evaluator =
-      eval::TextMotionEvaluator::create(c, dataset.statistics, tokens, scratch / "evaluator");
+      eval::TextMotionEvaluator::create(c.evaluator, c.data.max_frames, dataset.statistics, tokens, scratch / "evaluator");
   evaluator.model->to(device);
-  auto generator = pipeline::TextToMotion::untrained(c, device, captions);
+  auto generator = pipeline::TextToMotion::untrained(train::text_to_motion_options(c), device, captions);
   const double models_s = seconds_since(start);
 
   OperatorProfile profile(options.profile);
   start = std::chrono::steady_clock::now();
-  const eval::ProtocolReport report = eval::evaluate_text_to_motion(c, *generator, evaluator, dataset, items);
+  const eval::ProtocolReport report =
+      eval::evaluate_text_to_motion(train::evaluation_options(c), *generator, evaluator, dataset, items);
   const double protocol_s = seconds_since(start);
   const int64_t mm_items = std::min<int64_t>(c.eval.mm_samples, report.samples);
   const int64_t generated = repeats * (report.samples + mm_items * c.eval.mm_repeats);
@@ -87,7 +88,7 @@ nlohmann::json benchmark_eval(config::Config c, const c10::Device& device, const
   const int64_t motion_tokens =
       std::max<int64_t>(std::llround(frames / n / static_cast<double>(generator->frames_per_token())), 2);
   const double flop_per_motion =
-      2.0 * stream::first_frame_macs(c, std::llround(text_tokens / n), motion_tokens, 0, *generator, motion_tokens);
+      2.0 * stream::first_frame_macs(std::llround(text_tokens / n), motion_tokens, 0, *generator, motion_tokens);
   const model::TransformerOptions& mask = c.mask.backbone();
   const double gflops = runtime::matmul_gflops(2 * c.eval.batch_size * motion_tokens / mask.compression(), mask.width(),
                                               mask.ffn_width(), c.precision, device, runtime::Products::kInference);

@@ -11,7 +11,7 @@
 #include <filesystem>
 #include <string>
 
-#include "src/config/config.h"
+#include "train/run_config.h"
 
 namespace ms::bench {
 
@@ -27,7 +27,7 @@ struct EvalBenchmarkOptions {
 // protocol with `c`'s sizes on `device` in `c.precision` (already fitted to the device)
 // on the threads the caller set, and returns its time, split into the evaluator's and
 // the generation's, with the compute bound: the JSON `bench eval` prints.
-nlohmann::json benchmark_eval(config::Config c, const c10::Device& device, const EvalBenchmarkOptions& options,
+nlohmann::json benchmark_eval(train::RunConfig c, const c10::Device& device, const EvalBenchmarkOptions& options,
                               const std::filesystem::path& scratch);
 
 }  // namespace ms::bench

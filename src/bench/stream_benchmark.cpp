@@ -26,14 +26,14 @@ const std::vector<std::string> kPrompts = {
 
 }  // namespace
 
-nlohmann::json benchmark_stream(const config::Config& c, const c10::Device& device,
+nlohmann::json benchmark_stream(const train::RunConfig& c, const c10::Device& device,
                                 const StreamBenchmarkOptions& options) {
   const int64_t count = options.instructions;
   const double seconds = options.seconds;
   if (count < 1) throw UsageError("--instructions must be at least 1");
   if (!(seconds > 0)) throw UsageError("--seconds must be positive");
   seed_everything(c.seed);
-  auto generator = pipeline::TextToMotion::untrained(c, device, kPrompts);
+  auto generator = pipeline::TextToMotion::untrained(train::text_to_motion_options(c), device, kPrompts);
   // The time inside the product and attention kernels up to each instruction's first
   // frame (read at its first chunk; everything runs on this thread).
   double kernel_s_at_first_chunk = 0;
@@ -68,7 +68,7 @@ nlohmann::json benchmark_stream(const config::Config& c, const c10::Device& devi
   text_tokens /= static_cast<double>(kPrompts.size());
   const int64_t tokens = generator->tokens_for(seconds);
   const double macs =
-      stream::first_frame_macs(c, std::llround(text_tokens), tokens, c.generate.memory_tokens, *generator, 2);
+      stream::first_frame_macs(std::llround(text_tokens), tokens, c.generate.memory_tokens, *generator, 2);
   const model::TransformerOptions& mask = c.mask.backbone();
   const int64_t rows = 2 * (c.generate.memory_tokens + tokens) / mask.compression();
   const double gflops = runtime::matmul_gflops(rows, mask.width(), mask.ffn_width(), c.precision, device,

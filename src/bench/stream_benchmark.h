@@ -8,7 +8,7 @@
 #include <cstdint>
 #include <string>
 
-#include "src/config/config.h"
+#include "train/run_config.h"
 
 namespace ms::bench {
 
@@ -22,7 +22,7 @@ struct StreamBenchmarkOptions {
 // `device`, in `c.precision` (already fitted to the device) and on the threads the caller
 // set, and returns every latency, their medians, the first frame's parts, the compute
 // bound and the kernel team's counts: the JSON `bench stream` prints.
-nlohmann::json benchmark_stream(const config::Config& c, const c10::Device& device,
+nlohmann::json benchmark_stream(const train::RunConfig& c, const c10::Device& device,
                                 const StreamBenchmarkOptions& options);
 
 }  // namespace ms::bench

@@ -26,8 +26,8 @@ int run_bench_eval(int argc, char** argv) {
   // The random folder (about 0.5 GB at 4,384 motions) and the text artifacts go to a
   // scratch directory, removed afterwards.
   const ScratchDirectory scratch("motionstream_bench_eval");
-  const config::Resolved resolved = load_benchmark_config(args, "run_dir=" + scratch.path().string());
-  config::Config c = resolved.config;
+  const train::ResolvedConfig resolved = load_benchmark_config(args, "run_dir=" + scratch.path().string());
+  train::RunConfig c = resolved.config;
   const c10::Device device = resolve_device(c.device);
   configure_process(c, device, c.threads);
   bench::EvalBenchmarkOptions eval_options;

@@ -33,8 +33,8 @@ std::vector<kernels::KernelHook> hooks_named(const std::string& list) {
   return hooks;
 }
 
-int run_with(const config::Resolved& resolved, const cxxopts::ParseResult& args) {
-  config::Config c = resolved.config;
+int run_with(const train::ResolvedConfig& resolved, const cxxopts::ParseResult& args) {
+  train::RunConfig c = resolved.config;
   const c10::Device device = resolve_device(c.device);
   const int64_t blas_threads = args.count("blas-threads") ? args["blas-threads"].as<int64_t>() : c.threads;
   configure_process(c, device, blas_threads);

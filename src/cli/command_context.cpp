@@ -18,16 +18,16 @@ void add_config_options(cxxopts::Options& options) {
       ("run-dir", "Run directory (same as --set run_dir=DIR)", cxxopts::value<std::string>());
 }
 
-config::Resolved load_config(const cxxopts::ParseResult& args, const std::vector<std::string>& extra) {
+train::ResolvedConfig load_config(const cxxopts::ParseResult& args, const std::vector<std::string>& extra) {
   std::vector<std::string> overrides;
   if (args.count("set")) overrides = args["set"].as<std::vector<std::string>>();
   if (args.count("run-dir")) overrides.push_back("run_dir=" + args["run-dir"].as<std::string>());
   overrides.insert(overrides.end(), extra.begin(), extra.end());
   const std::string file = args.count("config") ? args["config"].as<std::string>() : "";
-  return config::load(file, overrides);
+  return train::load_config(file, overrides);
 }
 
-config::Resolved load_benchmark_config(const cxxopts::ParseResult& args, const std::string& scratch_run) {
+train::ResolvedConfig load_benchmark_config(const cxxopts::ParseResult& args, const std::string& scratch_run) {
   if (args.count("config")) return load_config(args, {scratch_run});
   const std::filesystem::path paper = "configs/humanml3d/paper.yaml";
   if (!std::filesystem::exists(paper))
@@ -40,10 +40,10 @@ config::Resolved load_benchmark_config(const cxxopts::ParseResult& args, const s
   if (args.count("set"))
     for (const auto& s : args["set"].as<std::vector<std::string>>()) sets.push_back(s);
   sets.push_back(scratch_run);
-  return config::load(paper, sets);
+  return train::load_config(paper, sets);
 }
 
-void configure_process(config::Config& c, const c10::Device& device, int64_t blas_threads) {
+void configure_process(train::RunConfig& c, const c10::Device& device, int64_t blas_threads) {
   c.precision = model::usable_precision(c.precision, device);
   configure_command_threads(c.threads, blas_threads, c.precision);
   kernels::use_kernels(c.kernels);
@@ -68,8 +68,9 @@ GeneratorContext::GeneratorContext(const cxxopts::ParseResult& args) {
     extra.push_back("run_dir=" + scratch_->path().string());
   }
   context_.emplace(args, extra);
-  generator_ = random ? pipeline::TextToMotion::untrained(config(), context_->device(), {"a person walks forward"})
-                      : std::make_unique<pipeline::TextToMotion>(config(), context_->device());
+  const pipeline::TextToMotionOptions options = train::text_to_motion_options(config());
+  generator_ = random ? pipeline::TextToMotion::untrained(options, context_->device(), {"a person walks forward"})
+                      : std::make_unique<pipeline::TextToMotion>(options, context_->device());
 }
 
 GeneratorContext::~GeneratorContext() = default;

@@ -10,7 +10,7 @@
 #include <vector>
 
 #include "src/cli/command.h"
-#include "src/config/config.h"
+#include "train/run_config.h"
 #include "src/util/files.h"
 
 namespace ms::pipeline {
@@ -21,18 +21,18 @@ namespace ms::cli {
 
 void add_config_options(cxxopts::Options& options);
 // The config the shared options name, with `extra` overrides ("key=value") last.
-config::Resolved load_config(const cxxopts::ParseResult& args, const std::vector<std::string>& extra = {});
+train::ResolvedConfig load_config(const cxxopts::ParseResult& args, const std::vector<std::string>& extra = {});
 
 // A benchmark's config: --config, or by default configs/humanml3d/paper.yaml (from the
 // working directory) with the CLIP text tower's sizes as a small encoder of random
 // weights (CLIP's cannot be downloaded everywhere; the work is the same). `scratch_run`
 // ("run_dir=...") comes last: a benchmark never writes into a user's run directory.
-config::Resolved load_benchmark_config(const cxxopts::ParseResult& args, const std::string& scratch_run);
+train::ResolvedConfig load_benchmark_config(const cxxopts::ParseResult& args, const std::string& scratch_run);
 
 // What a command sets up for the process from its config: the precision fitted to
 // `device` (written back into `c`), the thread counts and libgomp's policy for them
 // (OpenBLAS's pool sized `blas_threads`), and the CPU kernels (`kernels`).
-void configure_process(config::Config& c, const c10::Device& device, int64_t blas_threads);
+void configure_process(train::RunConfig& c, const c10::Device& device, int64_t blas_threads);
 
 class CommandContext {
  public:
@@ -41,12 +41,12 @@ class CommandContext {
   // `seed`.
   explicit CommandContext(const cxxopts::ParseResult& args, const std::vector<std::string>& extra = {});
 
-  const config::Resolved& resolved() const { return resolved_; }
-  const config::Config& config() const { return resolved_.config; }
+  const train::ResolvedConfig& resolved() const { return resolved_; }
+  const train::RunConfig& config() const { return resolved_.config; }
   const c10::Device& device() const { return device_; }
 
  private:
-  config::Resolved resolved_;
+  train::ResolvedConfig resolved_;
   c10::Device device_;
 };
 
@@ -61,7 +61,7 @@ class GeneratorContext {
   explicit GeneratorContext(const cxxopts::ParseResult& args);
   ~GeneratorContext();
   const CommandContext& context() const { return *context_; }
-  const config::Config& config() const { return context_->config(); }
+  const train::RunConfig& config() const { return context_->config(); }
   pipeline::TextToMotion& generator() { return *generator_; }
 
  private:

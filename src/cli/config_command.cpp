@@ -2,6 +2,7 @@
 #include <iostream>
 
 #include "src/cli/command_context.h"
+#include "src/config/loader.h"
 
 namespace ms::cli {
 namespace {
@@ -13,11 +14,11 @@ int run_config(int argc, char** argv) {
       ("get", "Print the value of one key (for scripts)", cxxopts::value<std::string>());
   auto args = parse_or_throw(options, argc, argv);
   if (args.count("keys")) {
-    std::cout << config::describe_keys();
+    std::cout << train::describe_config_keys();
     return 0;
   }
-  const config::Resolved resolved = load_config(args);
-  if (args.count("get")) std::cout << config::get_value(resolved, args["get"].as<std::string>()) << "\n";
+  const train::ResolvedConfig resolved = load_config(args);
+  if (args.count("get")) std::cout << config::get_value(resolved.yaml, args["get"].as<std::string>()) << "\n";
   else std::cout << resolved.yaml;
   return 0;
 }

@@ -25,13 +25,13 @@ int run_eval_t2m(int argc, char** argv) {
   options.add_options()("split", "Split to evaluate", cxxopts::value<std::string>()->default_value("test"));
   auto args = parse_or_throw(options, argc, argv);
   const CommandContext context(args);
-  const config::Config& c = context.config();
+  const train::RunConfig& c = context.config();
   const c10::Device& device = context.device();
-  eval::TextMotionEvaluator evaluator = eval::TextMotionEvaluator::load(c, device);
-  pipeline::TextToMotion generator(c, device);
+  eval::TextMotionEvaluator evaluator = eval::TextMotionEvaluator::load(train::evaluator_location(c), c.data.max_frames, device);
+  pipeline::TextToMotion generator(train::text_to_motion_options(c), device);
   const data::MotionDataset dataset = data::load_dataset(c.data.root, c.data);
   const auto items = data::training_items(dataset, args["split"].as<std::string>(), c.data);
-  const eval::ProtocolReport report = eval::evaluate_text_to_motion(c, generator, evaluator, dataset, items);
+  const eval::ProtocolReport report = eval::evaluate_text_to_motion(train::evaluation_options(c), generator, evaluator, dataset, items);
   const auto dir = std::filesystem::path(c.run_dir) / "eval";
   std::cout << eval::write_report(report, dir, "t2m") << "written to " << (dir / "t2m.json").string() << "\n";
   return 0;
@@ -46,13 +46,13 @@ int run_eval_composition(int argc, char** argv) {
   options.add_options()("split", "Sequence split to evaluate", cxxopts::value<std::string>()->default_value("test"));
   auto args = parse_or_throw(options, argc, argv);
   const CommandContext context(args);
-  const config::Config& c = context.config();
+  const train::RunConfig& c = context.config();
   const c10::Device& device = context.device();
-  eval::TextMotionEvaluator evaluator = eval::TextMotionEvaluator::load(c, device);
-  pipeline::TextToMotion generator(c, device);
+  eval::TextMotionEvaluator evaluator = eval::TextMotionEvaluator::load(train::evaluator_location(c), c.data.max_frames, device);
+  pipeline::TextToMotion generator(train::text_to_motion_options(c), device);
   const data::MotionDataset dataset = data::load_dataset(c.data.root, c.data);
   const eval::ProtocolReport report =
-      eval::evaluate_composition(c, generator, evaluator, dataset, args["split"].as<std::string>());
+      eval::evaluate_composition(train::evaluation_options(c), generator, evaluator, dataset, args["split"].as<std::string>());
   const auto dir = std::filesystem::path(c.run_dir) / "eval";
   std::cout << eval::write_report(report, dir, "composition") << "written to " << (dir / "composition.json").string()
             << "\n";
@@ -68,11 +68,11 @@ int run_eval_compositions(int argc, char** argv) {
       "out", "evaluation file to write (.json)", cxxopts::value<std::string>());
   auto args = parse_or_throw(options, argc, argv);
   const CommandContext context(args);
-  const config::Config& c = context.config();
+  const train::RunConfig& c = context.config();
   const data::MotionDataset dataset = data::load_dataset(c.data.root, c.data);
   std::mt19937_64 rng(static_cast<uint64_t>(c.seed));  // the draw evaluate_composition makes
   const eval::CompositionReferences refs =
-      eval::composition_references(c, dataset, args["split"].as<std::string>(), rng);
+      eval::composition_references(train::evaluation_options(c), dataset, args["split"].as<std::string>(), rng);
   const auto compositions = eval::draw_compositions(refs, c.eval.composition_count, c.eval.composition_segments, rng);
   eval::write_compositions(compositions, required(args, "out"));
   std::cout << compositions.size() << " compositions of " << c.eval.composition_segments << " segments written to "
@@ -120,7 +120,7 @@ int run_evaluator_embed(int argc, char** argv) {
   const std::string list = args.count("texts") ? args["texts"].as<std::string>() : args["motions"].as<std::string>();
   const std::vector<std::string> lines = read_nonblank_lines(list);
   const CommandContext context(args, {"eval.evaluator=" + required(args, "evaluator")});
-  eval::TextMotionEvaluator evaluator = eval::TextMotionEvaluator::load(context.config(), context.device());
+  eval::TextMotionEvaluator evaluator = eval::TextMotionEvaluator::load(train::evaluator_location(context.config()), context.config().data.max_frames, context.device());
   Eigen::MatrixXd embeddings;
   if (args.count("texts")) {
     std::vector<std::vector<std::string>> tokens;

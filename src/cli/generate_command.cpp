@@ -35,7 +35,7 @@ int run_generate(int argc, char** argv) {
   if (format != ".npy" && format != ".bvh" && format != ".html")
     throw UsageError("--out: '" + out.string() + "' must end in .npy, .bvh or .html");
   const CommandContext context(args, {"seed=" + std::to_string(args["seed"].as<int64_t>())});
-  const config::Config& c = context.config();
+  const train::RunConfig& c = context.config();
   const bool fixed_length = args.count("seconds") > 0;
   const int64_t per_token = c.tokenizer.frames_per_token();
   if (fixed_length) {
@@ -46,7 +46,7 @@ int run_generate(int argc, char** argv) {
       throw UsageError("--seconds: " + std::to_string(seconds) + " is outside [" + std::to_string(shortest) + ", " +
                        std::to_string(longest) + "] (2 tokens .. data.max_frames at data.fps)");
   }
-  pipeline::TextToMotion generator(c, context.device());
+  pipeline::TextToMotion generator(train::text_to_motion_options(c), context.device());
   const torch::Tensor lengths = fixed_length
                                     ? torch::full({1}, generator.tokens_for(args["seconds"].as<double>()), torch::kInt64)
                                     : generator.estimate_tokens({text});

@@ -38,7 +38,7 @@ int run_stream(int argc, char** argv) {
     if (!file) throw DataError(prompts + ": cannot open the instruction file");
   }
   GeneratorContext pipeline(args);
-  const config::Config& c = pipeline.config();
+  const train::RunConfig& c = pipeline.config();
 
   stream::StreamFiles files(out, c.data.fps, viewer_seconds);
   stream::StreamOptions stream_options;

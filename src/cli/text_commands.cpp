@@ -58,19 +58,19 @@ int text_encode(int argc, char** argv) {
   const std::vector<std::string> captions = ms::read_nonblank_lines(ms::cli::required(args, "file"));
   const std::string out = ms::cli::required(args, "out");
   const ms::cli::CommandContext context(args);
-  const ms::config::Config& c = context.config();
+  const ms::train::RunConfig& c = context.config();
 
   std::unique_ptr<ms::pipeline::TextToMotion> trained;
   std::shared_ptr<ms::text::TextEncoder> frozen;
   if (c.text.trainable) {
-    trained = std::make_unique<ms::pipeline::TextToMotion>(c, context.device());
+    trained = std::make_unique<ms::pipeline::TextToMotion>(ms::train::text_to_motion_options(c), context.device());
   } else {
     // A frozen small encoder is the run's own: never make (and write) a new random one here.
     const std::filesystem::path artifacts = std::filesystem::path(c.run_dir) / "text";
     if (c.text.encoder == "small" && !std::filesystem::exists(artifacts / "frozen_encoder.pt"))
       throw ms::UsageError((artifacts / "frozen_encoder.pt").string() +
                            ": no frozen text encoder in this run (train one of its stages first)");
-    frozen = ms::runtime::create_text_encoder(c, {}, context.device());
+    frozen = ms::runtime::create_text_encoder(ms::train::run_models(c), {}, context.device());
   }
   ms::text::TextEncoder& encoder = trained ? trained->mask_text() : *frozen;
 

@@ -27,10 +27,10 @@ int run_eval_reconstruction(int argc, char** argv) {
   std::vector<std::string> chosen;
   if (args.count("checkpoint")) chosen.push_back("tokenizer.checkpoint=" + args["checkpoint"].as<std::string>());
   const CommandContext context(args, chosen);
-  const config::Config& c = context.config();
+  const train::RunConfig& c = context.config();
   const c10::Device& device = context.device();
   std::filesystem::path checkpoint;
-  model::Tokenizer tokenizer = runtime::load_trained_tokenizer(c, device, &checkpoint);
+  model::Tokenizer tokenizer = runtime::load_trained_tokenizer(train::run_models(c), device, &checkpoint);
   const data::MotionDataset dataset = data::load_dataset(c.data.root, c.data);
   const data::Normalizer normalizer = data::Normalizer(dataset.statistics).with_feat_bias(c.data.feat_bias);
   const std::string split = args["split"].as<std::string>();
@@ -40,7 +40,7 @@ int run_eval_reconstruction(int argc, char** argv) {
   for (const auto& [name, value] : metrics) report[name] = value;
   // FID of the round trip, when an evaluator is available (eval.evaluator or RUN_DIR/evaluator).
   try {
-    eval::TextMotionEvaluator evaluator = eval::TextMotionEvaluator::load(c, device);
+    eval::TextMotionEvaluator evaluator = eval::TextMotionEvaluator::load(train::evaluator_location(c), c.data.max_frames, device);
     report["fid"] = eval::round_trip_fid(tokenizer, evaluator, dataset, normalizer, items, c.data.max_frames, device);
   } catch (const UsageError& e) {
     report["fid"] = nullptr;

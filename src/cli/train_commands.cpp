@@ -11,6 +11,7 @@
 
 #include "src/bench/training_benchmark.h"
 #include "src/cli/bench_output.h"
+#include "src/config/loader.h"
 #include "src/cli/command_context.h"
 #include "src/util/error.h"
 #include "train/distributed.h"
@@ -22,11 +23,11 @@
 namespace ms::cli {
 namespace {
 
-using MakeStage = std::function<std::unique_ptr<train::Stage>(const config::Config&, const c10::Device&)>;
-using StageSettings = std::function<const train::TrainerOptions&(const config::Config&)>;
+using MakeStage = std::function<std::unique_ptr<train::Stage>(const train::RunConfig&, const c10::Device&)>;
+using StageSettings = std::function<const train::TrainerOptions&(const train::RunConfig&)>;
 
 // A stage's trainer options with the settings the config holds outside train.<stage>.
-train::TrainerOptions trainer_options(const StageSettings& settings, const config::Config& c, const c10::Device& device) {
+train::TrainerOptions trainer_options(const StageSettings& settings, const train::RunConfig& c, const c10::Device& device) {
   train::TrainerOptions o = settings(c);
   o.seed = c.seed;
   o.device = device;
@@ -43,7 +44,7 @@ int run_training(int argc, char** argv, const std::string& stage_name, const std
       "fallback", "With --resume: a damaged newest checkpoint is renamed *.damaged and the one before it used");
   auto args = parse_or_throw(options, argc, argv);
   const CommandContext context(args);
-  const config::Config& c = context.config();
+  const train::RunConfig& c = context.config();
   const train::Rendezvous where = train::rendezvous_from_environment();
   // Several processes on CUDA without a device index in the config: one GPU per process
   // of a node, as torchrun and srun place them.
@@ -58,7 +59,7 @@ int run_training(int argc, char** argv, const std::string& stage_name, const std
   const std::filesystem::path run_dir = std::filesystem::path(c.run_dir) / stage_name;
   std::unique_ptr<train::Stage> stage = make_stage(c, device);
   train::Trainer trainer(*stage, trainer_options(settings, c, device), run_dir, collective);
-  if (collective->is_main()) config::write_resolved(context.resolved(), run_dir);
+  if (collective->is_main()) config::write_resolved(context.resolved().yaml, run_dir);
   if (args.count("fallback") && !args.count("resume")) throw UsageError("--fallback goes with --resume");
   const train::TrainResult result = args.count("resume") ? trainer.resume(args.count("fallback") > 0) : trainer.train();
   if (!collective->is_main()) return 0;
@@ -76,28 +77,28 @@ struct StageEntry {
 
 template <typename StageType>
 MakeStage make() {
-  return [](const config::Config& c, const c10::Device& d) { return std::make_unique<StageType>(c, d); };
+  return [](const train::RunConfig& c, const c10::Device& d) { return std::make_unique<StageType>(c, d); };
 }
 
 const std::vector<StageEntry>& stages() {
   static const std::vector<StageEntry> all = {
       {"tokenizer", "Train the causal RVQ-VAE tokenizer",
        "Train the causal RVQ-VAE motion tokenizer (train.tokenizer, tokenizer.*).", make<train::TokenizerStage>(),
-       [](const config::Config& c) -> const train::TrainerOptions& { return c.train.tokenizer; }},
+       [](const train::RunConfig& c) -> const train::TrainerOptions& { return c.train.tokenizer; }},
       {"mask", "Train the mask transformer (base RVQ layer)",
        "Train the mask transformer on the trained tokenizer's tokens (train.mask, mask.*, text.*).",
-       make<train::MaskStage>(), [](const config::Config& c) -> const train::TrainerOptions& { return c.train.mask; }},
+       make<train::MaskStage>(), [](const train::RunConfig& c) -> const train::TrainerOptions& { return c.train.mask; }},
       {"residual", "Train the residual transformer (RVQ layers 1..Q-1)",
        "Train the residual transformer on the trained tokenizer's tokens (train.residual, residual.*, text.*).",
        make<train::ResidualStage>(),
-       [](const config::Config& c) -> const train::TrainerOptions& { return c.train.residual; }},
+       [](const train::RunConfig& c) -> const train::TrainerOptions& { return c.train.residual; }},
       {"length", "Train the length estimator (text -> token count)",
        "Train the length estimator: pooled text feature -> number of motion tokens (train.length, length.*).",
-       make<train::LengthStage>(), [](const config::Config& c) -> const train::TrainerOptions& { return c.train.length; }},
+       make<train::LengthStage>(), [](const train::RunConfig& c) -> const train::TrainerOptions& { return c.train.length; }},
       {"evaluator", "Train the text-motion matching evaluator",
        "Train the T2M text-motion matching evaluator contrastively on this dataset (train.evaluator, evaluator.*).",
        make<train::EvaluatorStage>(),
-       [](const config::Config& c) -> const train::TrainerOptions& { return c.train.evaluator; }},
+       [](const train::RunConfig& c) -> const train::TrainerOptions& { return c.train.evaluator; }},
   };
   return all;
 }
@@ -133,7 +134,7 @@ int run_bench_train(int argc, char** argv) {
   benchmark.warmup = args["warmup"].as<int64_t>();
   benchmark.profile = args["profile"].as<std::string>();
   const CommandContext context(args);
-  const config::Config& c = context.config();
+  const train::RunConfig& c = context.config();
   std::unique_ptr<train::Stage> stage = entry->make(c, context.device());
   nlohmann::json report =
       bench::benchmark_training(*stage, trainer_options(entry->settings, c, context.device()), benchmark);

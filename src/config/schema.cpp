@@ -207,6 +207,43 @@ void Schema::add(const std::string& key, T* field, const std::string& help, Cons
   add_option(std::move(option));
 }
 
+void Schema::declare(const std::string& key, bool* field, const std::string& help, const Constraint<bool>& c) {
+  add(key, field, help, c);
+}
+void Schema::declare(const std::string& key, int* field, const std::string& help, const Constraint<int>& c) {
+  add(key, field, help, c);
+}
+void Schema::declare(const std::string& key, int64_t* field, const std::string& help, const Constraint<int64_t>& c) {
+  add(key, field, help, c);
+}
+void Schema::declare(const std::string& key, double* field, const std::string& help, const Constraint<double>& c) {
+  add(key, field, help, c);
+}
+void Schema::declare(const std::string& key, std::string* field, const std::string& help,
+                     const Constraint<std::string>& c) {
+  add(key, field, help, c);
+}
+void Schema::declare(const std::string& key, std::vector<int64_t>* field, const std::string& help,
+                     const Constraint<std::vector<int64_t>>& c) {
+  add(key, field, help, c);
+}
+
+void Schema::declare_choice(const std::string& key, const std::string& help, const std::vector<std::string>& names,
+                            std::function<std::string()> get, std::function<bool(const std::string&)> set) {
+  auto option = std::make_unique<Option>();
+  option->key = key;
+  option->help = help;
+  option->type_name = "one of " + alternatives(names);
+  option->default_text = get();
+  option->assign = [set, names, key](const YAML::Node& node, const std::string& at) {
+    const std::string value = node.IsScalar() ? node.Scalar() : std::string("a non-scalar value");
+    if (!set(value)) not_one_of(key, names, value, at);
+  };
+  option->value = [get] { return YAML::Node(get()); };
+  option->validate_final = [](const std::string&) {};
+  add_option(std::move(option));
+}
+
 bool Schema::is_section(const std::string& path) const {
   auto it = by_key_.lower_bound(path + ".");
   return it != by_key_.end() && it->first.compare(0, path.size() + 1, path + ".") == 0;

@@ -16,30 +16,30 @@
 #include <utility>
 #include <vector>
 
-#include "src/util/choice_names.h"
+#include "src/util/option_declarations.h"
 
 namespace ms::config {
 
-// What a value must satisfy beyond its type.
-template <typename T>
-struct Constraint {
-  std::optional<T> min, max;            // numbers: inclusive bounds
-  std::vector<std::string> one_of;      // strings: the allowed values
-  std::string pattern;                  // strings: an ECMAScript regex the value must match
-  std::string pattern_help;             // how to describe `pattern` in an error
-  bool existing_path = false;           // strings: a file or folder that must exist (if non-empty)
-};
+using ms::Constraint;
 
-class Schema {
+// Receives every component's declarations (src/util/option_declarations.h).
+class Schema : public OptionSink {
  public:
   // Declares `key` (dotted path) bound to `field`; the field's current value is the
   // default (the initial value its Options struct gives it).
   template <typename T>
   void add(const std::string& key, T* field, const std::string& help, Constraint<T> constraint = {});
-  // The same for an enum field written as one of `names` (name, value).
-  template <typename E>
-  void add_choice(const std::string& key, E* field, const std::vector<std::pair<std::string, E>>& names,
-                  const std::string& help);
+  // The declarations, read into this schema: OptionDeclarations(schema).
+  void declare(const std::string& key, bool* field, const std::string& help, const Constraint<bool>& c) override;
+  void declare(const std::string& key, int* field, const std::string& help, const Constraint<int>& c) override;
+  void declare(const std::string& key, int64_t* field, const std::string& help, const Constraint<int64_t>& c) override;
+  void declare(const std::string& key, double* field, const std::string& help, const Constraint<double>& c) override;
+  void declare(const std::string& key, std::string* field, const std::string& help,
+               const Constraint<std::string>& c) override;
+  void declare(const std::string& key, std::vector<int64_t>* field, const std::string& help,
+               const Constraint<std::vector<int64_t>>& c) override;
+  void declare_choice(const std::string& key, const std::string& help, const std::vector<std::string>& names,
+                      std::function<std::string()> get, std::function<bool(const std::string&)> set) override;
 
   // Applies every key of a YAML map (nested maps are sections); `source` is the file
   // name used in messages. A top-level `base:` is not handled here (see loader).
@@ -76,30 +76,6 @@ class Schema {
   std::vector<std::unique_ptr<Option>> options_;  // declaration order
   std::map<std::string, Option*> by_key_;
 };
-
-template <typename E>
-void Schema::add_choice(const std::string& key, E* field, const std::vector<std::pair<std::string, E>>& names,
-                        const std::string& help) {
-  const auto name_of = [names, key](E value) {
-    if (const std::string* name = choice_name(names, value)) return *name;
-    throw std::logic_error("config option " + key + ": a value without a name");
-  };
-  auto option = std::make_unique<Option>();
-  option->key = key;
-  option->help = help;
-  const std::vector<std::string> all = choice_names(names);
-  option->type_name = "one of " + alternatives(all);
-  option->default_text = name_of(*field);
-  option->assign = [field, names, all, key](const YAML::Node& node, const std::string& at) {
-    const std::string value = node.IsScalar() ? node.Scalar() : std::string("a non-scalar value");
-    const E* chosen = choice_value(names, value);
-    if (!chosen) not_one_of(key, all, value, at);
-    *field = *chosen;
-  };
-  option->value = [field, name_of] { return YAML::Node(name_of(*field)); };
-  option->validate_final = [](const std::string&) {};
-  add_option(std::move(option));
-}
 
 // "file:line" for a node from `source`.
 std::string where(const std::string& source, const YAML::Node& node);

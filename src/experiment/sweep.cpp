@@ -5,10 +5,10 @@
 #include <algorithm>
 #include <set>
 
-#include "src/config/config.h"
 #include "src/config/schema.h"
 #include "src/util/error.h"
 #include "src/util/files.h"
+#include "train/run_config.h"
 
 namespace ms::experiment {
 
@@ -155,7 +155,7 @@ Sweep load_sweep(const fs::path& file) {
   // Every variant's config must resolve: a wrong key fails now, not hours into the sweep.
   for (const Variant& v : sweep.variants) {
     try {
-      config::load(sweep.config, variant_overrides(sweep, v, sweep.seeds.front()));
+      train::load_config(sweep.config, variant_overrides(sweep, v, sweep.seeds.front()));
     } catch (const UsageError& e) {
       throw UsageError(file.string() + ": variant " + v.name + ": " + e.what());
     }

@@ -13,22 +13,23 @@
 
 namespace ms::pipeline {
 
-TextToMotion::TextToMotion(const config::Config& c, const c10::Device& device) : TextToMotion(c, device, nullptr) {}
+TextToMotion::TextToMotion(const TextToMotionOptions& o, const c10::Device& device) : TextToMotion(o, device, nullptr) {}
 
-std::unique_ptr<TextToMotion> TextToMotion::untrained(const config::Config& c, const c10::Device& device,
+std::unique_ptr<TextToMotion> TextToMotion::untrained(const TextToMotionOptions& o, const c10::Device& device,
                                                       const std::vector<std::string>& captions) {
-  return std::unique_ptr<TextToMotion>(new TextToMotion(c, device, &captions));
+  return std::unique_ptr<TextToMotion>(new TextToMotion(o, device, &captions));
 }
 
 // `captions` null: load every stage of the run; else random weights.
-TextToMotion::TextToMotion(const config::Config& c, const c10::Device& device, const std::vector<std::string>* captions)
-    : config_(c), device_(device), max_tokens_(runtime::max_target_tokens(c)) {
+TextToMotion::TextToMotion(const TextToMotionOptions& o, const c10::Device& device, const std::vector<std::string>* captions)
+    : options_(o), device_(device), max_tokens_(runtime::max_target_tokens(o.models)) {
+  const runtime::RunModelOptions& m = o.models;
   const bool trained = captions == nullptr;
   if (trained) {
-    tokenizer_ = runtime::load_trained_tokenizer(c, device);
-    normalizer_ = std::make_unique<data::Normalizer>(runtime::load_run_normalizer(c));
+    tokenizer_ = runtime::load_trained_tokenizer(m, device);
+    normalizer_ = std::make_unique<data::Normalizer>(runtime::load_run_normalizer(m));
   } else {
-    tokenizer_ = model::Tokenizer(runtime::tokenizer_options(c));
+    tokenizer_ = model::Tokenizer(m.tokenizer);
     tokenizer_->to(device);
     tokenizer_->eval();
     normalizer_ = std::make_unique<data::Normalizer>(Eigen::VectorXf::Zero(motion::kFeatureDim),
@@ -36,25 +37,25 @@ TextToMotion::TextToMotion(const config::Config& c, const c10::Device& device, c
   }
   std::shared_ptr<text::TextEncoder> frozen;
   const auto encoder = [&] {
-    if (trained) return runtime::stage_text_encoder(c, frozen, device);
-    auto e = runtime::create_text_encoder(c, *captions, device);
+    if (trained) return runtime::stage_text_encoder(m, frozen, device);
+    auto e = runtime::create_text_encoder(m, *captions, device);
     e->model->eval();
     return e;
   };
   const auto prepare = [&](const std::string& stage, std::shared_ptr<torch::nn::Module> module, text::TextEncoder& text) {
-    if (trained) return runtime::load_trained_stage(c, stage, module, text, device);
+    if (trained) return runtime::load_trained_stage(m, stage, module, text, device);
     module->to(device);
     module->eval();
   };
   mask_text_ = encoder();
-  mask_ = model::MaskTransformer(runtime::mask_options(c, *mask_text_));
+  mask_ = model::MaskTransformer(runtime::mask_options(m, *mask_text_));
   prepare("mask", mask_.ptr(), *mask_text_);
-  residual_text_ = trained || c.text.trainable ? encoder() : mask_text_;  // frozen encoders are shared
-  residual_ = model::ResidualTransformer(runtime::residual_options(c, *residual_text_));
+  residual_text_ = trained || m.text.trainable ? encoder() : mask_text_;  // frozen encoders are shared
+  residual_ = model::ResidualTransformer(runtime::residual_options(m, *residual_text_));
   prepare("residual", residual_.ptr(), *residual_text_);
   if (!trained) {
     length_text_ = mask_text_;
-    length_ = model::LengthEstimator(runtime::length_options(c, *length_text_));
+    length_ = model::LengthEstimator(runtime::length_options(m, *length_text_));
     prepare("length", length_.ptr(), *length_text_);
   }
   store_weights_for_inference();
@@ -65,7 +66,7 @@ void TextToMotion::store_weights_for_inference() {
       tokenizer_.get(), mask_text_->model.get(), residual_text_->model.get(), mask_.get(), residual_.get(),
       length_ ? length_.get() : nullptr, length_text_ ? length_text_->model.get() : nullptr};
   for (torch::nn::Module* m : models)
-    if (m) model::store_matmul_weights_for_inference(*m, config_.precision);
+    if (m) model::store_matmul_weights_for_inference(*m, options_.precision);
 }
 
 int64_t TextToMotion::tokens_for(double seconds) const {
@@ -76,11 +77,11 @@ torch::Tensor TextToMotion::estimate_tokens(const std::vector<std::string>& capt
   torch::InferenceMode inference;
   const model::PrecisionScope precision = precision_scope();
   if (!length_) {
-    std::shared_ptr<text::TextEncoder> frozen = config_.text.trainable ? nullptr : mask_text_;
+    std::shared_ptr<text::TextEncoder> frozen = options_.models.text.trainable ? nullptr : mask_text_;
     // Kept only once loaded: a run without a length estimator stays without one.
-    auto text = runtime::stage_text_encoder(config_, frozen, device_);
-    model::LengthEstimator length(runtime::length_options(config_, *text));
-    runtime::load_trained_stage(config_, "length", length.ptr(), *text, device_);
+    auto text = runtime::stage_text_encoder(options_.models, frozen, device_);
+    model::LengthEstimator length(runtime::length_options(options_.models, *text));
+    runtime::load_trained_stage(options_.models, "length", length.ptr(), *text, device_);
     length_text_ = std::move(text);
     length_ = std::move(length);
     store_weights_for_inference();
@@ -108,7 +109,7 @@ torch::Tensor TextToMotion::generate_codes(const std::vector<std::string>& capti
   const text::TextFeatures mask_text = mask_text_->encode(captions);
   const model::TextContext mask_context = model::guidance_context(mask_->backbone, mask_text);
   take_lap(&CodeTiming::text_s);
-  const torch::Tensor base = model::decode_base_layer(mask_, mask_context, memory_codes.select(1, 0), lengths, config_.generate);
+  const torch::Tensor base = model::decode_base_layer(mask_, mask_context, memory_codes.select(1, 0), lengths, options_.generate);
   take_lap(&CodeTiming::base_layer_s);
 
   // The residual transformer sees memory + target padded to its own R, not the mask
@@ -125,7 +126,7 @@ torch::Tensor TextToMotion::generate_codes(const std::vector<std::string>& capti
   const text::TextFeatures residual_text = residual_text_.get() == mask_text_.get() ? mask_text : residual_text_->encode(captions);
   const model::TextContext residual_context = model::guidance_context(residual_->backbone, residual_text);
   take_lap(&CodeTiming::text_s);
-  codes = model::decode_residual_layers(residual_, residual_context, codes, tokens, config_.generate);
+  codes = model::decode_residual_layers(residual_, residual_context, codes, tokens, options_.generate);
   codes = codes.masked_fill(tokens.padding.unsqueeze(1), 0);
   take_lap(&CodeTiming::residual_layers_s);
   return codes;

@@ -10,7 +10,6 @@
 #include <string>
 #include <vector>
 
-#include "src/config/config.h"
 #include "src/data/normalization.h"
 #include "src/model/transformer/decoding.h"
 #include "src/model/transformer/length_estimator.h"
@@ -18,6 +17,7 @@
 #include "src/model/nn/precision.h"
 #include "src/model/transformer/residual_transformer.h"
 #include "src/model/vq/tokenizer.h"
+#include "src/pipeline/text_to_motion_options.h"
 #include "src/text/text_encoder.h"
 
 namespace ms::pipeline {
@@ -27,10 +27,10 @@ class TextToMotion {
   // Loads RUN_DIR/{tokenizer,mask,residual,length} (best checkpoints) and RUN_DIR/tokens
   // statistics. A missing stage is a UsageError naming its folder and the command that
   // trains it; the length estimator is only needed when lengths are not given.
-  TextToMotion(const config::Config& config, const c10::Device& device);
+  TextToMotion(const TextToMotionOptions& options, const c10::Device& device);
   // Every model at its random initial weights (benchmarks): a word vocabulary from
   // `captions` and identity normalisation; RUN_DIR/text receives the text artifacts.
-  static std::unique_ptr<TextToMotion> untrained(const config::Config& config, const c10::Device& device,
+  static std::unique_ptr<TextToMotion> untrained(const TextToMotionOptions& options, const c10::Device& device,
                                                  const std::vector<std::string>& captions);
 
   // Token counts the length estimator samples for each caption (at least 2).
@@ -59,30 +59,31 @@ class TextToMotion {
   // (Q, L) codes -> de-normalised features (frames_per_token()·L, 263), whole sequence.
   motion::FeatureMatrix decode(const torch::Tensor& codes);
 
-  // Autocast to the config's precision on this pipeline's device while it lives; every
+  // Autocast to the options' precision on this pipeline's device while it lives; every
   // method above opens one, a caller may hold one around several calls. A caller that runs
   // the models itself (mask_text().encode) must hold one: in bfloat16 their matrix-product
   // weights are stored in bfloat16.
-  model::PrecisionScope precision_scope() const { return {config_.precision, device_}; }
+  model::PrecisionScope precision_scope() const { return {options_.precision, device_}; }
 
+  const TextToMotionOptions& options() const { return options_; }
   int64_t frames_per_token() const { return tokenizer_->options.frames_per_token(); }
-  double fps() const { return config_.data.fps; }
+  double fps() const { return options_.fps; }
   // Tokens for a duration, within [2, max_tokens()].
   int64_t tokens_for(double seconds) const;
   int64_t max_tokens() const { return max_tokens_; }
   int64_t compression() const { return mask_->options.backbone().compression(); }
-  int64_t memory_tokens() const { return config_.generate.memory_tokens; }
+  int64_t memory_tokens() const { return options_.models.memory_tokens; }
   text::TextEncoder& mask_text() { return *mask_text_; }
   model::Tokenizer& tokenizer() { return tokenizer_; }
   const data::Normalizer& normalizer() const { return *normalizer_; }
 
  private:
-  TextToMotion(const config::Config& config, const c10::Device& device, const std::vector<std::string>* captions);
+  TextToMotion(const TextToMotionOptions& options, const c10::Device& device, const std::vector<std::string>* captions);
   // In bfloat16 the models' matrix-product weights are kept in bfloat16
   // (model/inference_weights.h): every forward pass here runs in a precision scope.
   void store_weights_for_inference();
 
-  config::Config config_;
+  TextToMotionOptions options_;
   c10::Device device_;
   int64_t max_tokens_ = 0;
   model::Tokenizer tokenizer_{nullptr};

@@ -7,11 +7,11 @@ namespace ms::runtime {
 
 namespace fs = std::filesystem;
 
-model::Tokenizer load_trained_tokenizer(const config::Config& c, const c10::Device& device, fs::path* path) {
-  const fs::path checkpoint = c.tokenizer.checkpoint.empty()
-                                  ? trained_checkpoint(fs::path(c.run_dir) / "tokenizer", "tokenizer")
-                                  : fs::path(c.tokenizer.checkpoint);
-  model::Tokenizer tokenizer(tokenizer_options(c));
+model::Tokenizer load_trained_tokenizer(const RunModelOptions& m, const c10::Device& device, fs::path* path) {
+  const fs::path checkpoint = m.tokenizer_checkpoint.empty()
+                                  ? trained_checkpoint(fs::path(m.run_dir) / "tokenizer", "tokenizer")
+                                  : fs::path(m.tokenizer_checkpoint);
+  model::Tokenizer tokenizer(m.tokenizer);
   load_module_weights(checkpoint, {{"tokenizer", tokenizer.ptr()}}, device);
   tokenizer->to(device);
   tokenizer->eval();
@@ -19,32 +19,32 @@ model::Tokenizer load_trained_tokenizer(const config::Config& c, const c10::Devi
   return tokenizer;
 }
 
-std::shared_ptr<text::TextEncoder> stage_text_encoder(const config::Config& c,
+std::shared_ptr<text::TextEncoder> stage_text_encoder(const RunModelOptions& m,
                                                       std::shared_ptr<text::TextEncoder>& frozen,
                                                       const c10::Device& device) {
-  if (!c.text.trainable && frozen) return frozen;
-  auto encoder = create_text_encoder(c, {}, device);
+  if (!m.text.trainable && frozen) return frozen;
+  auto encoder = create_text_encoder(m, {}, device);
   encoder->model->eval();
-  if (!c.text.trainable) frozen = encoder;
+  if (!m.text.trainable) frozen = encoder;
   return encoder;
 }
 
-void load_trained_stage(const config::Config& c, const std::string& stage,
+void load_trained_stage(const RunModelOptions& m, const std::string& stage,
                         const std::shared_ptr<torch::nn::Module>& module, text::TextEncoder& text,
                         const c10::Device& device) {
   NamedModules modules = {{stage, module}};
   if (text.trainable()) modules.emplace_back("text", text.model.ptr());
-  load_module_weights(trained_checkpoint(fs::path(c.run_dir) / stage, stage), modules, device);
+  load_module_weights(trained_checkpoint(fs::path(m.run_dir) / stage, stage), modules, device);
   module->to(device);
   module->eval();
   text.model->to(device);
   text.model->eval();
 }
 
-fs::path run_statistics_dir(const config::Config& c) { return fs::path(c.run_dir) / "tokens"; }
+fs::path run_statistics_dir(const RunModelOptions& m) { return fs::path(m.run_dir) / "tokens"; }
 
-data::Normalizer load_run_normalizer(const config::Config& c) {
-  const fs::path dir = run_statistics_dir(c);
+data::Normalizer load_run_normalizer(const RunModelOptions& m) {
+  const fs::path dir = run_statistics_dir(m);
   return data::load_normalizer(dir / "mean.npy", dir / "std.npy");
 }
 

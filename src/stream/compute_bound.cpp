@@ -4,8 +4,9 @@
 
 namespace ms::stream {
 
-double first_frame_macs(const config::Config& c, int64_t text_tokens, int64_t tokens, int64_t memory,
+double first_frame_macs(int64_t text_tokens, int64_t tokens, int64_t memory,
                         pipeline::TextToMotion& g, int64_t chunk_tokens) {
+  const runtime::RunModelOptions& c = g.options().models;
   const double s = static_cast<double>(text_tokens), w = static_cast<double>(c.text.width);
   const int64_t per_token = g.frames_per_token();
   const double text = static_cast<double>(c.text.layers) * (12 * s * w * w + 2 * s * s * w);
@@ -22,7 +23,7 @@ double first_frame_macs(const config::Config& c, int64_t text_tokens, int64_t to
     const double text_keys = cross ? static_cast<double>(t.layers()) * 2 * s * d * d + s * w * d : 0;
     return 2 * (passes * pass + text_keys);  // x2: the conditional and unconditional rows
   };
-  const double mask = transformer(c.mask.backbone(), static_cast<double>(c.generate.iterations), false);
+  const double mask = transformer(c.mask.backbone(), static_cast<double>(g.options().generate.iterations), false);
   const double residual =
       transformer(c.residual.backbone(), static_cast<double>(c.tokenizer.quantizer().num_quantizers() - 1), true);
   double decoder = 0;  // every decoder conv at the full frame rate: an upper bound

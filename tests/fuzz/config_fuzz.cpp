@@ -1,6 +1,6 @@
 // A YAML config file and --set overrides: the input's first line "---" splits the file
 // (before) from the overrides (after, one "key=value" per line).
-#include "src/config/config.h"
+#include "train/run_config.h"
 #include "tests/fuzz/fuzz_input.h"
 
 MS_FUZZ_TARGET(config) {
@@ -14,5 +14,5 @@ MS_FUZZ_TARGET(config) {
                             [&](const std::string& line, int) { overrides.push_back(line); });
   }
   const auto file = ms::fuzz::as_file(reinterpret_cast<const uint8_t*>(yaml.data()), yaml.size(), "config.yaml");
-  return ms::fuzz::refused_cleanly([&] { ms::config::load(file, overrides); });
+  return ms::fuzz::refused_cleanly([&] { ms::train::load_config(file, overrides); });
 }

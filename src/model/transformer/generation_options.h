@@ -1,7 +1,9 @@
 // Decoding settings of text-to-motion generation (paper §3.2-3.3, after MoMask). Each
-// default is written here once; src/config binds them to the `generate.*` keys.
+// default is written here once; declare() gives them their `generate.*` keys.
 #pragma once
 #include <cstdint>
+
+#include "src/util/option_declarations.h"
 
 namespace ms::model {
 
@@ -19,6 +21,22 @@ struct GenerationOptions {
   // Memory tokens (the end of the motion so far) a new segment continues from; the
   // transformers are trained with up to this many.
   int64_t memory_tokens = 8;
+
+  void declare(const OptionDeclarations& d) {
+    d.add("iterations", &iterations, "Mask-transformer decoding iterations M.", {{1}, {}});
+    d.add("mask_guidance", &mask_guidance,
+          "Classifier-free guidance scale of the mask transformer (1 = conditional only).", {{0.0}, {}});
+    d.add("residual_guidance", &residual_guidance, "Classifier-free guidance scale of the residual transformer.",
+          {{0.0}, {}});
+    d.add("temperature", &sampling.temperature, "Sampling temperature.", {{0.0}, {}});
+    d.add("top_k_fraction", &sampling.top_k_fraction,
+          "Keep this fraction of the highest logits before sampling (0 = all).", {{0.0}, {1.0}});
+    d.add("gumbel", &sampling.gumbel, "Gumbel-max sampling (false: multinomial).");
+    d.add("memory_tokens", &memory_tokens,
+          "Memory tokens (the end of the motion so far) a new segment continues from; the "
+          "transformers are trained with up to this many. A multiple of mask/residual.compression.",
+          {{0}, {}});
+  }
 };
 
 }  // namespace ms::model

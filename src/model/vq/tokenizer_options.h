@@ -1,7 +1,8 @@
 // Options of the causal RVQ-VAE tokenizer and its parts (paper §3.1). Each default is
-// written here once, as the field's initial value (the paper's HumanML3D configuration);
-// src/config binds each configurable field to its key. Only torch/arg.h is included, so
-// the config layer can hold these structs without pulling in LibTorch.
+// written here once, as the field's initial value (MoMask's HumanML3D configuration where
+// the paper gives none); declare() gives each configurable field its `tokenizer.*` key.
+// Only torch/arg.h is included, so the run's config can hold these structs without
+// pulling in LibTorch.
 #pragma once
 #include <torch/arg.h>
 
@@ -9,6 +10,8 @@
 #include <string>
 #include <utility>
 #include <vector>
+
+#include "src/util/option_declarations.h"
 
 namespace ms::model {
 
@@ -29,6 +32,16 @@ struct MotionConvOptions {
     int64_t frames = 1;
     for (int64_t i = 0; i < down_t_; ++i) frames *= stride_;
     return frames;
+  }
+  void declare(const OptionDeclarations& d) {
+    d.add("width", &width_, "Channels of the causal conv encoder/decoder.", {{1}, {}});
+    d.add("down_t", &down_t_, "Downsampling blocks (each by `stride`): stride^down_t frames per token.", {{1}, {6}});
+    d.add("stride", &stride_, "Temporal stride of each downsampling block.", {{2}, {4}});
+    d.add("depth", &depth_, "Residual blocks per ResNet1D.", {{1}, {}});
+    d.add("dilation_growth", &dilation_growth_, "Dilation ratio between residual blocks (3: dilations 9, 3, 1).",
+          {{1}, {}});
+    d.add("dropout", &dropout_, "Dropout in each residual block (MoMask: 0.2).", {{0.0}, {1.0}});
+    d.add("code_dim", &code_dim_, "Dimension of each code (latent projected down).", {{1}, {}});
   }
 };
 
@@ -61,6 +74,22 @@ struct ResidualVQOptions {
   // gets a uniformly random code of that layer's codebook before decoding (the paper's
   // code masking, §3.1; the paper gives no fraction: 0.1 is this framework's choice).
   TORCH_ARG(double, code_mask_fraction) = 0.1;
+
+ public:
+  void declare(const OptionDeclarations& d) {
+    d.add("num_quantizers", &num_quantizers_, "Residual VQ layers.", {{1}, {}});
+    d.add("codebook_size", &codebook_size_, "Codes per layer.", {{2}, {}});
+    d.add_choice("codebook_mode", &codebook_mode_, kCodebookModes,
+                 "Codebook update: ema (EMA + dead-code reset) or loss (the paper's L_emb term).");
+    d.add("ema_decay", &ema_decay_, "EMA decay of the codebooks.", {{0.0}, {1.0}});
+    d.add("commitment_weight", &commitment_weight_, "Weight of the commitment loss.", {{0.0}, {}});
+    d.add("quantizer_dropout_prob", &quantizer_dropout_prob_,
+          "Probability per batch of keeping only the first k+1 RVQ layers.", {{0.0}, {1.0}});
+    d.add("code_mask_fraction", &code_mask_fraction_,
+          "Code masking: fraction of token positions per layer replaced by random codes in training "
+          "(0 = off; the paper gives no value).",
+          {{0.0}, {1.0}});
+  }
 };
 
 struct TokenizerOptions {
@@ -73,6 +102,10 @@ struct TokenizerOptions {
   int64_t frames_per_token() const { return conv_.frames_per_latent(); }
   // UsageError naming the first option out of range.
   void validate() const;
+  void declare(const OptionDeclarations& d) {
+    conv_.declare(d);
+    quantizer_.declare(d);
+  }
 };
 
 }  // namespace ms::model
