@@ -198,7 +198,8 @@ if(MS_OPENMP_FLAGS)  # the runtime only, for the layers of those files: no flag 
 endif()
 target_link_libraries(ms_train PUBLIC protobuf::libprotobuf)
 # What this LibTorch offers where its API changed (src/util/libtorch_compat.h), by compiling
-# and linking a line of it: autocast's per-device-type functions (in 2.x), and c10d's NCCL
+# and linking a line of it: autocast's per-device-type functions (in 2.x), the fused
+# attention with an explicit scale (2.1 on), and c10d's NCCL
 # process group (distributed.backend nccl), which only a CUDA LibTorch built with NCCL has.
 # The NCCL header declares its class under USE_C10D_NCCL, which LibTorch's package exports
 # where it has NCCL; defined here too for a package that does not.
@@ -209,6 +210,11 @@ set(CMAKE_REQUIRED_LIBRARIES ${TORCH_LIBRARIES})
 set(CMAKE_REQUIRED_DEFINITIONS ${TORCH_CXX_FLAGS})
 check_cxx_source_compiles("#include <ATen/autocast_mode.h>
   int main() { return at::autocast::is_autocast_enabled(at::kCPU) ? 1 : 0; }" MS_TORCH_AUTOCAST_BY_DEVICE)
+check_cxx_source_compiles("#include <ATen/ATen.h>
+  int main() {
+    const at::Tensor q = at::zeros({1, 1, 2, 4});
+    return at::scaled_dot_product_attention(q, q, q, c10::nullopt, 0.0, false, 0.5).defined() ? 0 : 1;
+  }" MS_TORCH_SDPA)
 if(MS_NCCL AND TORCH_CUDA_LIBRARIES)
   list(APPEND CMAKE_REQUIRED_DEFINITIONS -DUSE_C10D_NCCL)
   check_cxx_source_compiles("#include <torch/csrc/distributed/c10d/ProcessGroupNCCL.hpp>
@@ -219,6 +225,12 @@ unset(CMAKE_REQUIRED_LIBRARIES)
 unset(CMAKE_REQUIRED_DEFINITIONS)
 if(MS_TORCH_AUTOCAST_BY_DEVICE)
   target_compile_definitions(ms_util PUBLIC MS_TORCH_AUTOCAST_BY_DEVICE=1)
+endif()
+if(MS_TORCH_SDPA)
+  target_compile_definitions(ms_util PUBLIC MS_TORCH_SDPA=1)
+  message(STATUS "attention: LibTorch's scaled_dot_product_attention on the reference path")
+else()
+  message(STATUS "attention: this LibTorch has no scaled_dot_product_attention with a scale; its products on the reference path")
 endif()
 if(MS_TORCH_HAS_NCCL)
   set_source_files_properties(${PROJECT_SOURCE_DIR}/train/distributed.cpp PROPERTIES

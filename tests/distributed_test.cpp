@@ -203,11 +203,14 @@ std::pair<std::string, double> rank0_outcome(const std::string& test, const fs::
   return {test::read_text(dir / "out0"), seconds};
 }
 
-// As rank 1: joins the group, then dies. As rank 0: its all-reduce must fail at once,
-// naming rank 1.
+// As rank 1: joins the group, takes part in one all-reduce, then dies. As rank 0: its next
+// all-reduce must fail at once, naming rank 1. (Dying right after joining raced rank 0's
+// own joining, which then failed instead of the all-reduce.)
 TEST(Distributed, ADeadRankMakesTheOtherFailWithAClearError) {
   if (const char* rank = std::getenv("MS_TEST_RANK")) {
     auto collective = make_collective(rendezvous_from_environment(), std::chrono::seconds(5));
+    std::vector<torch::Tensor> tensors = {torch::ones({4})};
+    collective->all_reduce_mean(tensors);  // both get this far
     if (std::atoi(rank) == 1) std::_Exit(9);
     write_all_reduce_outcome(*collective);
     return;

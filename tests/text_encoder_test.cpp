@@ -19,6 +19,7 @@
 #include "src/text/clip_weights.h"
 #include "src/text/feature_cache.h"
 #include "src/util/error.h"
+#include "src/util/libtorch_compat.h"
 #include "tests/test_support.h"
 
 namespace ms::text {
@@ -115,6 +116,55 @@ TEST(Attention, CachedKeyValuesGiveTheSameOutput) {
   EXPECT_EQ(max_abs_diff(attention->attend(x, kv), attention(x, context)), 0.0);
   // Self-attention's one product for queries, keys and values is the two products'.
   EXPECT_LT(max_abs_diff(attention(x, x), attention->attend(x, attention->project_key_value(x.clone()))), 1e-6);
+}
+
+// Under bfloat16 autocast the attention stays within bfloat16's rounding of LibTorch's
+// float32 MultiheadAttention (its softmax in float32: precision.h).
+TEST(Attention, BFloat16AutocastStaysWithinItsRounding) {
+  model::MultiheadAttention ours(model::AttentionOptions(32, 4));
+  torch::nn::MultiheadAttention reference = reference_for(ours);
+  torch::NoGradGuard no_grad;
+  ours->eval();
+  const torch::Tensor x = torch::randn({3, 5, 32}), context = torch::randn({3, 7, 32});
+  const torch::Tensor padding = torch::zeros({3, 7}, torch::kBool).index_put_({1, 6}, true);
+  const torch::Tensor expected = std::get<0>(reference->forward(x.transpose(0, 1), context.transpose(0, 1),
+                                                                context.transpose(0, 1), padding)).transpose(0, 1);
+  torch::Tensor y;
+  {
+    const model::PrecisionScope bfloat16(model::Precision::kBFloat16, torch::kCPU);
+    y = ours(x, context, model::padding_bias(padding, torch::kFloat));
+  }
+  EXPECT_LT(max_abs_diff(y.to(torch::kFloat), expected), 0.03 * expected.abs().max().item<double>());
+}
+
+// Dropout on the attention weights acts in training only.
+TEST(Attention, DropoutActsInTrainingOnly) {
+  model::MultiheadAttention ours(model::AttentionOptions(24, 4).dropout(0.5));
+  torch::nn::MultiheadAttention reference = reference_for(ours);
+  torch::NoGradGuard no_grad;
+  const torch::Tensor x = torch::randn({3, 7, 24}), context = torch::randn({3, 5, 24});
+  reference->eval();
+  const torch::Tensor expected =
+      std::get<0>(reference->forward(x.transpose(0, 1), context.transpose(0, 1), context.transpose(0, 1))).transpose(0, 1);
+  ours->eval();
+  EXPECT_LT(max_abs_diff(ours(x, context), expected), 1e-5);
+  ours->train();
+  EXPECT_GT(max_abs_diff(ours(x, context), expected), 1e-2);
+}
+
+// The reference path runs LibTorch's fused attention where the LibTorch has one (2.1 on:
+// src/util/libtorch_compat.h), its softmax(q·kᵀ·scale + bias)·v; else the products.
+TEST(Attention, FusedAttentionIsLibTorchsWhereItHasOne) {
+  const torch::Tensor q = torch::randn({2, 3, 4, 8}), k = torch::randn({2, 3, 5, 8}), v = torch::randn({2, 3, 5, 8});
+  const torch::Tensor bias = model::padding_bias(torch::zeros({2, 5}, torch::kBool).index_put_({1, 4}, true), torch::kFloat);
+  const torch::Tensor fused = compat::fused_attention(q, k, v, bias, 0.0, 0.25);
+#ifdef MS_TORCH_SDPA
+  ASSERT_TRUE(fused.defined());
+  EXPECT_LT(max_abs_diff(fused, torch::matmul(torch::softmax(torch::matmul(q, k.transpose(-2, -1)) * 0.25 + bias, -1), v)),
+            1e-5);
+#else
+  EXPECT_FALSE(fused.defined());
+#endif
 }
 
 // ---------------------------------------------------------------------- text tower

@@ -22,6 +22,7 @@ int run_bench_eval(int argc, char** argv) {
       "json", "Also write the result as JSON to this file", cxxopts::value<std::string>())(
       "profile", "Also write LibTorch's operator profile of the protocol to this file",
       cxxopts::value<std::string>()->default_value(""));
+  add_kernels_off_option(options);
   const auto args = parse_or_throw(options, argc, argv);
   // The random folder (about 0.5 GB at 4,384 motions) and the text artifacts go to a
   // scratch directory, removed afterwards.
@@ -30,6 +31,7 @@ int run_bench_eval(int argc, char** argv) {
   train::RunConfig c = resolved.config;
   const c10::Device device = resolve_device(c.device);
   configure_process(c, device, c.threads);
+  const std::string off = apply_kernels_off(c.kernels, args);
   bench::EvalBenchmarkOptions eval_options;
   eval_options.motions = args["motions"].as<int>();
   if (args.count("repeats")) {
@@ -39,6 +41,7 @@ int run_bench_eval(int argc, char** argv) {
   eval_options.profile = args["profile"].as<std::string>();
   nlohmann::json result = bench::benchmark_eval(c, device, eval_options, scratch.path());
   result["config"] = resolved.source;
+  result["kernels_off"] = off;
   print_and_save_json(result, args);
   return 0;
 }

@@ -3,43 +3,18 @@
 #include "src/bench/stream_benchmark.h"
 #include "src/cli/bench_output.h"
 #include "src/cli/command_context.h"
-#include "src/kernels/kernel_choice.h"
-#include "src/util/choice_names.h"
-#include "src/util/error.h"
 #include "src/util/compute_settings.h"
 #include "src/util/files.h"
 
 namespace ms::cli {
 namespace {
 
-// "a, b, c": the kernel hooks' names.
-std::string hook_names() {
-  std::string all;
-  for (const std::string& name : choice_names(kernels::kKernelHooks)) all += (all.empty() ? "" : ", ") + name;
-  return all;
-}
-
-// "a,b" -> the hooks of those names (kernels::kKernelHooks); a UsageError for another name.
-std::vector<kernels::KernelHook> hooks_named(const std::string& list) {
-  std::vector<kernels::KernelHook> hooks;
-  for (size_t begin = 0; begin < list.size();) {
-    const size_t end = std::min(list.find(',', begin), list.size());
-    const std::string name = list.substr(begin, end - begin);
-    const kernels::KernelHook* hook = choice_value(kernels::kKernelHooks, name);
-    if (!hook) throw UsageError("--kernels-off: no kernel hook '" + name + "' (the hooks: " + hook_names() + ")");
-    hooks.push_back(*hook);
-    begin = end + 1;
-  }
-  return hooks;
-}
-
 int run_with(const train::ResolvedConfig& resolved, const cxxopts::ParseResult& args) {
   train::RunConfig c = resolved.config;
   const c10::Device device = resolve_device(c.device);
   const int64_t blas_threads = args.count("blas-threads") ? args["blas-threads"].as<int64_t>() : c.threads;
   configure_process(c, device, blas_threads);
-  const std::string off = args["kernels-off"].as<std::string>();
-  if (!off.empty()) kernels::use_kernels(c.kernels, hooks_named(off));
+  const std::string off = apply_kernels_off(c.kernels, args);
   bench::StreamBenchmarkOptions options;
   options.instructions = args["instructions"].as<int64_t>();
   options.seconds = args["seconds"].as<double>();
@@ -62,9 +37,8 @@ int run_bench_stream(int argc, char** argv) {
       "blas-threads", "OpenBLAS threads (default: the config's threads; OpenBLAS's OpenMP build follows threads)", cxxopts::value<int64_t>())(
       "json", "Also write the result as JSON to this file", cxxopts::value<std::string>())(
       "profile", "Also write LibTorch's operator profile of the timed instructions to this file",
-      cxxopts::value<std::string>()->default_value(""))(
-      "kernels-off", "Kernel backend hooks left to the reference path, comma-separated (" + hook_names() +
-                         "): what each pays", cxxopts::value<std::string>()->default_value(""));
+      cxxopts::value<std::string>()->default_value(""));
+  add_kernels_off_option(options);
   auto args = parse_or_throw(options, argc, argv);
   // A benchmark never writes into a run directory of the user's: its text artifacts (a
   // vocabulary of its prompts) go to a scratch directory, removed afterwards.

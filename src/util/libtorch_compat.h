@@ -6,6 +6,9 @@
 #pragma once
 #include <ATen/autocast_mode.h>
 #include <torch/optim/optimizer.h>
+#ifdef MS_TORCH_SDPA
+#include <ATen/ATen.h>
+#endif
 
 #include <sstream>
 #include <string>
@@ -84,6 +87,23 @@ inline void set_autocast_dtype(c10::DeviceType device, at::ScalarType dtype) {
   at::autocast::set_autocast_dtype(device, dtype);
 #else
   device == c10::kCUDA ? at::autocast::set_autocast_gpu_dtype(dtype) : at::autocast::set_autocast_cpu_dtype(dtype);
+#endif
+}
+
+// LibTorch's fused attention, at::scaled_dot_product_attention with an explicit scale (2.1
+// on; CMake's compile test sets MS_TORCH_SDPA): softmax(q·kᵀ·scale + bias)·v with
+// `dropout` on the weights, for q (B, heads, T, d) and k, v (B, heads, S, d). Its kernels
+// keep the softmax in float32 for bfloat16 and half inputs. An undefined tensor where this
+// LibTorch has none: the caller then runs the products itself.
+inline at::Tensor fused_attention(const at::Tensor& q, const at::Tensor& k, const at::Tensor& v, const at::Tensor& bias,
+                                  double dropout, double scale) {
+#ifdef MS_TORCH_SDPA
+  c10::optional<at::Tensor> mask;
+  if (bias.defined()) mask = bias.to(q.scalar_type());  // its mask must be of the queries' type
+  return at::scaled_dot_product_attention(q, k, v, mask, dropout, /*is_causal=*/false, scale);
+#else
+  (void)q, (void)k, (void)v, (void)bias, (void)dropout, (void)scale;
+  return {};
 #endif
 }
 

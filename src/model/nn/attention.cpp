@@ -8,6 +8,7 @@
 #include "src/model/nn/backend.h"
 #include "src/model/nn/dropout.h"
 #include "src/model/nn/precision.h"
+#include "src/util/libtorch_compat.h"
 
 namespace ms::model {
 
@@ -70,6 +71,11 @@ torch::Tensor MultiheadAttentionImpl::combine(const torch::Tensor& q, const KeyV
   const bool records_gradient = torch::GradMode::is_enabled() && (q.requires_grad() || in_proj_weight.requires_grad());
   if (!dropout_active && !records_gradient)
     if (const torch::Tensor merged = backend().attend(q, kv, bias, scale); merged.defined()) return project_out(merged);
+  // LibTorch's own fused attention where it has one (2.1 on), else the products below.
+  if (const torch::Tensor fused =
+          compat::fused_attention(q, kv.keys, kv.values, bias, dropout_active ? options.dropout() : 0.0, scale);
+      fused.defined())
+    return project_out(fused.transpose(1, 2).reshape({b, t, w}));
   const torch::Tensor keys_t = as_batch(kv.keys).transpose(1, 2);
   // One product adds the mask while it scales.
   const torch::Tensor scores = bias.defined() ? torch::baddbmm(bias3(), as_batch(q), keys_t, /*beta=*/1.0, /*alpha=*/scale)
