@@ -106,6 +106,13 @@ TEST_F(BenchCli, StreamDeclinesTheKernelHooksItIsTold) {
   EXPECT_EQ(unknown.exit_code, 2);
   EXPECT_NE(unknown.output.find("no kernel hook 'gemm' (the hooks: products, blocks, attention"), std::string::npos)
       << unknown.output;
+  // bench eval and bench train take the same option.
+  for (const std::string command : {"bench eval --motions 32", "bench train --stage tokenizer --steps 1"}) {
+    auto refused = test::run_cli(command + " --config " + tiny_config() + " --run-dir " + run.string() +
+                                 " --kernels-off gemm");
+    EXPECT_EQ(refused.exit_code, 2) << command;
+    EXPECT_NE(refused.output.find("--kernels-off: no kernel hook 'gemm'"), std::string::npos) << refused.output;
+  }
 }
 
 // More than one thread: the binary restarts itself with OMP_WAIT_POLICY=PASSIVE, and in

@@ -123,6 +123,7 @@ int run_bench_train(int argc, char** argv) {
       "json", "Also write the result as JSON to this file", cxxopts::value<std::string>())(
       "profile", "Also write LibTorch's operator profile of every step (warm-up included) to this file",
       cxxopts::value<std::string>()->default_value(""));
+  add_kernels_off_option(options);
   auto args = parse_or_throw(options, argc, argv);
   if (!args.count("stage")) throw UsageError("--stage is required: tokenizer, mask, residual, length or evaluator");
   const std::string name = args["stage"].as<std::string>();
@@ -135,12 +136,14 @@ int run_bench_train(int argc, char** argv) {
   benchmark.profile = args["profile"].as<std::string>();
   const CommandContext context(args);
   const train::RunConfig& c = context.config();
+  const std::string off = apply_kernels_off(c.kernels, args);
   std::unique_ptr<train::Stage> stage = entry->make(c, context.device());
   nlohmann::json report =
       bench::benchmark_training(*stage, trainer_options(entry->settings, c, context.device()), benchmark);
   report["stage"] = name;
   report["config"] = context.resolved().source;
   report["threads"] = c.threads;
+  report["kernels_off"] = off;
   print_and_save_json(report, args);
   return 0;
 }
