@@ -8,7 +8,4 @@ variants:
   - name: full
 report:
   composition: [subseq_fid, subseq_r_precision_top1, subseq_mm_dist, subseq_diversity, trans_fid, trans_diversity, peak_jerk, auj]
-paper:
-  source: MotionStream paper, Table 1 (HumanML3D; a different data scale)
-  composition:
-    full: {subseq_fid: 0.13, peak_jerk: 0.05, auj: 0.38}
+# No paper rows: the paper's text gives Table 1's caption, not its values.

@@ -11,6 +11,8 @@ variants:
 report:
   t2m: [fid, r_precision_top1, r_precision_top2, r_precision_top3, mm_dist, diversity, multimodality]
 paper:
-  source: MotionStream paper, Table 2 (HumanML3D test set, 20 repetitions)
+  # The paper's text gives Table 2's caption, not its values. Its model is the full model
+  # of Table 4, whose values the text gives.
+  source: MotionStream paper (HumanML3D test set, 20 repetitions)
   t2m:
-    full: {fid: 0.057, r_precision_top1: 0.522, r_precision_top3: 0.806, mm_dist: 2.903, diversity: 9.303}
+    full: {from: "Table 4, row Compress R = 2 (the same model as its row Cross-Attention)", fid: 0.057, r_precision_top1: 0.522, r_precision_top3: 0.806, mm_dist: 2.903, diversity: 9.303}

@@ -14,6 +14,8 @@ report:
   composition: [subseq_fid, subseq_r_precision_top1, subseq_mm_dist, trans_fid, peak_jerk, auj]
   reconstruction: [mpjpe_mm, feature_l1, fid]
 paper:
-  source: MotionStream paper, Table 2 (HumanML3D; a different data scale)
+  # The paper's text gives Table 2's caption, not its values. Its model is the full model
+  # of Table 4, whose values the text gives.
+  source: MotionStream paper (HumanML3D test set; a different data scale from ours)
   t2m:
-    full: {fid: 0.057, r_precision_top1: 0.522, r_precision_top3: 0.806, mm_dist: 2.903, diversity: 9.303}
+    full: {from: "Table 4, row Compress R = 2 (the same model as its row Cross-Attention)", fid: 0.057, r_precision_top1: 0.522, r_precision_top3: 0.806, mm_dist: 2.903, diversity: 9.303}

@@ -1,11 +1,12 @@
 # Paper Table 3: the tokenizer's code masking and double-round training, and the memory
-# tokens — composition and text-to-motion metrics on HumanML3D. A tokenizer variant
+# tokens — composition and text-to-motion metrics on HumanML3D — and our studies of the
+# frames per token and of the paper's literal tokenizer loss. A tokenizer variant
 # trains its own transformers on its own tokens; the memory variant shares the tokenizer.
 config: ../configs/humanml3d/paper.yaml
 run_root: runs/sweeps/humanml3d   # shared by Tables 1-4: the full model and its data are made once
 seeds: [1234]
 set: {eval.evaluator: models/t2m_evaluator}
-protocols: [t2m, composition]
+protocols: [t2m, composition, reconstruction]
 variants:
   - name: full
   - name: no_code_masking
@@ -17,13 +18,26 @@ variants:
   - name: no_memory_tokens
     set: {generate.memory_tokens: 0, train.mask.memory_prob: 0, train.residual.memory_prob: 0}
     train: [mask, residual]
+  # Our study, not the paper's: the paper says only that downsampling directly compromises
+  # reconstruction and gives no rate; 4 frames per token (the full model) is MoMask's.
+  - name: frames_per_token_2
+    set: {tokenizer.down_t: 1}
+    train: [tokenizer, mask, residual, length]
+  - name: frames_per_token_8
+    set: {tokenizer.down_t: 3}
+    train: [tokenizer, mask, residual, length]
+  # The tokenizer objective as the paper writes it, L_vq = L_r + L_e + L_c: a learned
+  # codebook (L_e), commitment weight 1, no extra position term. The full model trains
+  # MoMask's recipe instead: EMA codebooks, commitment 0.02, a 0.5-weighted position term.
+  - name: paper_loss
+    set: {tokenizer.codebook_mode: loss, tokenizer.commitment_weight: 1, train.tokenizer.position_loss_weight: 0}
+    train: [tokenizer, mask, residual, length]
 report:
   t2m: [fid, r_precision_top1, mm_dist, diversity]
   composition: [subseq_fid, subseq_r_precision_top1, trans_fid, peak_jerk, auj]
+  reconstruction: [mpjpe_mm, feature_l1, fid]
 paper:
-  source: MotionStream paper, Table 3 (only the values its text gives)
+  # The paper's text gives Table 3's caption, not its values; its full model is Table 4's.
+  source: MotionStream paper (HumanML3D test set, 20 repetitions)
   t2m:
-    full: {fid: 0.057, r_precision_top1: 0.522, mm_dist: 2.903}
-  composition:
-    full: {subseq_fid: 0.13, peak_jerk: 0.05, auj: 0.38}
-    no_code_masking: {subseq_fid: 1.56}
+    full: {from: "Table 4, row Compress R = 2 (the same model as its row Cross-Attention)", fid: 0.057, r_precision_top1: 0.522, r_precision_top3: 0.806, mm_dist: 2.903, diversity: 9.303}

@@ -120,8 +120,14 @@ in_root id builder > /dev/null 2>&1 || in_root useradd --create-home --shell /bi
 home=/home/builder
 tree=$home/motionstream
 mkdir -p "$root$tree"
+# A file the tree no longer has must not linger from the last run; the builds and the
+# browser tests' node modules stay.
+modules=$root$tree/tests/browser/node_modules
+[ ! -d "$modules" ] || mv "$modules" "$root$home/node_modules.kept"
+find "$root$tree" -mindepth 1 -maxdepth 1 ! -name 'build-debian13-*' -exec rm -rf {} +
 git ls-files -z --cached --others --exclude-standard | while IFS= read -r -d '' f; do [ -e "$f" ] && printf '%s\0' "$f"; done |
   tar --null -T - -cf - | tar -C "$root$tree" -xf -
+[ ! -d "$root$home/node_modules.kept" ] || { mkdir -p "$(dirname "$modules")" && mv "$root$home/node_modules.kept" "$modules"; }
 in_root chown -R builder:builder "$tree"
 as_builder() {
   chroot --userspec=builder:builder "$root" /usr/bin/env -i PATH=/usr/bin:/bin HOME=$home LANG=C.UTF-8 \

@@ -47,8 +47,8 @@ variants:
 report:
   t2m: [fid, r_precision_top1]
 paper:
-  source: MotionStream paper, Table 4
-  t2m: {R1: {fid: 0.102}}
+  source: MotionStream paper
+  t2m: {R1: {from: "Table 4, row Baseline", fid: 0.077}}
 slurm: [--time=01:00:00]
 )";
 
@@ -89,7 +89,9 @@ TEST(SweepFile, ReadsVariantsSeedsAndPaperRows) {
   EXPECT_EQ(sweep.variants[1].train, (std::vector<std::string>{"mask"}));
   EXPECT_TRUE(sweep.variants[2].train.empty());
   EXPECT_EQ(sweep.variants[1].overrides, (std::vector<std::string>{"mask.compression=1"}));
-  EXPECT_DOUBLE_EQ(sweep.paper_rows.at("t2m").at("R1").at("fid"), 0.102);
+  EXPECT_DOUBLE_EQ(sweep.paper_rows.at("t2m").at("R1").metrics.at("fid"), 0.077);
+  EXPECT_EQ(sweep.paper_rows.at("t2m").at("R1").from, "Table 4, row Baseline");
+  EXPECT_EQ(sweep.paper_rows.at("t2m").at("R1").metrics.count("from"), 0u);
   EXPECT_EQ(sweep.slurm_options, (std::vector<std::string>{"--time=01:00:00"}));
   const auto overrides = variant_overrides(sweep, sweep.variants[1], 2);
   EXPECT_NE(std::find(overrides.begin(), overrides.end(), "seed=2"), overrides.end());
@@ -110,6 +112,9 @@ TEST(SweepFile, ErrorsNameTheFileLineAndKey) {
   EXPECT_NE(with("seeds: \\[1, 2\\]", "seeds: []").find("seeds"), std::string::npos);
   EXPECT_NE(with("t2m: \\{R1:", "t2m: {R9:").find("'R9' is not a variant"), std::string::npos);
   EXPECT_NE(with("t2m: \\{R1:", "speed: {R1:").find("paper.speed: unknown key"), std::string::npos);
+  // A paper row names where it is read: without `from` the file is refused.
+  EXPECT_NE(with("from: \"Table 4, row Baseline\", ", "").find("paper.t2m.R1.from: name the table and row"),
+            std::string::npos);
   EXPECT_NE(with("protocols: \\[t2m, composition\\]", "protocols: [t2m, speed]").find("'speed'"), std::string::npos);
   EXPECT_NE(error_of(dir / "missing.yaml").find("not found"), std::string::npos);
 }
@@ -376,16 +381,18 @@ TEST(SweepReport, MeanAndIntervalAcrossSeedsBesideThePaper) {
   EXPECT_NE(report.markdown.find("| ours: full | 2.000 ± 1.386 | 0.450 ± 0.069 |"), std::string::npos)
       << report.markdown;
   EXPECT_NE(report.markdown.find("| ours: R1 (1 of 2 seeds run) | 2.000 ± 0.500 | 0.450 ± 0.010 |"), std::string::npos);
-  EXPECT_NE(report.markdown.find("| paper: R1 | 0.102 | – |"), std::string::npos);
+  EXPECT_NE(report.markdown.find("| paper: R1 | 0.077 | – |"), std::string::npos);
   EXPECT_EQ(report.markdown.find("paper: R1", report.markdown.find("## composition")), std::string::npos)
       << "the paper's t2m row stays in the t2m table";
   EXPECT_NE(report.markdown.find("| ours: nomem (0 of 2 seeds run) | – | – |"), std::string::npos);
   // R1 ran one seed of two: no paired difference; nomem none.
   EXPECT_NE(report.markdown.find("| R1 − full | – | – |"), std::string::npos) << report.markdown;
   EXPECT_NE(report.markdown.find("| real motion | – | 0.600 |"), std::string::npos);
-  EXPECT_NE(report.markdown.find("MotionStream paper, Table 4"), std::string::npos);
+  // Under the table: where each paper row is read.
+  EXPECT_NE(report.markdown.find("| real motion | – | 0.600 |\n\nPaper rows, MotionStream paper: R1 — Table 4, row Baseline.\n"),
+            std::string::npos) << report.markdown;
   EXPECT_NE(report.csv.find("t2m,ours,full,fid,2,1.38593,2\n"), std::string::npos) << report.csv;
-  EXPECT_NE(report.csv.find("t2m,paper,R1,fid,0.102,0,1\n"), std::string::npos);
+  EXPECT_NE(report.csv.find("t2m,paper,R1,fid,0.077,0,1\n"), std::string::npos);
   ASSERT_EQ(report.figures.size(), 2u);  // only R1's mask has a log: its loss and validation curves
   EXPECT_EQ(report.figures[0].first, "exp_mask_loss.svg");
   EXPECT_EQ(report.figures[1].first, "exp_mask_val.svg");
@@ -418,6 +425,43 @@ TEST(SweepReport, PairedDifferencesUseStudentT) {
   EXPECT_NE(report.markdown.find("| R1 − full | +1.500 ± 6.353 | -0.100 ± 0.000 * |"), std::string::npos)
       << report.markdown;
   EXPECT_NE(report.csv.find("t2m,paired_difference,R1,fid,1.5,6.35"), std::string::npos) << report.csv;
+}
+
+// A sweep asking for a trade-off figure: top-1 against FID, a point per variant with runs.
+std::string with_tradeoff(const std::string& figure) {
+  return std::regex_replace(kSweep, std::regex("slurm:"), "tradeoffs:\n  - " + figure + "\nslurm:");
+}
+
+TEST(SweepReport, TradeOffsPlotEachVariantsMeanAndIntervalOfOneMetricAgainstAnother) {
+  test::ScratchDir dir("sweep_tradeoff");
+  const Sweep sweep = load_sweep(write_sweep(dir, with_tradeoff("{x: t2m.fid, y: t2m.r_precision_top1}")));
+  ASSERT_EQ(sweep.tradeoffs.size(), 1u);
+  EXPECT_EQ(sweep.tradeoffs[0].x_protocol + " " + sweep.tradeoffs[0].x_metric, "t2m fid");
+  EXPECT_EQ(sweep.tradeoffs[0].y_metric, "r_precision_top1");
+  write_eval(dir / "runs" / "full" / "seed1", 1.0, 0.40);
+  write_eval(dir / "runs" / "full" / "seed2", 3.0, 0.50);
+  write_eval(dir / "runs" / "R1" / "seed1", 2.0, 0.45);  // nomem has no run: no point
+  const Report report = sweep_report(sweep, sweep.seeds);
+  const std::string name = "exp_t2m_r_precision_top1_vs_t2m_fid.svg";
+  const auto figure = std::find_if(report.figures.begin(), report.figures.end(), [&](const auto& f) { return f.first == name; });
+  ASSERT_NE(figure, report.figures.end());
+  EXPECT_NE(report.markdown.find("## Trade-offs\n\n![t2m r_precision_top1 against t2m fid](" + name + ")"),
+            std::string::npos) << report.markdown;
+  const std::string& svg = figure->second;
+  const std::regex point("<g class=\"point\">");
+  EXPECT_EQ(std::distance(std::sregex_iterator(svg.begin(), svg.end(), point), std::sregex_iterator()), 2);
+  EXPECT_NE(svg.find(">full</text>"), std::string::npos);
+  EXPECT_NE(svg.find(">R1</text>"), std::string::npos);
+  EXPECT_EQ(svg.find(">nomem</text>"), std::string::npos);
+  // full's x: mean 2 ± 1.386 over its seeds; R1's one run: 2 ± its own 0.5. The axis spans
+  // full's bars, 0.614..3.386, and a tenth of that on each side.
+  EXPECT_NE(svg.find(">0.3369</text>"), std::string::npos) << svg;
+  EXPECT_NE(svg.find(">3.663</text>"), std::string::npos) << svg;
+  // Only protocol.metric of the sweep's protocols.
+  EXPECT_NE(error_of(write_sweep(dir, with_tradeoff("{x: speed.fid, y: t2m.fid}"))).find("tradeoffs[0].x: 'speed.fid' is not"),
+            std::string::npos);
+  EXPECT_NE(error_of(write_sweep(dir, with_tradeoff("{x: t2m.fid}"))).find("tradeoffs[0].y: expected protocol.metric"),
+            std::string::npos);
 }
 
 TEST(SweepReport, FiguresDrawInABrowserWithoutErrors) {

@@ -86,24 +86,38 @@ TEST(ConditionedTransformer, AdaLnZeroStartsAsTheIdentityOfTheText) {
   EXPECT_LT(max_abs_diff(a, b), 1e-6);  // zero-initialised modulation: text has no effect yet
 }
 
+// The paper's rule (§3.2): of the target positions, round(cos(π u / 2) · n) are chosen, n
+// the row's own target count; of those 80 % become [MASK], 10 % a random code and 10 %
+// stay. MoMask's transformer.py corrupts otherwise, and is not copied: it counts the
+// chosen positions over the padded length (then drops the padding), and draws its random
+// codes first (10 %) and [MASK] for 88 % of the rest, so 79.2 % [MASK], 10 % random and
+// 10.8 % kept. Rows here have 36 or 18 target positions (18 of padding) to tell the two apart.
 TEST(Decoding, TrainingCorruptionFollowsTheCosineScheduleAnd801010) {
+  torch::manual_seed(7);
   const int64_t b = 4000, length = 40;
   const torch::Tensor ids = torch::randint(1000, {b, length}, torch::kInt64);
   torch::Tensor target = torch::ones({b, length}, torch::kBool);
   target.narrow(1, 0, 4).fill_(false);  // 4 memory tokens: never chosen
+  target.slice(0, 1, b, 2).narrow(1, 22, 18).fill_(false);  // odd rows: the last 18 are padding
   const MaskedTokens m = corrupt_for_training(ids, target, 1000, 1000);
   EXPECT_EQ(m.loss_mask.narrow(1, 0, 4).sum().item<int64_t>(), 0);
+  EXPECT_EQ(m.loss_mask.logical_and(target.logical_not()).sum().item<int64_t>(), 0);  // nor padding
   EXPECT_TRUE(m.input.narrow(1, 0, 4).equal(ids.narrow(1, 0, 4)));
   EXPECT_GE(m.loss_mask.sum(1).min().item<int64_t>(), 1);
-  // E[round(cos(pi u / 2) * 36)] / 36 ~= 2 / pi = 0.6366 (rounding changes it by < 0.01).
-  EXPECT_NEAR(m.loss_mask.to(torch::kFloat).sum().item<double>() / (b * 36.0), 2.0 / M_PI, 0.01);
+  // E[round(cos(pi u / 2) * n)] / n ~= 2 / pi = 0.6366 for each row's own n (rounding
+  // changes it by < 0.02 at n = 18); over the padded length 40 the short rows would have 0.36.
+  const torch::Tensor chosen = m.loss_mask.to(torch::kFloat).sum(1);
+  EXPECT_NEAR(chosen.slice(0, 0, b, 2).mean().item<double>() / 36.0, 2.0 / M_PI, 0.01);
+  EXPECT_NEAR(chosen.slice(0, 1, b, 2).mean().item<double>() / 18.0, 2.0 / M_PI, 0.02);
   const torch::Tensor chosen_input = m.input.index({m.loss_mask}), chosen_ids = ids.index({m.loss_mask});
   const double n = static_cast<double>(chosen_input.numel());
   const double masked = chosen_input.eq(1000).sum().item<double>() / n;
   const double kept = chosen_input.eq(chosen_ids).sum().item<double>() / n;
-  EXPECT_NEAR(masked, 0.8, 0.01);
-  EXPECT_NEAR(kept, 0.1 + 0.1 / 1000, 0.01);  // a random code equals the original 1 time in 1000
-  EXPECT_NEAR(1.0 - masked - kept, 0.1, 0.01);
+  // About 69,000 chosen positions: the shares' standard errors are 0.0015 (80 %) and
+  // 0.0011 (10 %), so the bounds tell ours from MoMask's split.
+  EXPECT_NEAR(masked, 0.8, 0.005);                  // MoMask's: 0.792
+  EXPECT_NEAR(kept, 0.1 + 0.1 / 1000, 0.005);       // a random code equals the original 1 time in 1000
+  EXPECT_NEAR(1.0 - masked - kept, 0.1, 0.005);
 }
 
 TEST(Decoding, GuidanceAtScaleOneIsTheConditionalLogits) {

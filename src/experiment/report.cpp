@@ -9,6 +9,7 @@
 #include <fstream>
 #include <limits>
 #include <map>
+#include <optional>
 #include <set>
 
 #include "eval/metrics.h"
@@ -43,6 +44,17 @@ Metrics read_metrics(const fs::path& file, const char* row) {
       if (v.is_number()) out[k] = {v.get<double>(), 0.0};
   }
   return out;
+}
+
+// `metric` over the runs of one variant: the mean over seeds ± 1.96·σ/√n, or with one
+// run its own interval; nullopt where no run has it.
+std::optional<eval::MeanCi> summarise(const std::vector<Metrics>& runs, const std::string& metric) {
+  std::vector<double> means;
+  double ci = 0;
+  for (const auto& m : runs)
+    if (auto it = m.find(metric); it != m.end()) means.push_back(it->second.first), ci = it->second.second;
+  if (means.empty()) return std::nullopt;
+  return means.size() > 1 ? eval::mean_ci(means) : eval::MeanCi{means[0], ci};
 }
 
 std::string cell(double mean, double ci) {
@@ -95,6 +107,51 @@ std::string line_chart_svg(const std::string& title, const std::string& y_label,
   return svg + "</svg>\n";
 }
 
+std::string scatter_svg(const std::string& title, const std::string& x_label, const std::string& y_label,
+                        const std::vector<ScatterPoint>& points) {
+  const double width = 640, height = 400, left = 70, right = 30, top = 30, bottom = 50;
+  double x0 = std::numeric_limits<double>::max(), x1 = -x0, y0 = x0, y1 = -x0;
+  for (const auto& p : points) {
+    x0 = std::min(x0, p.x - p.x_ci), x1 = std::max(x1, p.x + p.x_ci);
+    y0 = std::min(y0, p.y - p.y_ci), y1 = std::max(y1, p.y + p.y_ci);
+  }
+  if (x0 > x1) x0 = 0, x1 = 1, y0 = 0, y1 = 1;  // no points: empty axes
+  // A margin of a tenth of each range, so no point sits on an axis.
+  const double dx = x1 > x0 ? (x1 - x0) / 10 : 0.5, dy = y1 > y0 ? (y1 - y0) / 10 : 0.5;
+  x0 -= dx, x1 += dx, y0 -= dy, y1 += dy;
+  const auto px = [&](double x) { return left + (x - x0) / (x1 - x0) * (width - left - right); };
+  const auto py = [&](double y) { return height - bottom - (y - y0) / (y1 - y0) * (height - top - bottom); };
+  std::string svg = fmt::format(
+      "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{0}\" height=\"{1}\" viewBox=\"0 0 {0} {1}\" "
+      "font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"{0}\" height=\"{1}\" fill=\"white\"/>\n"
+      "<text x=\"{2}\" y=\"18\" font-size=\"14\">{3}</text>\n",
+      width, height, left, title);
+  svg += fmt::format("<line x1=\"{0}\" y1=\"{1}\" x2=\"{2}\" y2=\"{1}\" stroke=\"black\"/>\n", left, height - bottom,
+                     width - right);
+  svg += fmt::format("<line x1=\"{0}\" y1=\"{1}\" x2=\"{0}\" y2=\"{2}\" stroke=\"black\"/>\n", left, top, height - bottom);
+  svg += fmt::format("<text x=\"{}\" y=\"{}\">{:.4g}</text><text x=\"{}\" y=\"{}\" text-anchor=\"end\">{:.4g}</text>\n",
+                     left, height - bottom + 16, x0, width - right, height - bottom + 16, x1);
+  svg += fmt::format("<text x=\"{}\" y=\"{}\" text-anchor=\"end\">{:.4g}</text><text x=\"{}\" y=\"{}\" "
+                     "text-anchor=\"end\">{:.4g}</text>\n",
+                     left - 4, height - bottom, y0, left - 4, top + 10, y1);
+  svg += fmt::format("<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">{}</text>\n", (left + width - right) / 2,
+                     height - 12, x_label);
+  svg += fmt::format("<text x=\"14\" y=\"{0}\" transform=\"rotate(-90 14 {0})\" text-anchor=\"middle\">{1}</text>\n",
+                     (top + height - bottom) / 2, y_label);
+  for (size_t i = 0; i < points.size(); ++i) {
+    const ScatterPoint& p = points[i];
+    const char* colour = kColours[i % (sizeof(kColours) / sizeof(kColours[0]))];
+    const double cx = px(p.x), cy = py(p.y);
+    svg += fmt::format("<g class=\"point\"><line x1=\"{:.1f}\" y1=\"{:.1f}\" x2=\"{:.1f}\" y2=\"{:.1f}\" stroke=\"{}\"/>",
+                       px(p.x - p.x_ci), cy, px(p.x + p.x_ci), cy, colour);
+    svg += fmt::format("<line x1=\"{:.1f}\" y1=\"{:.1f}\" x2=\"{:.1f}\" y2=\"{:.1f}\" stroke=\"{}\"/>", cx,
+                       py(p.y - p.y_ci), cx, py(p.y + p.y_ci), colour);
+    svg += fmt::format("<circle cx=\"{:.1f}\" cy=\"{:.1f}\" r=\"4\" fill=\"{}\"/>", cx, cy, colour);
+    svg += fmt::format("<text x=\"{:.1f}\" y=\"{:.1f}\">{}</text></g>\n", cx + 6, cy - 6, p.name);
+  }
+  return svg + "</svg>\n";
+}
+
 PairedDifference paired_difference(const std::vector<double>& differences) {
   // Two-sided 97.5 % quantiles of Student's t for 1..30 degrees of freedom.
   static const double kT[] = {12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228,
@@ -114,7 +171,9 @@ Report sweep_report(const Sweep& sweep, const std::vector<int64_t>& seeds) {
   Report report;
   report.markdown = "# " + sweep.name + "\n\nFrom `" + sweep.file.string() + "`: " + std::to_string(seeds.size()) +
                     " seed(s) per variant; mean ± 1.96·σ/√n across seeds (T2M's convention; one seed: the protocol's "
-                    "interval over its repetitions). Paper rows: " + (sweep.paper_source.empty() ? "none" : sweep.paper_source) + ".\n";
+                    "interval over its repetitions). Paper rows: " +
+                    (sweep.paper_source.empty() ? "none" : "from " + sweep.paper_source + ", each named under its table") +
+                    ".\n";
   report.csv = "protocol,row,variant,metric,mean,ci95,seeds\n";
   for (const auto& protocol : sweep.protocols) {
     const auto file_of = [&](const Variant& v, int64_t seed) {
@@ -143,18 +202,15 @@ Report sweep_report(const Sweep& sweep, const std::vector<int64_t>& seeds) {
                              const std::vector<Metrics>& runs) {
       report.markdown += "| " + row + " |";
       for (const auto& c : columns) {
-        std::vector<double> means;
-        double ci = 0;
-        for (const auto& m : runs)
-          if (auto it = m.find(c); it != m.end()) means.push_back(it->second.first), ci = it->second.second;
-        if (means.empty()) {
+        const std::optional<eval::MeanCi> summary = summarise(runs, c);
+        if (!summary) {
           report.markdown += " – |";
           continue;
         }
-        const eval::MeanCi summary = means.size() > 1 ? eval::mean_ci(means) : eval::MeanCi{means[0], ci};
-        report.markdown += " " + cell(summary.mean, summary.ci95) + " |";
+        const size_t count = std::count_if(runs.begin(), runs.end(), [&](const Metrics& m) { return m.count(c) > 0; });
+        report.markdown += " " + cell(summary->mean, summary->ci95) + " |";
         report.csv += fmt::format("{},{},{},{},{:.6g},{:.6g},{}\n", protocol, row.substr(0, row.find(':')), variant, c,
-                                  summary.mean, summary.ci95, means.size());
+                                  summary->mean, summary->ci95, count);
       }
       report.markdown += "\n";
     };
@@ -167,7 +223,7 @@ Report sweep_report(const Sweep& sweep, const std::vector<int64_t>& seeds) {
       if (auto table = sweep.paper_rows.find(protocol); table != sweep.paper_rows.end())
         if (auto it = table->second.find(v.name); it != table->second.end()) {
           Metrics paper;
-          for (const auto& [k, value] : it->second) paper[k] = {value, 0.0};
+          for (const auto& [k, value] : it->second.metrics) paper[k] = {value, 0.0};
           add_row("paper: " + v.name, v.name, {paper});
         }
     }
@@ -175,6 +231,14 @@ Report sweep_report(const Sweep& sweep, const std::vector<int64_t>& seeds) {
     for (int64_t seed : seeds)
       if (Metrics m = read_metrics(file_of(sweep.variants.front(), seed), "real"); !m.empty()) real.push_back(m);
     if (!real.empty()) add_row("real motion", "real", real);
+    if (auto table = sweep.paper_rows.find(protocol); table != sweep.paper_rows.end() && !table->second.empty()) {
+      report.markdown += "\nPaper rows, " + sweep.paper_source + ":";
+      for (const auto& v : sweep.variants)
+        if (auto it = table->second.find(v.name); it != table->second.end())
+          report.markdown += " " + v.name + " — " + it->second.from + ";";
+      report.markdown.back() = '.';
+      report.markdown += "\n";
+    }
 
     // Each variant against the first, paired by seed: seeds share the data and the
     // stages a variant takes from the first, so the per-seed difference removes the
@@ -205,6 +269,27 @@ Report sweep_report(const Sweep& sweep, const std::vector<int64_t>& seeds) {
       }
       report.markdown += "\n";
     }
+  }
+
+  // Trade-offs: each variant's mean ± interval of one metric against another's.
+  if (!sweep.tradeoffs.empty()) report.markdown += "\n## Trade-offs\n";
+  for (const TradeOff& t : sweep.tradeoffs) {
+    std::vector<ScatterPoint> points;
+    for (const auto& v : sweep.variants) {
+      std::vector<Metrics> x_runs, y_runs;
+      for (int64_t seed : seeds) {
+        const fs::path eval = variant_run_dir(sweep, v, seed) / "eval";
+        if (Metrics m = read_metrics(eval / (t.x_protocol + ".json"), "generated"); !m.empty()) x_runs.push_back(m);
+        if (Metrics m = read_metrics(eval / (t.y_protocol + ".json"), "generated"); !m.empty()) y_runs.push_back(m);
+      }
+      const std::optional<eval::MeanCi> x = summarise(x_runs, t.x_metric), y = summarise(y_runs, t.y_metric);
+      if (x && y) points.push_back({v.name, x->mean, x->ci95, y->mean, y->ci95});
+    }
+    const std::string x_label = t.x_protocol + " " + t.x_metric, y_label = t.y_protocol + " " + t.y_metric;
+    const std::string name = sweep.name + "_" + t.y_protocol + "_" + t.y_metric + "_vs_" + t.x_protocol + "_" +
+                             t.x_metric + ".svg";
+    report.figures.emplace_back(name, scatter_svg(sweep.name + ": " + y_label + " against " + x_label, x_label, y_label, points));
+    report.markdown += "\n![" + y_label + " against " + x_label + "](" + name + ")\n";
   }
 
   // Training curves, per stage, of every variant that trains it (first seed): the train

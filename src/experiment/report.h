@@ -5,7 +5,8 @@
 // table they come from); then each variant's difference to the first, paired by seed.
 // Also a CSV of the same numbers and, for each training stage, SVGs of every variant's
 // training loss and of the validation metric that chose its best checkpoint (its first
-// seed's metrics.jsonl). Missing results are shown as such, never invented.
+// seed's metrics.jsonl), and the trade-off figures the sweep file asks for (one metric
+// against another across the variants). Missing results are shown as such, never invented.
 #pragma once
 #include <filesystem>
 #include <string>
@@ -39,5 +40,13 @@ struct Series {
   std::vector<std::pair<double, double>> points;
 };
 std::string line_chart_svg(const std::string& title, const std::string& y_label, const std::vector<Series>& series);
+
+// A scatter chart: one labelled point per variant at (x, y) with its intervals as bars.
+struct ScatterPoint {
+  std::string name;
+  double x = 0, x_ci = 0, y = 0, y_ci = 0;
+};
+std::string scatter_svg(const std::string& title, const std::string& x_label, const std::string& y_label,
+                        const std::vector<ScatterPoint>& points);
 
 }  // namespace ms::experiment

@@ -84,7 +84,7 @@ Sweep load_sweep(const fs::path& file) {
     throw UsageError(file.string() + ":" + std::to_string(e.mark.line + 1) + ": invalid YAML: " + e.msg);
   }
   const Reader r(file);
-  r.require_keys(root, "", {"config", "run_root", "seeds", "set", "data", "protocols", "split", "variants", "report", "paper", "slurm"});
+  r.require_keys(root, "", {"config", "run_root", "seeds", "set", "data", "protocols", "split", "variants", "report", "paper", "tradeoffs", "slurm"});
   Sweep sweep;
   sweep.file = file;
   sweep.name = file.stem().string();
@@ -135,7 +135,7 @@ Sweep load_sweep(const fs::path& file) {
     std::set<std::string> keys(kProtocols.begin(), kProtocols.end());
     keys.insert("source");
     r.require_keys(root["paper"], "paper", keys);
-    if (!root["paper"]["source"]) r.fail(root["paper"], "paper.source", "name the table the numbers come from");
+    if (!root["paper"]["source"]) r.fail(root["paper"], "paper.source", "name the document the numbers come from");
     sweep.paper_source = r.scalar<std::string>(root["paper"]["source"], "paper.source");
     for (const auto& protocol : root["paper"]) {
       const std::string name = protocol.first.as<std::string>();
@@ -145,10 +145,38 @@ Sweep load_sweep(const fs::path& file) {
         const std::string variant = row.first.as<std::string>(), key = "paper." + name + "." + variant;
         if (!seen.count(variant)) r.fail(row.first, "paper." + name, "'" + variant + "' is not a variant");
         if (!row.second.IsMap()) r.fail(row.second, key, "expected a map of metrics");
-        for (const auto& metric : row.second)
-          sweep.paper_rows[name][variant][metric.first.as<std::string>()] =
-              r.scalar<double>(metric.second, key + "." + metric.first.as<std::string>());
+        if (!row.second["from"]) r.fail(row.second, key + ".from", "name the table and row the numbers are read from");
+        Sweep::PaperRow& paper_row = sweep.paper_rows[name][variant];
+        for (const auto& metric : row.second) {
+          const std::string metric_name = metric.first.as<std::string>();
+          if (metric_name == "from")
+            paper_row.from = r.scalar<std::string>(metric.second, key + ".from");
+          else
+            paper_row.metrics[metric_name] = r.scalar<double>(metric.second, key + "." + metric_name);
+        }
       }
+    }
+  }
+  if (root["tradeoffs"]) {
+    if (!root["tradeoffs"].IsSequence()) r.fail(root["tradeoffs"], "tradeoffs", "expected a list of {x, y}");
+    for (size_t i = 0; i < root["tradeoffs"].size(); ++i) {
+      const YAML::Node figure = root["tradeoffs"][i];
+      const std::string key = "tradeoffs[" + std::to_string(i) + "]";
+      r.require_keys(figure, key, {"x", "y"});
+      const auto axis = [&](const char* name, std::string& protocol, std::string& metric) {
+        if (!figure[name]) r.fail(figure, key + "." + name, "expected protocol.metric");
+        const std::string text = r.scalar<std::string>(figure[name], key + "." + name);
+        const size_t dot = text.find('.');
+        protocol = text.substr(0, dot);
+        if (dot == std::string::npos || dot + 1 == text.size() ||
+            std::find(sweep.protocols.begin(), sweep.protocols.end(), protocol) == sweep.protocols.end())
+          r.fail(figure[name], key + "." + name, "'" + text + "' is not protocol.metric of one of the sweep's protocols");
+        metric = text.substr(dot + 1);
+      };
+      TradeOff t;
+      axis("x", t.x_protocol, t.x_metric);
+      axis("y", t.y_protocol, t.y_metric);
+      sweep.tradeoffs.push_back(std::move(t));
     }
   }
   if (root["slurm"]) sweep.slurm_options = r.names(root["slurm"], "slurm", {});

@@ -17,8 +17,11 @@
 //   report:                          # columns per protocol, in the paper table's order
 //     t2m: [fid, r_precision_top1, mm_dist]
 //   paper:                           # the paper's own numbers, per protocol and variant
-//     source: MotionStream paper, Table 4
-//     t2m: {R=1: {fid: 0.102}}
+//     source: MotionStream paper (HumanML3D test set)     # the document they are read from
+//     t2m:                           # each row names its table and row there
+//       R=1: {from: "Table 4, row Baseline", fid: 0.077}
+//   tradeoffs:                       # figures of one metric against another, a point per variant
+//     - {x: composition.peak_jerk, y: t2m.fid}
 //   slurm: [--partition=gpu, --gres=gpu:1, --time=48:00:00]   # extra #SBATCH lines
 //
 // Every key is checked: an unknown one, a wrong type, an unknown stage or protocol,
@@ -46,6 +49,11 @@ struct SyntheticData {
   int64_t clips = 0, sequences = 0;  // clips 0: no synthetic data, data.root as configured
 };
 
+// A trade-off figure: each variant's `y` metric against its `x` metric (protocol.metric).
+struct TradeOff {
+  std::string x_protocol, x_metric, y_protocol, y_metric;
+};
+
 struct Sweep {
   std::filesystem::path file;     // the sweep file
   std::string name;               // its stem
@@ -58,9 +66,13 @@ struct Sweep {
   std::string split = "test";
   std::vector<Variant> variants;
   std::map<std::string, std::vector<std::string>> report_columns;  // protocol -> metrics
-  std::string paper_source;
-  // protocol -> variant -> metric -> value
-  std::map<std::string, std::map<std::string, std::map<std::string, double>>> paper_rows;
+  std::string paper_source;  // the document the paper rows are read from
+  struct PaperRow {
+    std::string from;                       // its table and row in paper_source
+    std::map<std::string, double> metrics;  // metric -> value
+  };
+  std::map<std::string, std::map<std::string, PaperRow>> paper_rows;  // protocol -> variant -> row
+  std::vector<TradeOff> tradeoffs;
   std::vector<std::string> slurm_options;
 };
 

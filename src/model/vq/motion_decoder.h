@@ -1,5 +1,5 @@
 // Causal motion decoder: latents (B, T', code_dim) -> features (B, F·T', input_dim), with
-// F = stride^down_t frames per latent (4 in the paper).
+// F = stride^down_t frames per latent (4 by default, see tokenizer.h).
 // 1x1 projection code_dim -> width, conv(k3)+ReLU, down_t x [ResNet1D -> nearest x stride
 // upsampling -> causal conv(k3)], conv(k3)+ReLU, conv(k3) -> input_dim.
 // Every conv is stride 1 and causal, so frames F·t..F·t+F−1 come out as soon as latent t

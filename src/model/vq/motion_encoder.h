@@ -1,5 +1,5 @@
 // Causal motion encoder: features (B, T, input_dim) -> latents (B, T / F, code_dim), F =
-// stride^down_t frames per latent (4 in the paper).
+// stride^down_t frames per latent (4 by default, see tokenizer.h).
 // Conv(k3)+ReLU, down_t x [strided causal conv (k = 2·stride) -> ResNet1D], conv(k3),
 // then a 1x1 projection down to the code dimension. Latent t sees frames <= 4t+3 only.
 #pragma once

@@ -1,5 +1,6 @@
 // The causal RVQ-VAE motion tokenizer (paper §3.1): encoder -> residual VQ ->
-// decoder, every conv causal, F = stride^down_t frames per token (4 in the paper).
+// decoder, every conv causal, F = stride^down_t frames per token (4 by default: MoMask's
+// and T2M-GPT's down_t 2 and stride 2; the paper gives no rate).
 // Features are time-major (B, T, D) and already normalised; token indices are
 // (B, num_quantizers, T / F), int64.
 #pragma once
