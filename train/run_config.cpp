@@ -20,7 +20,8 @@ void declare(RunConfig& c, const OptionDeclarations& d) {
                "bfloat16.");
   d.add_choice("kernels", &c.kernels, kernels::kKernelChoices,
                "The hand-written CPU kernels: auto (where the build and the CPU support them), reference (LibTorch's "
-               "operators only) or cpu (as auto; an error on a CPU without AVX-512 BF16): docs/performance.md, "
+               "operators only) or cpu (as auto; an error where they cannot run: a CPU without AVX-512 BF16, a build "
+               "without oneDNN 2): docs/performance.md, "
                "\"CPU kernels\".");
   d.add("threads", &c.threads,
         "Intra-op CPU threads (and OpenBLAS's). More pay for paper-size models, hardly for the tiny ones: "

@@ -22,6 +22,10 @@ void use_kernels(Kernels choice, [[maybe_unused]] const std::vector<KernelHook>&
 #if MS_HAVE_KERNELS
   if (choice == Kernels::kCpu && !FewRowMatmul::cpu_has_instructions())
     throw UsageError("kernels: cpu: this CPU has no AVX-512 BF16, which the few-row kernels need; use auto or reference");
+  // The few-row kernels run on weights packed through oneDNN's, which this build may lack.
+  if (choice == Kernels::kCpu && !PackedMatmul::available())
+    throw UsageError("kernels: cpu: this build packs no weights (its kernels are written for the system oneDNN 2 "
+                     "beside the system LibTorch: docs/install.md); use auto or reference");
   chosen = choice;
   leave_to_reference(left_to_reference);
   model::use_backend(choice == Kernels::kReference ? model::reference_backend() : cpu_backend());
@@ -38,7 +42,8 @@ bool kernels_enabled() { return MS_HAVE_KERNELS && chosen != Kernels::kReference
 
 KernelSupport kernel_support() {
 #if MS_HAVE_KERNELS
-  return {true, PackedMatmul::available(), FewRowMatmul::supported()};
+  // The few-row kernels read weights packed by PackedMatmul: without oneDNN none run.
+  return {true, PackedMatmul::available(), PackedMatmul::available() && FewRowMatmul::supported()};
 #else
   return {};
 #endif

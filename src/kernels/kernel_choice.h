@@ -37,7 +37,7 @@ bool kernels_enabled();
 struct KernelSupport {
   bool built = false;            // configured with MS_KERNELS=ON (the default)
   bool onednn_products = false;  // oneDNN-packed products (kernels/onednn_kernels.h)
-  bool few_row_kernels = false;  // AVX-512 BF16 few-row kernels (kernels/few_row_matmul.h)
+  bool few_row_kernels = false;  // AVX-512 BF16 few-row kernels (kernels/few_row_matmul.h), on oneDNN-packed weights
 };
 KernelSupport kernel_support();
 

@@ -9,8 +9,9 @@ namespace ms::kernels {
 
 // auto: each kernel where this build and this CPU support it. reference: none of them,
 // LibTorch's operators only: the plain path, on every device and LibTorch, that the
-// parity tests compare the kernels against. cpu: as auto, and an error where this CPU
-// cannot run the few-row kernels (AVX-512 BF16), for runs that must not silently fall back.
+// parity tests compare the kernels against. cpu: as auto, and an error where the few-row
+// kernels cannot run (a CPU without AVX-512 BF16, a build without oneDNN 2's packed
+// weights), for runs that must not silently fall back.
 enum class Kernels { kAuto, kReference, kCpu };
 // The names configs use.
 inline const std::vector<std::pair<std::string, Kernels>> kKernelChoices = {

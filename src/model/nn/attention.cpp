@@ -71,11 +71,15 @@ torch::Tensor MultiheadAttentionImpl::combine(const torch::Tensor& q, const KeyV
   const bool records_gradient = torch::GradMode::is_enabled() && (q.requires_grad() || in_proj_weight.requires_grad());
   if (!dropout_active && !records_gradient)
     if (const torch::Tensor merged = backend().attend(q, kv, bias, scale); merged.defined()) return project_out(merged);
-  // LibTorch's own fused attention where it has one (2.1 on), else the products below.
-  if (const torch::Tensor fused =
-          compat::fused_attention(q, kv.keys, kv.values, bias, dropout_active ? options.dropout() : 0.0, scale);
-      fused.defined())
-    return project_out(fused.transpose(1, 2).reshape({b, t, w}));
+  // LibTorch's own fused attention where it has one (2.1 on), else the products below;
+  // the products also for bfloat16 and half on the CPU, where LibTorch 2.6's fused
+  // attention measured slower than they (docs/performance.md, "Tried and not kept").
+  const bool reduced_on_cpu = q.is_cpu() && (q.scalar_type() == torch::kBFloat16 || q.scalar_type() == torch::kHalf);
+  if (!reduced_on_cpu)
+    if (const torch::Tensor fused =
+            compat::fused_attention(q, kv.keys, kv.values, bias, dropout_active ? options.dropout() : 0.0, scale);
+        fused.defined())
+      return project_out(fused.transpose(1, 2).reshape({b, t, w}));
   const torch::Tensor keys_t = as_batch(kv.keys).transpose(1, 2);
   // One product adds the mask while it scales.
   const torch::Tensor scores = bias.defined() ? torch::baddbmm(bias3(), as_batch(q), keys_t, /*beta=*/1.0, /*alpha=*/scale)
