@@ -101,6 +101,15 @@ ms_layer(ms_util src/util)
 target_include_directories(ms_util PUBLIC ${PROJECT_SOURCE_DIR} ${CXXOPTS_INCLUDE_DIR})
 target_link_libraries(ms_util PUBLIC ${TORCH_LIBRARIES} spdlog::spdlog fmt::fmt ZLIB::ZLIB PkgConfig::LIBZIP)
 target_compile_definitions(ms_util PUBLIC ${HDF5_CXX_DEFINITIONS} SPDLOG_FMT_EXTERNAL)
+# The commit being built, which results name (src/util/build_commit.h): written at every
+# build, and only rewritten when it changes.
+set(MS_BUILD_COMMIT_CPP ${PROJECT_BINARY_DIR}/generated/build_commit.cpp)
+add_custom_target(ms_build_commit
+  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DOUT=${MS_BUILD_COMMIT_CPP}
+          -P ${PROJECT_SOURCE_DIR}/cmake/build_commit.cmake
+  BYPRODUCTS ${MS_BUILD_COMMIT_CPP} VERBATIM)
+target_sources(ms_util PRIVATE ${MS_BUILD_COMMIT_CPP})
+add_dependencies(ms_util ms_build_commit)
 target_compile_options(ms_util PUBLIC $<TARGET_PROPERTY:PkgConfig::RE2,INTERFACE_COMPILE_OPTIONS>
   $<TARGET_PROPERTY:PkgConfig::UTF8PROC,INTERFACE_COMPILE_OPTIONS>)
 # Debian's LibTorch multiplies through libblas.so.3, which the system's alternatives point at

@@ -8,6 +8,7 @@
 #include <numeric>
 #include <stdexcept>
 
+#include "src/util/build_commit.h"
 #include "src/util/error.h"
 #include "src/util/files.h"
 #include "src/util/compute_settings.h"
@@ -185,7 +186,7 @@ ProtocolReport RepeatedMetrics::report(int64_t samples) const {
 }
 
 std::string write_report(const ProtocolReport& report, const std::filesystem::path& dir, const std::string& name) {
-  nlohmann::json j = {{"repeats", report.repeats}, {"samples", report.samples}};
+  nlohmann::json j = {{"repeats", report.repeats}, {"samples", report.samples}, {"commit", build_commit()}};
   for (const auto& [row, metrics] : {std::pair{"generated", &report.generated}, std::pair{"real", &report.real}})
     for (const auto& [k, v] : *metrics) j[row][k] = {{"mean", v.mean}, {"ci95", v.ci95}};
   std::vector<std::string> keys;

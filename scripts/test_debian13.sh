@@ -120,14 +120,20 @@ in_root id builder > /dev/null 2>&1 || in_root useradd --create-home --shell /bi
 home=/home/builder
 tree=$home/motionstream
 mkdir -p "$root$tree"
-# A file the tree no longer has must not linger from the last run; the builds and the
-# browser tests' node modules stay.
-modules=$root$tree/tests/browser/node_modules
-[ ! -d "$modules" ] || mv "$modules" "$root$home/node_modules.kept"
-find "$root$tree" -mindepth 1 -maxdepth 1 ! -name 'build-debian13-*' -exec rm -rf {} +
+# Into the root's tree: new and changed files, stamped with the time of this copy so that
+# the build there sees them changed (a copy keeping their own times could be older than
+# objects built since, and leave those stale); unchanged files untouched; files the tree
+# no longer has removed. The builds and the browser tests' node modules stay.
+stage=$root$home/tree.new
+rm -rf "$stage" && mkdir -p "$stage"
 git ls-files -z --cached --others --exclude-standard | while IFS= read -r -d '' f; do [ -e "$f" ] && printf '%s\0' "$f"; done |
-  tar --null -T - -cf - | tar -C "$root$tree" -xf -
-[ ! -d "$root$home/node_modules.kept" ] || { mkdir -p "$(dirname "$modules")" && mv "$root$home/node_modules.kept" "$modules"; }
+  tar --null -T - -cf - | tar -C "$stage" -xf -
+(cd "$stage" && find . -type f -print0) | while IFS= read -r -d '' f; do
+  cmp -s "$stage/$f" "$root$tree/$f" || { mkdir -p "$(dirname "$root$tree/$f")" && cp "$stage/$f" "$root$tree/$f"; }
+done
+(cd "$root$tree" && find . \( -path './build-debian13-*' -o -path ./tests/browser/node_modules \) -prune -o -type f -print0) |
+  while IFS= read -r -d '' f; do [ -e "$stage/$f" ] || rm -f "$root$tree/$f"; done
+rm -rf "$stage"
 in_root chown -R builder:builder "$tree"
 as_builder() {
   chroot --userspec=builder:builder "$root" /usr/bin/env -i PATH=/usr/bin:/bin HOME=$home LANG=C.UTF-8 \

@@ -293,11 +293,12 @@ TEST(SweepLocal, ASweepSharingTheRunRootWaitsForTheJobAnotherRunsThenSkipsIt) {
   for (const auto& j : jobs) EXPECT_EQ(j.state, Job::State::kDone) << j.id;
 }
 
-void write_eval(const fs::path& run_dir, double fid, double top1) {
-  const nlohmann::json j = {{"repeats", 2},
+void write_eval(const fs::path& run_dir, double fid, double top1, const std::string& commit = "") {
+  nlohmann::json j = {{"repeats", 2},
                             {"samples", 32},
                             {"generated", {{"fid", {{"mean", fid}, {"ci95", 0.5}}}, {"r_precision_top1", {{"mean", top1}, {"ci95", 0.01}}}}},
                             {"real", {{"r_precision_top1", {{"mean", 0.6}, {"ci95", 0.0}}}}}};
+  if (!commit.empty()) j["commit"] = commit;
   fs::create_directories(run_dir / "eval");
   std::ofstream(run_dir / "eval" / "t2m.json") << j.dump();
 }
@@ -377,6 +378,8 @@ TEST(SweepReport, MeanAndIntervalAcrossSeedsBesideThePaper) {
          "{\"split\":\"train\",\"step\":50,\"loss\":3.5}\n"
          "{\"split\":\"val\",\"step\":50,\"val_loss\":2.5,\"selected_by\":\"val_loss\"}\n";
   const Report report = sweep_report(sweep, sweep.seeds);
+  // The evaluations here recorded no commit (as those before commits were recorded).
+  EXPECT_NE(report.markdown.find("The evaluations do not record the commit of their binary."), std::string::npos);
   // full: mean 2.0, population σ 1.0, 1.96·1/√2 = 1.386.
   EXPECT_NE(report.markdown.find("| ours: full | 2.000 ± 1.386 | 0.450 ± 0.069 |"), std::string::npos)
       << report.markdown;
@@ -417,9 +420,12 @@ TEST(SweepReport, PairedDifferencesUseStudentT) {
   const Sweep sweep = load_sweep(write_sweep(dir));
   write_eval(dir / "runs" / "full" / "seed1", 10.0, 0.40);
   write_eval(dir / "runs" / "full" / "seed2", 20.0, 0.50);
-  write_eval(dir / "runs" / "R1" / "seed1", 11.0, 0.30);  // worse by 1 and 2 in the two seeds
-  write_eval(dir / "runs" / "R1" / "seed2", 22.0, 0.40);  // top-1 lower by 0.1 in both
+  write_eval(dir / "runs" / "R1" / "seed1", 11.0, 0.30, "fedcba987654");  // worse by 1 and 2 in the two seeds
+  write_eval(dir / "runs" / "R1" / "seed2", 22.0, 0.40, "fedcba987654");  // top-1 lower by 0.1 in both
   const Report report = sweep_report(sweep, sweep.seeds);
+  EXPECT_NE(report.markdown.find("Evaluations made by the binaries of several commits: fedcba987654 (2 evaluations); "
+                                 "not recorded (2 evaluations)."),
+            std::string::npos) << report.markdown;
   // FID: mean 1.5, s = 0.707, 12.706 · 0.707 / √2 = 6.353: the interval holds 0. Top-1:
   // both -0.1, s = 0: the interval excludes 0.
   EXPECT_NE(report.markdown.find("| R1 − full | +1.500 ± 6.353 | -0.100 ± 0.000 * |"), std::string::npos)
@@ -438,10 +444,12 @@ TEST(SweepReport, TradeOffsPlotEachVariantsMeanAndIntervalOfOneMetricAgainstAnot
   ASSERT_EQ(sweep.tradeoffs.size(), 1u);
   EXPECT_EQ(sweep.tradeoffs[0].x_protocol + " " + sweep.tradeoffs[0].x_metric, "t2m fid");
   EXPECT_EQ(sweep.tradeoffs[0].y_metric, "r_precision_top1");
-  write_eval(dir / "runs" / "full" / "seed1", 1.0, 0.40);
-  write_eval(dir / "runs" / "full" / "seed2", 3.0, 0.50);
-  write_eval(dir / "runs" / "R1" / "seed1", 2.0, 0.45);  // nomem has no run: no point
+  write_eval(dir / "runs" / "full" / "seed1", 1.0, 0.40, "0123456789ab");
+  write_eval(dir / "runs" / "full" / "seed2", 3.0, 0.50, "0123456789ab");
+  write_eval(dir / "runs" / "R1" / "seed1", 2.0, 0.45, "0123456789ab");  // nomem has no run: no point
   const Report report = sweep_report(sweep, sweep.seeds);
+  // The report names the binary its evaluations came from.
+  EXPECT_NE(report.markdown.find("\nEvaluations made by the binary of commit 0123456789ab.\n"), std::string::npos);
   const std::string name = "exp_t2m_r_precision_top1_vs_t2m_fid.svg";
   const auto figure = std::find_if(report.figures.begin(), report.figures.end(), [&](const auto& f) { return f.first == name; });
   ASSERT_NE(figure, report.figures.end());

@@ -8,15 +8,32 @@
 
 #include <algorithm>
 #include <fstream>
+#include <regex>
 #include <nlohmann/json.hpp>
 #include <set>
 
-#include "train/run_config.h"
+#include "src/util/build_commit.h"
 #include "src/util/error.h"
+#include "src/util/files.h"
 #include "tests/test_support.h"
+#include "train/run_config.h"
 
 namespace ms::eval {
 namespace {
+
+// A protocol's JSON names the commit of the binary that wrote it, which sweep reports print.
+TEST(T2mProtocolReport, NamesTheCommitOfItsBinary) {
+  EXPECT_TRUE(std::regex_match(std::string(build_commit()), std::regex("[0-9a-f]{12}\\+?|unknown"))) << build_commit();
+  test::ScratchDir dir("t2m_report");
+  ProtocolReport report;
+  report.repeats = 2;
+  report.samples = 32;
+  report.generated["fid"] = {1.5, 0.25};
+  write_report(report, dir.path(), "t2m");
+  const auto json = nlohmann::json::parse(read_file(dir / "t2m.json"));
+  EXPECT_EQ(json["commit"], build_commit());
+  EXPECT_DOUBLE_EQ(json["generated"]["fid"]["mean"].get<double>(), 1.5);
+}
 
 TEST(T2mProtocolCrop, WholeUnitsOneShorterAThirdOfTheTime) {
   std::mt19937_64 rng(7);

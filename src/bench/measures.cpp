@@ -7,6 +7,7 @@
 #include <cstdlib>
 
 #include "src/kernels/kernel_choice.h"
+#include "src/util/build_commit.h"
 #include "src/util/choice_names.h"
 #include "train/distributed.h"
 
@@ -36,7 +37,8 @@ nlohmann::json thread_environment() {
 
 nlohmann::json build_facts() {
   const kernels::KernelSupport support = kernels::kernel_support();
-  return {{"libtorch", TORCH_VERSION},
+  return {{"commit", build_commit()},
+          {"libtorch", TORCH_VERSION},
           {"kernels", *choice_name(kernels::kKernelChoices, kernels::kernels_in_use())},
           {"kernels_built", support.built},
           {"onednn_kernels", support.onednn_products},

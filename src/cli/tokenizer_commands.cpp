@@ -10,6 +10,7 @@
 #include "src/data/packed.h"
 #include "src/runtime/model_factory.h"
 #include "src/runtime/trained_run.h"
+#include "src/util/build_commit.h"
 #include "src/util/error.h"
 #include "src/util/files.h"
 #include "train/tokenizer_stage.h"
@@ -36,7 +37,7 @@ int run_eval_reconstruction(int argc, char** argv) {
   const std::string split = args["split"].as<std::string>();
   const auto items = data::training_items(dataset, split, c.data);
   const auto metrics = eval::reconstruction_metrics(tokenizer, dataset, normalizer, items, device);
-  nlohmann::json report = {{"split", split}, {"checkpoint", checkpoint.string()}};
+  nlohmann::json report = {{"split", split}, {"checkpoint", checkpoint.string()}, {"commit", build_commit()}};
   for (const auto& [name, value] : metrics) report[name] = value;
   // FID of the round trip, when an evaluator is available (eval.evaluator or RUN_DIR/evaluator).
   try {

@@ -57,6 +57,36 @@ std::optional<eval::MeanCi> summarise(const std::vector<Metrics>& runs, const st
   return means.size() > 1 ? eval::mean_ci(means) : eval::MeanCi{means[0], ci};
 }
 
+// The commit of the binary that wrote an evaluation ("" where the file has none).
+std::string commit_of(const fs::path& file) {
+  if (!fs::exists(file)) return "";
+  const auto j = nlohmann::json::parse(read_file(file), nullptr, false);
+  return j.is_object() && j.contains("commit") && j["commit"].is_string() ? j["commit"].get<std::string>() : "";
+}
+
+// "Evaluations made at commit C." or, for several binaries, each commit with its count.
+std::string commits_line(const Sweep& sweep, const std::vector<int64_t>& seeds) {
+  std::map<std::string, int> commits;
+  int evaluations = 0;
+  for (const auto& protocol : sweep.protocols)
+    for (const auto& v : sweep.variants)
+      for (int64_t seed : seeds) {
+        const fs::path file = variant_run_dir(sweep, v, seed) / "eval" / (protocol + ".json");
+        if (!fs::exists(file)) continue;
+        ++evaluations;
+        const std::string commit = commit_of(file);
+        ++commits[commit.empty() ? "not recorded" : commit];
+      }
+  if (evaluations == 0) return "";
+  if (commits.size() == 1)
+    return commits.count("not recorded") ? "The evaluations do not record the commit of their binary.\n"
+                                         : "Evaluations made by the binary of commit " + commits.begin()->first + ".\n";
+  std::string line = "Evaluations made by the binaries of several commits:";
+  for (const auto& [commit, n] : commits) line += fmt::format(" {} ({} evaluations);", commit, n);
+  line.back() = '.';
+  return line + "\n";
+}
+
 std::string cell(double mean, double ci) {
   return ci > 0 ? fmt::format("{:.3f} ± {:.3f}", mean, ci) : fmt::format("{:.3f}", mean);
 }
@@ -174,6 +204,7 @@ Report sweep_report(const Sweep& sweep, const std::vector<int64_t>& seeds) {
                     "interval over its repetitions). Paper rows: " +
                     (sweep.paper_source.empty() ? "none" : "from " + sweep.paper_source + ", each named under its table") +
                     ".\n";
+  if (const std::string commits = commits_line(sweep, seeds); !commits.empty()) report.markdown += "\n" + commits;
   report.csv = "protocol,row,variant,metric,mean,ci95,seeds\n";
   for (const auto& protocol : sweep.protocols) {
     const auto file_of = [&](const Variant& v, int64_t seed) {
