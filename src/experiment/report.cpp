@@ -93,89 +93,84 @@ std::string cell(double mean, double ci) {
 
 const char* kColours[] = {"#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf", "#8c564b", "#e377c2"};
 
+// A chart's page and axes: `x_ends` written under the x axis's ends, y's ends beside the
+// y axis, the labels; px and py map values into the plot.
+struct Chart {
+  double width, height, left, right, top, bottom;
+  double x0, x1, y0, y1;
+  double px(double x) const { return left + (x - x0) / (x1 - x0) * (width - left - right); }
+  double py(double y) const { return height - bottom - (y - y0) / (y1 - y0) * (height - top - bottom); }
+  std::string frame(const std::string& title, const std::pair<std::string, std::string>& x_ends,
+                    const std::string& x_label, const std::string& y_label) const {
+    std::string svg = fmt::format(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{0}\" height=\"{1}\" viewBox=\"0 0 {0} {1}\" "
+        "font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"{0}\" height=\"{1}\" fill=\"white\"/>\n"
+        "<text x=\"{2}\" y=\"18\" font-size=\"14\">{3}</text>\n",
+        width, height, left, title);
+    svg += fmt::format("<line x1=\"{0}\" y1=\"{1}\" x2=\"{2}\" y2=\"{1}\" stroke=\"black\"/>\n", left, height - bottom,
+                       width - right);
+    svg += fmt::format("<line x1=\"{0}\" y1=\"{1}\" x2=\"{0}\" y2=\"{2}\" stroke=\"black\"/>\n", left, top,
+                       height - bottom);
+    svg += fmt::format("<text x=\"{}\" y=\"{}\">{}</text><text x=\"{}\" y=\"{}\" text-anchor=\"end\">{}</text>\n", left,
+                       height - bottom + 16, x_ends.first, width - right, height - bottom + 16, x_ends.second);
+    svg += fmt::format("<text x=\"{}\" y=\"{}\" text-anchor=\"end\">{:.4g}</text><text x=\"{}\" y=\"{}\" "
+                       "text-anchor=\"end\">{:.4g}</text>\n",
+                       left - 4, height - bottom, y0, left - 4, top + 10, y1);
+    svg += fmt::format("<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">{}</text>\n", (left + width - right) / 2,
+                       height - 8, x_label);
+    svg += fmt::format("<text x=\"14\" y=\"{0}\" transform=\"rotate(-90 14 {0})\" text-anchor=\"middle\">{1}</text>\n",
+                       (top + height - bottom) / 2, y_label);
+    return svg;
+  }
+};
+
 }  // namespace
 
 std::string line_chart_svg(const std::string& title, const std::string& y_label, const std::vector<Series>& series) {
-  const double width = 640, height = 360, left = 70, right = 170, top = 30, bottom = 45;
-  double x0 = std::numeric_limits<double>::max(), x1 = -x0, y0 = x0, y1 = -x0;
+  Chart c{640, 360, 70, 170, 30, 45, std::numeric_limits<double>::max(), -std::numeric_limits<double>::max(),
+          std::numeric_limits<double>::max(), -std::numeric_limits<double>::max()};
   for (const auto& s : series)
     for (const auto& [x, y] : s.points) {
-      x0 = std::min(x0, x), x1 = std::max(x1, x), y0 = std::min(y0, y), y1 = std::max(y1, y);
+      c.x0 = std::min(c.x0, x), c.x1 = std::max(c.x1, x), c.y0 = std::min(c.y0, y), c.y1 = std::max(c.y1, y);
     }
-  if (x0 > x1) x0 = 0, x1 = 1, y0 = 0, y1 = 1;  // no points: empty axes
-  if (x1 == x0) x1 = x0 + 1;
-  if (y1 == y0) y1 = y0 + 1;
-  const auto px = [&](double x) { return left + (x - x0) / (x1 - x0) * (width - left - right); };
-  const auto py = [&](double y) { return height - bottom - (y - y0) / (y1 - y0) * (height - top - bottom); };
-  std::string svg = fmt::format(
-      "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{0}\" height=\"{1}\" viewBox=\"0 0 {0} {1}\" "
-      "font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"{0}\" height=\"{1}\" fill=\"white\"/>\n"
-      "<text x=\"{2}\" y=\"18\" font-size=\"14\">{3}</text>\n",
-      width, height, left, title);
-  svg += fmt::format("<line x1=\"{0}\" y1=\"{1}\" x2=\"{2}\" y2=\"{1}\" stroke=\"black\"/>\n", left, height - bottom,
-                     width - right);
-  svg += fmt::format("<line x1=\"{0}\" y1=\"{1}\" x2=\"{0}\" y2=\"{2}\" stroke=\"black\"/>\n", left, top, height - bottom);
-  svg += fmt::format("<text x=\"{}\" y=\"{}\">{:g}</text><text x=\"{}\" y=\"{}\" text-anchor=\"end\">{:g}</text>\n", left,
-                     height - bottom + 16, x0, width - right, height - bottom + 16, x1);
-  svg += fmt::format("<text x=\"{}\" y=\"{}\" text-anchor=\"end\">{:.4g}</text><text x=\"{}\" y=\"{}\" "
-                     "text-anchor=\"end\">{:.4g}</text>\n",
-                     left - 4, height - bottom, y0, left - 4, top + 10, y1);
-  svg += fmt::format("<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">step</text>\n", (left + width - right) / 2,
-                     height - 8);
-  svg += fmt::format("<text x=\"14\" y=\"{0}\" transform=\"rotate(-90 14 {0})\" text-anchor=\"middle\">{1}</text>\n",
-                     (top + height - bottom) / 2, y_label);
+  if (c.x0 > c.x1) c.x0 = 0, c.x1 = 1, c.y0 = 0, c.y1 = 1;  // no points: empty axes
+  if (c.x1 == c.x0) c.x1 = c.x0 + 1;
+  if (c.y1 == c.y0) c.y1 = c.y0 + 1;
+  std::string svg = c.frame(title, {fmt::format("{:g}", c.x0), fmt::format("{:g}", c.x1)}, "step", y_label);
   for (size_t i = 0; i < series.size(); ++i) {
     const char* colour = kColours[i % (sizeof(kColours) / sizeof(kColours[0]))];
     std::string points;
-    for (const auto& [x, y] : series[i].points) points += fmt::format("{:.1f},{:.1f} ", px(x), py(y));
+    for (const auto& [x, y] : series[i].points) points += fmt::format("{:.1f},{:.1f} ", c.px(x), c.py(y));
     svg += fmt::format("<polyline fill=\"none\" stroke=\"{}\" stroke-width=\"1.5\" points=\"{}\"/>\n", colour, points);
-    const double ly = top + 14 + 18.0 * static_cast<double>(i);
+    const double ly = c.top + 14 + 18.0 * static_cast<double>(i), legend = c.width - c.right;
     svg += fmt::format("<line x1=\"{0}\" y1=\"{1}\" x2=\"{2}\" y2=\"{1}\" stroke=\"{3}\" stroke-width=\"3\"/>"
                        "<text x=\"{4}\" y=\"{5}\">{6}</text>\n",
-                       width - right + 10, ly, width - right + 30, colour, width - right + 36, ly + 4, series[i].name);
+                       legend + 10, ly, legend + 30, colour, legend + 36, ly + 4, series[i].name);
   }
   return svg + "</svg>\n";
 }
 
 std::string scatter_svg(const std::string& title, const std::string& x_label, const std::string& y_label,
                         const std::vector<ScatterPoint>& points) {
-  const double width = 640, height = 400, left = 70, right = 30, top = 30, bottom = 50;
-  double x0 = std::numeric_limits<double>::max(), x1 = -x0, y0 = x0, y1 = -x0;
+  Chart c{640, 400, 70, 30, 30, 50, std::numeric_limits<double>::max(), -std::numeric_limits<double>::max(),
+          std::numeric_limits<double>::max(), -std::numeric_limits<double>::max()};
   for (const auto& p : points) {
-    x0 = std::min(x0, p.x - p.x_ci), x1 = std::max(x1, p.x + p.x_ci);
-    y0 = std::min(y0, p.y - p.y_ci), y1 = std::max(y1, p.y + p.y_ci);
+    c.x0 = std::min(c.x0, p.x - p.x_ci), c.x1 = std::max(c.x1, p.x + p.x_ci);
+    c.y0 = std::min(c.y0, p.y - p.y_ci), c.y1 = std::max(c.y1, p.y + p.y_ci);
   }
-  if (x0 > x1) x0 = 0, x1 = 1, y0 = 0, y1 = 1;  // no points: empty axes
+  if (c.x0 > c.x1) c.x0 = 0, c.x1 = 1, c.y0 = 0, c.y1 = 1;  // no points: empty axes
   // A margin of a tenth of each range, so no point sits on an axis.
-  const double dx = x1 > x0 ? (x1 - x0) / 10 : 0.5, dy = y1 > y0 ? (y1 - y0) / 10 : 0.5;
-  x0 -= dx, x1 += dx, y0 -= dy, y1 += dy;
-  const auto px = [&](double x) { return left + (x - x0) / (x1 - x0) * (width - left - right); };
-  const auto py = [&](double y) { return height - bottom - (y - y0) / (y1 - y0) * (height - top - bottom); };
-  std::string svg = fmt::format(
-      "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{0}\" height=\"{1}\" viewBox=\"0 0 {0} {1}\" "
-      "font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"{0}\" height=\"{1}\" fill=\"white\"/>\n"
-      "<text x=\"{2}\" y=\"18\" font-size=\"14\">{3}</text>\n",
-      width, height, left, title);
-  svg += fmt::format("<line x1=\"{0}\" y1=\"{1}\" x2=\"{2}\" y2=\"{1}\" stroke=\"black\"/>\n", left, height - bottom,
-                     width - right);
-  svg += fmt::format("<line x1=\"{0}\" y1=\"{1}\" x2=\"{0}\" y2=\"{2}\" stroke=\"black\"/>\n", left, top, height - bottom);
-  svg += fmt::format("<text x=\"{}\" y=\"{}\">{:.4g}</text><text x=\"{}\" y=\"{}\" text-anchor=\"end\">{:.4g}</text>\n",
-                     left, height - bottom + 16, x0, width - right, height - bottom + 16, x1);
-  svg += fmt::format("<text x=\"{}\" y=\"{}\" text-anchor=\"end\">{:.4g}</text><text x=\"{}\" y=\"{}\" "
-                     "text-anchor=\"end\">{:.4g}</text>\n",
-                     left - 4, height - bottom, y0, left - 4, top + 10, y1);
-  svg += fmt::format("<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">{}</text>\n", (left + width - right) / 2,
-                     height - 12, x_label);
-  svg += fmt::format("<text x=\"14\" y=\"{0}\" transform=\"rotate(-90 14 {0})\" text-anchor=\"middle\">{1}</text>\n",
-                     (top + height - bottom) / 2, y_label);
+  const double dx = c.x1 > c.x0 ? (c.x1 - c.x0) / 10 : 0.5, dy = c.y1 > c.y0 ? (c.y1 - c.y0) / 10 : 0.5;
+  c.x0 -= dx, c.x1 += dx, c.y0 -= dy, c.y1 += dy;
+  std::string svg = c.frame(title, {fmt::format("{:.4g}", c.x0), fmt::format("{:.4g}", c.x1)}, x_label, y_label);
   for (size_t i = 0; i < points.size(); ++i) {
     const ScatterPoint& p = points[i];
     const char* colour = kColours[i % (sizeof(kColours) / sizeof(kColours[0]))];
-    const double cx = px(p.x), cy = py(p.y);
+    const double cx = c.px(p.x), cy = c.py(p.y);
     svg += fmt::format("<g class=\"point\"><line x1=\"{:.1f}\" y1=\"{:.1f}\" x2=\"{:.1f}\" y2=\"{:.1f}\" stroke=\"{}\"/>",
-                       px(p.x - p.x_ci), cy, px(p.x + p.x_ci), cy, colour);
+                       c.px(p.x - p.x_ci), cy, c.px(p.x + p.x_ci), cy, colour);
     svg += fmt::format("<line x1=\"{:.1f}\" y1=\"{:.1f}\" x2=\"{:.1f}\" y2=\"{:.1f}\" stroke=\"{}\"/>", cx,
-                       py(p.y - p.y_ci), cx, py(p.y + p.y_ci), colour);
+                       c.py(p.y - p.y_ci), cx, c.py(p.y + p.y_ci), colour);
     svg += fmt::format("<circle cx=\"{:.1f}\" cy=\"{:.1f}\" r=\"4\" fill=\"{}\"/>", cx, cy, colour);
     svg += fmt::format("<text x=\"{:.1f}\" y=\"{:.1f}\">{}</text></g>\n", cx + 6, cy - 6, p.name);
   }
