@@ -12,7 +12,7 @@
 #include <thread>
 
 #include "src/kernels/few_row_matmul.h"
-#include "src/kernels/onednn_kernels.h"
+#include "src/kernels/kernel_choice.h"
 #include "src/model/nn/precision.h"
 
 #if defined(_OPENMP)
@@ -188,11 +188,10 @@ void run_with_kernel_team(const std::function<void()>& span) {
 }
 
 void run_few_row_work(const at::Tensor& states, int64_t rows, const std::function<void()>& work) {
-  // Packed weights serve forward passes that record no gradient (cpu_backend.h); without
-  // oneDNN nothing is packed, no few-row kernel runs, and a team would only leave
-  // LibTorch's operators one thread.
-  if (!c10::GradMode::is_enabled() && states.is_cpu() && rows <= FewRowMatmul::kMaxRows && FewRowMatmul::supported() &&
-      PackedMatmul::available() && model::products_in_bfloat16(states))
+  // Packed weights serve forward passes that record no gradient (cpu_backend.h); where
+  // the few-row products cannot run, a team would only leave LibTorch's operators one thread.
+  if (!c10::GradMode::is_enabled() && states.is_cpu() && rows <= FewRowMatmul::kMaxRows &&
+      kernel_support().few_row_kernels && model::products_in_bfloat16(states))
     run_with_kernel_team(work);
   else
     work();

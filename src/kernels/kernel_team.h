@@ -27,7 +27,7 @@ namespace ms::kernels {
 void run_with_kernel_team(const std::function<void()>& span);
 
 // Runs `work` on a kernel team where every product in it takes the few-row kernels: at
-// most FewRowMatmul::kMaxRows `rows`, on a CPU with AVX-512 BF16, in bfloat16, recording
+// most FewRowMatmul::kMaxRows `rows`, where they run (kernel_support()), in bfloat16, recording
 // no gradient (`states` is one of the work's float32 tensors, for its device and
 // autocast). Else runs it as it is: larger products run on oneDNN or LibTorch, which
 // would take one thread inside a team.
