@@ -35,6 +35,7 @@ class BvhWriter {
   void append(const motion::JointMatrix& joints);
   void flush();
   void finish();
+  GrowingFile::View view() const { return file_.view(); }  // the frames of the last flush()
 
  private:
   struct Hierarchy;

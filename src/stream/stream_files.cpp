@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <stdexcept>
 
 #include "src/util/error.h"
 #include "src/util/files.h"
@@ -40,11 +41,32 @@ void StreamFiles::add(const FrameChunk& chunk) {
   const int64_t window_start = chunk.first_frame + rows - static_cast<int64_t>(viewer_.size());
   while (viewer_segments_.front().end_frame <= window_start) viewer_segments_.pop_front();
 
-  if (chunk.segment_end) {
-    features_->flush();
-    joints_->flush();
-    bvh_->flush();
-  }
+  if (chunk.segment_end) flush();
+}
+
+void StreamFiles::flush() {
+  if (!features_) return;
+  features_->flush();
+  joints_->flush();
+  bvh_->flush();
+}
+
+std::optional<GrowingFile::View> StreamFiles::view(const std::string& name) const {
+  if (!features_) return std::nullopt;
+  if (name == "motion.npy") return features_->view();
+  if (name == "joints.npy") return joints_->view();
+  if (name == "motion.bvh") return bvh_->view();
+  throw std::invalid_argument("StreamFiles::view: no file " + name);
+}
+
+void StreamFiles::write_viewer(const std::filesystem::path& path, const std::string& title) const {
+  const int64_t window_start = frames() - static_cast<int64_t>(viewer_.size());
+  motion::JointMatrix joints(static_cast<Eigen::Index>(viewer_.size()), motion::kJoints * 3);
+  for (size_t r = 0; r < viewer_.size(); ++r) std::copy(viewer_[r].begin(), viewer_[r].end(), joints.row(r).data());
+  std::vector<exporter::Segment> segments;
+  for (const auto& s : viewer_segments_)
+    segments.push_back({s.caption, std::max<int64_t>(0, s.first_frame - window_start), s.end_frame - window_start});
+  exporter::write_html_viewer(path, joints, fps_, segments, title);
 }
 
 void StreamFiles::finish(const std::vector<SegmentTiming>& timings) {
@@ -52,14 +74,7 @@ void StreamFiles::finish(const std::vector<SegmentTiming>& timings) {
   features_->finish();
   joints_->finish();
   bvh_->finish();
-
-  const int64_t window_start = frames() - static_cast<int64_t>(viewer_.size());
-  motion::JointMatrix joints(static_cast<Eigen::Index>(viewer_.size()), motion::kJoints * 3);
-  for (size_t r = 0; r < viewer_.size(); ++r) std::copy(viewer_[r].begin(), viewer_[r].end(), joints.row(r).data());
-  std::vector<exporter::Segment> segments;
-  for (const auto& s : viewer_segments_)
-    segments.push_back({s.caption, std::max<int64_t>(0, s.first_frame - window_start), s.end_frame - window_start});
-  exporter::write_html_viewer(dir_ / "motion.html", joints, fps_, segments, "motionstream");
+  write_viewer(dir_ / "motion.html", "motionstream");
 
   nlohmann::json timing = nlohmann::json::array();
   for (const auto& t : timings)

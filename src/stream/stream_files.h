@@ -23,7 +23,14 @@ class StreamFiles {
  public:
   StreamFiles(const std::filesystem::path& dir, double fps, double viewer_seconds);
   void add(const FrameChunk& chunk);  // the stream's frame callback
+  // Brings the files up to date now (add() does at the end of every instruction).
+  void flush();
   void finish(const std::vector<SegmentTiming>& timings);
+  // While the stream runs: "motion.npy", "joints.npy" or "motion.bvh" as of the last
+  // flush, to read as it grows (no frames yet: nullopt).
+  std::optional<GrowingFile::View> view(const std::string& name) const;
+  // The viewer of the newest `viewer_seconds`, written to `path` now.
+  void write_viewer(const std::filesystem::path& path, const std::string& title) const;
 
   int64_t frames() const { return features_ ? features_->rows() : 0; }
   int64_t segments() const { return segments_seen_; }

@@ -3,6 +3,7 @@
 #include <fcntl.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstdlib>
 #include <cstring>
@@ -140,17 +141,48 @@ GrowingFile::~GrowingFile() {
 fs::path GrowingFile::partial_path() const { return path_.string() + ".partial"; }
 
 void GrowingFile::append(const std::string& bytes) {
-  if (header_size_ == 0) header_size_ = bytes.size();
   if (const int error = write_all(fd_, bytes.data(), bytes.size()))
     throw DataError(partial_path().string() + ": cannot write: " + std::strerror(error) +
                     " (what it held before is kept)");
+  if (size_ == 0) header_ = bytes, viewed_size_ = bytes.size();
+  size_ += bytes.size();
 }
 
 void GrowingFile::rewrite_header(const std::string& header) {
-  if (header.size() != header_size_)
+  if (header.size() != header_.size())
     throw std::logic_error(partial_path().string() + ": a header must keep its length");
   if (::pwrite(fd_, header.data(), header.size(), 0) != static_cast<ssize_t>(header.size()))
     throw DataError(partial_path().string() + ": cannot write: " + std::strerror(errno));
+  header_ = header;
+  viewed_size_ = size_;
+}
+
+GrowingFile::View GrowingFile::view() const {
+  View v;
+  const int fd = ::open(partial_path().c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) throw DataError(partial_path().string() + ": cannot read: " + std::strerror(errno));
+  v.fd_ = std::shared_ptr<const int>(new int(fd), [](const int* p) {
+    ::close(*p);
+    delete p;
+  });
+  v.header_ = header_;
+  v.name_ = partial_path().string();
+  v.size_ = viewed_size_;
+  return v;
+}
+
+std::string GrowingFile::View::read(uint64_t offset, size_t length) const {
+  if (offset >= size_) return {};
+  std::string out(static_cast<size_t>(std::min<uint64_t>(length, size_ - offset)), '\0');
+  size_t done = 0;
+  for (; done < out.size() && offset + done < header_.size(); ++done) out[done] = header_[offset + done];
+  while (done < out.size()) {
+    const ssize_t got = ::pread(*fd_, &out[done], out.size() - done, static_cast<off_t>(offset + done));
+    if (got < 0 && errno == EINTR) continue;
+    if (got <= 0) throw DataError(name_ + ": cannot read: " + (got < 0 ? std::strerror(errno) : "the file is shorter"));
+    done += static_cast<size_t>(got);
+  }
+  return out;
 }
 
 void GrowingFile::finish() {

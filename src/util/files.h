@@ -1,7 +1,9 @@
 // File helpers shared by every writer: atomic replacement and whole-file reads.
 #pragma once
+#include <cstdint>
 #include <filesystem>
 #include <functional>
+#include <memory>
 #include <ostream>
 #include <string>
 
@@ -39,8 +41,27 @@ class AppendFile {
 // grows, so after each rewrite_header() the .partial file is a complete, readable file of
 // what came so far: a killed process leaves it, never a broken PATH. Errors are
 // DataErrors naming the file and the system's reason.
+//
+// view() reads the file as it stood at the last rewrite_header() while it keeps growing
+// (a server's download of a stream still running), without holding it in memory.
 class GrowingFile {
  public:
+  // The complete file of the last rewrite_header(): that header, then the bytes after
+  // it up to where the file then ended, read from a descriptor that stays valid when the
+  // file is renamed or grows on.
+  class View {
+   public:
+    uint64_t size() const { return size_; }
+    // Up to `length` bytes from `offset`; fewer only at the end. DataError on a failed read.
+    std::string read(uint64_t offset, size_t length) const;
+
+   private:
+    friend class GrowingFile;
+    std::shared_ptr<const int> fd_;
+    std::string header_, name_;
+    uint64_t size_ = 0;
+  };
+
   explicit GrowingFile(const std::filesystem::path& path);
   ~GrowingFile();  // unfinished: the .partial file stays
   GrowingFile(const GrowingFile&) = delete;
@@ -49,11 +70,13 @@ class GrowingFile {
   void rewrite_header(const std::string& header);  // exactly as long as the first append
   void finish();                                    // fsync, then rename over the path
   std::filesystem::path partial_path() const;
+  View view() const;  // not after finish()
 
  private:
   std::filesystem::path path_;
   int fd_ = -1;
-  size_t header_size_ = 0;
+  std::string header_;                   // as last written
+  uint64_t size_ = 0, viewed_size_ = 0;  // bytes now; bytes at the last header
 };
 
 // What a failed write of `path` leaves: " (the previous file is unchanged)" when there

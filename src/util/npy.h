@@ -55,6 +55,7 @@ class NpyRowWriter {
   void flush();
   void finish();
   int64_t rows() const { return rows_; }
+  GrowingFile::View view() const { return file_.view(); }  // the rows of the last flush()
 
  private:
   std::string header() const;
