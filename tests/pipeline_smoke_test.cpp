@@ -463,7 +463,14 @@ TEST_F(PipelineSmoke, Serve) {
   int status = 0;
   ASSERT_EQ(::waitpid(server, &status, 0), server);
   EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << read_file(log);
-  EXPECT_NE(read_file(log).find("stopped: 1 instructions streamed, 40 frames"), std::string::npos) << read_file(log);
+  EXPECT_NE(read_file(log).find("stopped; the default session streamed 1 instructions, 40 frames"), std::string::npos)
+      << read_file(log);
+  // The default session's files, under their final names in the run's sessions folder.
+  std::vector<std::filesystem::path> folders;
+  for (const auto& entry : std::filesystem::directory_iterator(std::filesystem::path(run()) / "sessions"))
+    if (entry.path().filename().string().rfind("default-", 0) == 0) folders.push_back(entry.path());
+  ASSERT_EQ(folders.size(), 1u);
+  EXPECT_EQ(read_npy<float>(folders[0] / "joints.npy").shape, (std::vector<int64_t>{40, 22, 3}));
 }
 
 }  // namespace

@@ -10,6 +10,7 @@
 #include <thread>
 
 #include "src/util/error.h"
+#include "src/util/files.h"
 #include "src/util/npy.h"
 #include "tests/browser_check.h"
 #include "tests/expect_error.h"
@@ -30,12 +31,13 @@ const std::vector<std::string> kCaptions = {"a person walks forward", "a person 
 
 // A studio on a free port, serving from its own thread.
 struct Studio {
-  explicit Studio(const std::string& name, StudioOptions studio = no_pacing(), ServerOptions server = any_port())
+  explicit Studio(const std::string& name, StudioOptions studio = no_pacing(), ServerOptions server = any_port(),
+                  HubOptions sessions = {})
       : dir(name),
         config(test::tiny_config(dir.path())),
         generator(pipeline::TextToMotion::untrained(train::text_to_motion_options(config), c10::Device(c10::kCPU), kCaptions)),
-        session(*generator, studio),
-        http(session, server),
+        hub(*generator, with(sessions, studio, dir / "sessions")),
+        http(hub, server),
         serving([this] { http.run(); }),
         client("127.0.0.1", http.port()) {
     client.set_read_timeout(60, 0);
@@ -49,20 +51,36 @@ struct Studio {
     o.lead_seconds = 1e6;  // every instruction is generated as soon as it is taken up
     return o;
   }
+  static HubOptions with(HubOptions o, StudioOptions studio, std::filesystem::path dir) {
+    o.studio = studio;
+    o.sessions_dir = std::move(dir);
+    return o;
+  }
   static ServerOptions any_port() {
     ServerOptions o;
     o.port = 0;
     return o;
   }
-  httplib::Result send(const std::string& text, double seconds = 1.0) {
-    return client.Post("/api/instructions", nlohmann::json{{"text", text}, {"seconds", seconds}}.dump(),
+  httplib::Result send(const std::string& text, double seconds = 1.0, const std::string& session = "") {
+    return client.Post(prefix(session) + "instructions", nlohmann::json{{"text", text}, {"seconds", seconds}}.dump(),
                        "application/json");
+  }
+  std::string open_session() {
+    const auto r = client.Post("/api/sessions");
+    EXPECT_EQ(r->status, 201) << r->body;
+    return nlohmann::json::parse(r->body)["id"].get<std::string>();
+  }
+  nlohmann::json state(const std::string& session = "") {
+    return nlohmann::json::parse(client.Get(prefix(session) + "state")->body);
+  }
+  static std::string prefix(const std::string& session) {
+    return session.empty() ? "/api/" : "/api/sessions/" + session + "/";
   }
 
   test::ScratchDir dir;
   train::RunConfig config;
   std::unique_ptr<pipeline::TextToMotion> generator;
-  StudioSession session;
+  SessionHub hub;
   StudioServer http;
   std::thread serving;
   httplib::Client client;
@@ -74,13 +92,15 @@ struct ParsedEvent {
   nlohmann::json data;
 };
 
-// Reads /api/events on its own connection until `done` holds for the events so far.
-std::vector<ParsedEvent> watch(int port, const std::function<bool(const std::vector<ParsedEvent>&)>& done) {
+// Reads a session's events (the default one's: "") on its own connection until `done`
+// holds for the events so far.
+std::vector<ParsedEvent> watch(int port, const std::function<bool(const std::vector<ParsedEvent>&)>& done,
+                               const std::string& session = "", const httplib::Headers& headers = {}) {
   httplib::Client client("127.0.0.1", port);
   client.set_read_timeout(60, 0);
   std::string buffer;
   std::vector<ParsedEvent> events;
-  client.Get("/api/events", [&](const char* data, size_t length) {
+  client.Get(Studio::prefix(session) + "events", headers, [&](const char* data, size_t length) {
     buffer.append(data, length);
     for (size_t end; (end = buffer.find("\n\n")) != std::string::npos; buffer.erase(0, end + 2)) {
       ParsedEvent e{0, "", nullptr};
@@ -280,7 +300,7 @@ TEST(Serve, AStalledOrVanishedWatcherHoldsNothingUp) {
   for (int64_t i = watchers(); i < few.max_watchers; ++i) {
     holders.push_back(std::make_unique<httplib::Client>("127.0.0.1", studio.http.port()));
     holding.emplace_back([&, client = holders.back().get()] {
-      client->Get("/api/events", [&](const char*, size_t) { return !studio.session.stopping(); });
+      client->Get("/api/events", [&](const char*, size_t) { return !studio.hub.stopping(); });
     });
   }
   for (int i = 0; i < 100 && watchers() < few.max_watchers; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
@@ -297,15 +317,19 @@ TEST(Serve, DownloadsHoldTheMotionSoFar) {
   Studio studio("serve_downloads");
   studio.send("a person walks forward", 1.0);
   studio.send("a person waves", 2.0);
-  watch(studio.http.port(), finished(2));
+  const auto events = watch(studio.http.port(), finished(2));
   const auto joints = studio.client.Get("/api/joints.npy");
   ASSERT_EQ(joints->status, 200);
   const auto array = parse_npy<float>(joints->body, "joints.npy");
   EXPECT_EQ(array.shape, (std::vector<int64_t>{60, 22, 3}));
   const auto features = parse_npy<float>(studio.client.Get("/api/motion.npy")->body, "motion.npy");
   EXPECT_EQ(features.shape, (std::vector<int64_t>{60, 263}));
-  const auto recording = studio.session.recording();
-  EXPECT_FLOAT_EQ(array.data[59 * 66 + 65], recording.joints(59, 65));
+  // The last frame sent as an event, in millimetres, is the file's last frame.
+  const auto last = std::find_if(events.rbegin(), events.rend(), [](const ParsedEvent& e) { return e.type == "frames"; });
+  ASSERT_NE(last, events.rend());
+  const auto& sent = last->data["millimetres"].back();
+  for (size_t k = 0; k < 66; ++k)
+    EXPECT_EQ(std::lround(array.data[59 * 66 + k] * 1000.0), sent[k].get<int64_t>()) << k;
   const auto bvh = studio.client.Get("/api/motion.bvh");
   EXPECT_EQ(bvh->body.rfind("HIERARCHY", 0), 0u);
   EXPECT_NE(bvh->body.find("Frames: 60"), std::string::npos);
@@ -314,12 +338,163 @@ TEST(Serve, DownloadsHoldTheMotionSoFar) {
   EXPECT_NE(html->get_header_value("Content-Disposition").find("motion.html"), std::string::npos);
 }
 
+std::vector<std::string> started_texts(const std::vector<ParsedEvent>& events) {
+  std::vector<std::string> texts;
+  for (const auto& e : events)
+    if (e.type == "started") texts.push_back(e.data["text"]);
+  return texts;
+}
+
+// Two clients, two sessions: each its own stream from frame 0, its own captions and files;
+// the default session untouched; a deleted session's routes answer 404 and its files stay.
+TEST(Serve, SessionsStreamApartAndKeepTheirFiles) {
+  Studio studio("serve_sessions");
+  const std::string a = studio.open_session(), b = studio.open_session();
+  EXPECT_NE(a, b);
+  EXPECT_EQ(a.size(), 16u);
+  std::vector<ParsedEvent> seen_a, seen_b;
+  std::thread watching_a([&] { seen_a = watch(studio.http.port(), finished(2), a); });
+  std::thread watching_b([&] { seen_b = watch(studio.http.port(), finished(1), b); });
+  ASSERT_EQ(studio.send("a person walks forward", 1.0, a)->status, 202);
+  ASSERT_EQ(studio.send("a person waves", 2.0, b)->status, 202);
+  ASSERT_EQ(studio.send("jumps up", 1.0, a)->status, 202);
+  watching_a.join();
+  watching_b.join();
+  EXPECT_EQ(seen_a[0].data["session"], a);
+  EXPECT_EQ(started_texts(seen_a), (std::vector<std::string>{"a person walks forward", "jumps up"}));
+  EXPECT_EQ(started_texts(seen_b), (std::vector<std::string>{"a person waves"}));
+  EXPECT_EQ(studio.state(a)["frames"], 40);
+  EXPECT_EQ(studio.state(b)["frames"], 40);
+  EXPECT_EQ(studio.state()["frames"], 0);  // the default session
+  EXPECT_EQ(studio.state(a)["sessions_open"], 2);
+  const auto joints_b = parse_npy<float>(studio.client.Get("/api/sessions/" + b + "/joints.npy")->body, "joints.npy");
+  EXPECT_EQ(joints_b.shape, (std::vector<int64_t>{40, 22, 3}));
+
+  ASSERT_EQ(studio.client.Delete("/api/sessions/" + a)->status, 200);
+  EXPECT_EQ(studio.client.Get("/api/sessions/" + a + "/state")->status, 404);
+  EXPECT_EQ(studio.send("walks", 1.0, a)->status, 404);
+  EXPECT_EQ(studio.client.Delete("/api/sessions/" + a)->status, 404);
+  EXPECT_EQ(studio.client.Delete("/api/sessions/default")->status, 400);
+  EXPECT_EQ(studio.client.Get("/api/sessions/nosuch/events")->status, 404);
+  const auto kept = read_npy<float>(studio.dir / "sessions" / a / "joints.npy");  // its final name
+  EXPECT_EQ(kept.shape, (std::vector<int64_t>{40, 22, 3}));
+  const auto timing = nlohmann::json::parse(read_file(studio.dir / "sessions" / a / "timing.json"));
+  ASSERT_EQ(timing.size(), 2u);
+  EXPECT_EQ(timing[1]["text"], "jumps up");
+}
+
+TEST(Serve, SessionsAreBoundedExpireWhenIdleAndTheOldestFoldersGo) {
+  HubOptions bounded;
+  bounded.max_sessions = 2;
+  bounded.idle_seconds = 0.6;
+  bounded.keep_sessions = 1;
+  Studio studio("serve_bounded", Studio::no_pacing(), Studio::any_port(), bounded);
+  const std::string a = studio.open_session(), b = studio.open_session();
+  const auto refused = studio.client.Post("/api/sessions");
+  EXPECT_EQ(refused->status, 503);
+  EXPECT_NE(refused->body.find("2 sessions are open, the most this server allows"), std::string::npos) << refused->body;
+  ASSERT_EQ(studio.send("a person walks forward", 1.0, a)->status, 202);
+  watch(studio.http.port(), finished(1), a);
+  ASSERT_EQ(studio.send("a person waves", 1.0, b)->status, 202);
+  watch(studio.http.port(), finished(1), b);
+  // Untouched for longer than 0.6 s, both expire; the default session does not.
+  for (int i = 0; i < 100 && studio.hub.open_sessions() > 0; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  EXPECT_EQ(studio.hub.open_sessions(), 0);
+  EXPECT_EQ(studio.client.Get("/api/sessions/" + a + "/state")->status, 404);
+  EXPECT_EQ(studio.client.Get("/api/state")->status, 200);
+  // One ended folder is kept (the engine prunes them just after a session ends): the newer one.
+  const auto ended_folders = [&] {
+    std::vector<std::string> folders;
+    for (const auto& entry : std::filesystem::directory_iterator(studio.dir / "sessions"))
+      if (entry.path().filename().string().rfind("default-", 0) != 0) folders.push_back(entry.path().filename());
+    return folders;
+  };
+  for (int i = 0; i < 100 && ended_folders().size() > 1; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  EXPECT_EQ(ended_folders(), std::vector<std::string>{b});
+  EXPECT_EQ(studio.open_session().size(), 16u);  // room again
+}
+
+// The event log keeps the newest history_seconds of motion: a reader from before it is
+// told where the held events begin, then gets them, and the log stays that size.
+TEST(Serve, AReaderOlderThanTheHistoryGetsAGapThenTheWindow) {
+  StudioOptions short_history = Studio::no_pacing();
+  short_history.history_seconds = 1.0;  // 20 frames
+  Studio studio("serve_history", short_history);
+  for (int i = 0; i < 4; ++i) ASSERT_EQ(studio.send(kCaptions[static_cast<size_t>(i)], 1.0)->status, 202);
+  const auto live = watch(studio.http.port(), finished(4));
+  const int64_t held = studio.state()["events_held"];
+  EXPECT_LT(held, studio.state()["events"].get<int64_t>());
+  const int64_t last_id = live.back().id;
+  const auto late = watch(
+      studio.http.port(), [&](const std::vector<ParsedEvent>& e) { return !e.empty() && e.back().id == last_id; }, "",
+      {{"Last-Event-ID", "1"}});
+  ASSERT_GE(late.size(), 3u);
+  EXPECT_EQ(late[0].type, "hello");
+  EXPECT_EQ(late[1].type, "gap");
+  const int64_t first_frame = late[1].data["first_frame"];
+  EXPECT_GE(first_frame, 80 - 20 - 10);  // the last second, give or take a chunk
+  EXPECT_LT(first_frame, 80);
+  EXPECT_EQ(late[2].id, late[1].data["first_id"].get<int64_t>());
+  const auto frames = std::find_if(late.begin(), late.end(), [](const ParsedEvent& e) { return e.type == "frames"; });
+  ASSERT_NE(frames, late.end());
+  EXPECT_EQ(frames->data["first_frame"].get<int64_t>(), first_frame);
+  EXPECT_EQ(late.back().id, last_id);
+}
+
+// Which session's instruction comes first: the one whose motion runs out first.
+TEST(Serve, TheSessionWhoseMotionRunsOutFirstIsDueFirst) {
+  test::ScratchDir dir("serve_due");
+  const train::RunConfig config = test::tiny_config(dir.path());
+  const auto generator =
+      pipeline::TextToMotion::untrained(train::text_to_motion_options(config), c10::Device(c10::kCPU), kCaptions);
+  StudioOptions paced;
+  paced.lead_seconds = 0.5;
+  StudioSession longer("a", *generator, paced, dir / "a", [] {}), shorter("b", *generator, paced, dir / "b", [] {});
+  EXPECT_FALSE(longer.due());  // nothing queued
+  longer.submit("a person walks forward", 3.0);
+  shorter.submit("a person waves", 1.0);
+  longer.generate_next();
+  shorter.generate_next();
+  longer.submit("jumps up", 1.0);
+  shorter.submit("sits down", 1.0);
+  ASSERT_TRUE(longer.due() && shorter.due());
+  EXPECT_LT(*shorter.due(), *longer.due());
+  // Due at the end of its motion less the lead: 1 s of motion from its first frame.
+  EXPECT_GT(*shorter.due(), StudioSession::Clock::now());
+  EXPECT_LT(*shorter.due(), StudioSession::Clock::now() + std::chrono::milliseconds(600));
+}
+
+// The example client for programs (scripts/serve_client.py, docs/studio.md) against a
+// server: its own session, three instructions, the joints saved, the session ended.
+TEST(Serve, TheExampleClientStreamsThreeInstructionsAndSavesTheJoints) {
+  if (std::system("command -v python3 > /dev/null 2>&1") != 0) GTEST_SKIP() << "no python3 for scripts/serve_client.py";
+  Studio studio("serve_client");
+  const std::filesystem::path out = studio.dir / "client_joints.npy";
+  const std::string command = "python3 '" + (test::source_dir() / "scripts" / "serve_client.py").string() + "' --url " +
+                              studio.http.url() + " --out '" + out.string() +
+                              "' --seconds 1 'a person walks forward' 'a person waves' 'jumps up' 2>&1";
+  std::string output;
+  FILE* pipe = popen(command.c_str(), "r");
+  char buffer[4096];
+  for (size_t n; (n = fread(buffer, 1, sizeof buffer, pipe)) > 0;) output.append(buffer, n);
+  ASSERT_EQ(pclose(pipe), 0) << output;
+  const auto report = nlohmann::json::parse(output, nullptr, false);
+  ASSERT_TRUE(report.is_object()) << output;
+  ASSERT_EQ(report["instructions"].size(), 3u);
+  for (const auto& sent : report["instructions"]) EXPECT_EQ(sent["frames"], 20) << sent;
+  EXPECT_EQ(report["frames_received"], 60);
+  EXPECT_EQ(read_npy<float>(out).shape, (std::vector<int64_t>{60, 22, 3}));
+  EXPECT_EQ(studio.hub.open_sessions(), 0);  // it ended its session
+  EXPECT_TRUE(std::filesystem::exists(studio.dir / "sessions" / report["session"].get<std::string>() / "joints.npy"));
+  EXPECT_EQ(studio.state()["frames"], 0);  // the default session was not used
+}
+
 TEST(Serve, ListensOnLoopbackUnlessToldAndNamesAPortInUse) {
   Studio studio("serve_bind");
   EXPECT_EQ(studio.http.url(), "http://127.0.0.1:" + std::to_string(studio.http.port()) + "/");
   ServerOptions taken;
   taken.port = studio.http.port();
-  const std::string error = test::error_of<UsageError>([&] { StudioServer again(studio.session, taken); });
+  const std::string error = test::error_of<UsageError>([&] { StudioServer again(studio.hub, taken); });
   EXPECT_NE(error.find("cannot listen on 127.0.0.1:" + std::to_string(taken.port)), std::string::npos) << error;
 }
 

@@ -33,13 +33,16 @@ a{color:#88aaff}
     <button id="go" type="submit">send</button></form>
   <div id="status">connecting…</div>
   <ol id="instructions"></ol>
-  <div>Download the motion so far: <a href="/api/motion.npy" download>NPY</a> · <a href="/api/joints.npy" download>joints NPY</a> ·
-    <a href="/api/motion.bvh" download>BVH</a> · <a href="/api/motion.html" download>viewer</a></div>
+  <div>Download the motion so far: <a data-file="motion.npy" download>NPY</a> · <a data-file="joints.npy" download>joints NPY</a> ·
+    <a data-file="motion.bvh" download>BVH</a> · <a data-file="motion.html" download>viewer</a></div>
+  <div id="session">session: opening…</div>
 </div>
 <script>
 @VIEW@
-const studio = window.studio = {fps: 20, frames: [], segments: [], captions_shown: [], latencies_s: {},
-                                frames_received: 0, frames_drawn: 0, generating: null};
+// studio.frames holds the frames from studio.base on (a gap, or frames let go of to keep
+// the page's memory to the server's history window); frame numbers elsewhere are the stream's.
+const studio = window.studio = {fps: 20, frames: [], base: 0, keep: Infinity, segments: [], captions_shown: [],
+                                latencies_s: {}, frames_received: 0, frames_drawn: 0, generating: null, session: null};
 const canvas = document.getElementById('view'), time = document.getElementById('time');
 const play = document.getElementById('play'), statusLine = document.getElementById('status');
 const list = document.getElementById('instructions');
@@ -68,51 +71,81 @@ function render(it) {
   span.textContent = meta;
   it.li.appendChild(span);
 }
-function segmentAt(f) {
+function segmentAt(f) {  // f: a frame of the stream
   for (let i = studio.segments.length - 1; i >= 0; i--) if (f >= studio.segments[i].first) return studio.segments[i];
   return null;
 }
 
-const source = new EventSource('/api/events');
-source.addEventListener('hello', (e) => {
-  const hello = JSON.parse(e.data);
-  studio.fps = hello.fps;
-  if (!view) { view = new SkeletonView(canvas, hello.parents); liveFrom = hello.frames; }
-  note = 'ready: type an instruction';
-});
-source.addEventListener('queued', (e) => {
-  const d = JSON.parse(e.data), it = item(d.id);
-  it.text = d.text; render(it);
-});
-source.addEventListener('started', (e) => {
-  const d = JSON.parse(e.data), it = item(d.id);
-  it.text = d.text; it.state = 'generating'; it.firstFrame = d.first_frame; render(it);
-  studio.segments.push({id: d.id, text: d.text, first: d.first_frame});
-  studio.generating = {id: d.id, text: d.text, since: performance.now()};
-});
-source.addEventListener('frames', (e) => {
-  const d = JSON.parse(e.data);
-  for (const flat of d.millimetres) {
-    const joints = [];
-    for (let k = 0; k < flat.length; k += 3) joints.push([flat[k], flat[k + 1], flat[k + 2]]);
-    studio.frames.push(joints);
-  }
-  studio.frames_received += d.millimetres.length;
-  if (liveFrom > 0 && studio.frames.length >= liveFrom) { playhead = liveFrom - 1; liveFrom = 0; }
-  const it = items.get(d.id);
-  if (it && it.state === 'generating') { it.state = 'playing'; render(it); }
-  if (studio.generating && studio.generating.id === d.id) studio.generating = null;
-});
-source.addEventListener('finished', (e) => {
-  const d = JSON.parse(e.data), it = item(d.id);
-  it.engine = d.to_first_frame_s; if (it.state !== 'playing') it.state = 'done'; render(it);
-});
-source.addEventListener('failed', (e) => {
-  const d = JSON.parse(e.data), it = item(d.id);
-  it.state = 'failed'; it.error = d.error; render(it);
-  if (studio.generating && studio.generating.id === d.id) studio.generating = null;
-});
-source.onerror = () => { note = 'connection lost: reconnecting…'; };
+// The page's own session, or the one named by ?session=ID (a second page joins it).
+async function openSession() {
+  const named = new URLSearchParams(location.search).get('session');
+  if (named) return named;
+  const response = await fetch('/api/sessions', {method: 'POST'});
+  const answer = await response.json();
+  if (response.status !== 201) throw new Error(answer.error);
+  history.replaceState(null, '', '?session=' + answer.id);
+  return answer.id;
+}
+let api = null;
+function listen(source) {
+  source.addEventListener('hello', (e) => {
+    const hello = JSON.parse(e.data);
+    studio.fps = hello.fps;
+    studio.keep = Math.max(1, Math.round(hello.history_seconds * hello.fps));
+    if (!view) { view = new SkeletonView(canvas, hello.parents); liveFrom = hello.frames; }
+    note = 'ready: type an instruction';
+  });
+  source.addEventListener('gap', (e) => {
+    // The frames before first_frame are no longer held: start from there.
+    const d = JSON.parse(e.data);
+    studio.frames = []; studio.base = d.first_frame; playhead = 0;
+  });
+  source.addEventListener('queued', (e) => {
+    const d = JSON.parse(e.data), it = item(d.id);
+    it.text = d.text; render(it);
+  });
+  source.addEventListener('started', (e) => {
+    const d = JSON.parse(e.data), it = item(d.id);
+    it.text = d.text; it.state = 'generating'; it.firstFrame = d.first_frame; render(it);
+    studio.segments.push({id: d.id, text: d.text, first: d.first_frame});
+    studio.generating = {id: d.id, text: d.text, since: performance.now()};
+  });
+  source.addEventListener('frames', (e) => {
+    const d = JSON.parse(e.data);
+    for (const flat of d.millimetres) {
+      const joints = [];
+      for (let k = 0; k < flat.length; k += 3) joints.push([flat[k], flat[k + 1], flat[k + 2]]);
+      studio.frames.push(joints);
+    }
+    studio.frames_received += d.millimetres.length;
+    const extra = studio.frames.length - studio.keep;
+    if (extra > 0) { studio.frames.splice(0, extra); studio.base += extra; playhead = Math.max(0, playhead - extra); }
+    if (liveFrom > 0 && studio.base + studio.frames.length >= liveFrom) { playhead = liveFrom - 1 - studio.base; liveFrom = 0; }
+    const it = items.get(d.id);
+    if (it && it.state === 'generating') { it.state = 'playing'; render(it); }
+    if (studio.generating && studio.generating.id === d.id) studio.generating = null;
+  });
+  source.addEventListener('finished', (e) => {
+    const d = JSON.parse(e.data), it = item(d.id);
+    it.engine = d.to_first_frame_s; if (it.state !== 'playing') it.state = 'done'; render(it);
+  });
+  source.addEventListener('failed', (e) => {
+    const d = JSON.parse(e.data), it = item(d.id);
+    it.state = 'failed'; it.error = d.error; render(it);
+    if (studio.generating && studio.generating.id === d.id) studio.generating = null;
+  });
+  source.onerror = () => { note = 'connection lost: reconnecting…'; };
+}
+openSession().then((id) => {
+  studio.session = id;
+  api = '/api/sessions/' + id + '/';
+  for (const a of document.querySelectorAll('a[data-file]')) a.href = api + a.dataset.file;
+  const link = location.origin + location.pathname + '?session=' + id;
+  document.getElementById('session').innerHTML = '';
+  document.getElementById('session').append('session ' + id + ' · another page joins it at ',
+                                             Object.assign(document.createElement('a'), {href: link, textContent: link}));
+  listen(new EventSource(api + 'events'));
+}).catch((error) => { note = 'no session: ' + error.message; });
 
 document.getElementById('send').addEventListener('submit', async (e) => {
   e.preventDefault();
@@ -123,7 +156,8 @@ document.getElementById('send').addEventListener('submit', async (e) => {
   const sentAt = performance.now();
   input.value = '';
   try {
-    const response = await fetch('/api/instructions', {method: 'POST', headers: {'Content-Type': 'application/json'},
+    if (!api) { note = 'no session yet'; return; }
+    const response = await fetch(api + 'instructions', {method: 'POST', headers: {'Content-Type': 'application/json'},
                                                        body: JSON.stringify({text, seconds})});
     const answer = await response.json();
     if (response.status !== 202) { note = answer.error; return; }
@@ -147,7 +181,7 @@ function tick(now) {
   if (view && studio.frames.length) {
     view.draw(studio.frames, f);
     studio.frames_drawn++;
-    const segment = segmentAt(f);
+    const segment = segmentAt(f + studio.base);
     const caption = segment ? segment.text : '';
     if (segment && caption !== shownCaption) {
       shownCaption = caption;
@@ -164,7 +198,8 @@ function tick(now) {
     view.draw([], 0);
   }
   time.max = end; time.value = f;
-  document.getElementById('clock').textContent = (f / studio.fps).toFixed(2) + ' / ' + (end / studio.fps).toFixed(2) + ' s';
+  document.getElementById('clock').textContent =
+      ((f + studio.base) / studio.fps).toFixed(2) + ' / ' + ((end + studio.base) / studio.fps).toFixed(2) + ' s';
   statusLine.textContent = studio.generating
       ? 'generating “' + studio.generating.text + '”… ' + ((now - studio.generating.since) / 1000).toFixed(1) + ' s'
       : note;

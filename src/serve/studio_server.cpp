@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <filesystem>
@@ -34,7 +35,7 @@ std::string format_event(const Event& e) {
 }  // namespace
 
 struct StudioServer::Impl {
-  StudioSession& session;
+  SessionHub& hub;
   ServerOptions options;
   httplib::Server server;
   int port = 0;
@@ -47,15 +48,24 @@ struct StudioServer::Impl {
   std::mutex lifecycle;
   bool stopped = false, running = false;
 
-  Impl(StudioSession& s, ServerOptions o) : session(s), options(std::move(o)) {}
+  Impl(SessionHub& h, ServerOptions o) : hub(h), options(std::move(o)) {}
 
   void routes();
-  void instructions(const httplib::Request& req, httplib::Response& res);
-  void events(const httplib::Request& req, httplib::Response& res);
-  void download(const std::string& name, httplib::Response& res);
+  // The session a route names (its first match), or the default one; null after a 404.
+  std::shared_ptr<StudioSession> session_of(const httplib::Request& req, httplib::Response& res);
+  void instructions(StudioSession& session, const httplib::Request& req, httplib::Response& res);
+  void events(std::shared_ptr<StudioSession> session, const httplib::Request& req, httplib::Response& res);
+  void download(const StudioSession& session, const std::string& name, httplib::Response& res);
 };
 
-void StudioServer::Impl::instructions(const httplib::Request& req, httplib::Response& res) {
+std::shared_ptr<StudioSession> StudioServer::Impl::session_of(const httplib::Request& req, httplib::Response& res) {
+  const std::string id = req.matches.size() > 1 ? req.matches[1].str() : SessionHub::kDefaultSession;
+  std::shared_ptr<StudioSession> session = hub.find(id);
+  if (!session) answer_error(res, 404, "no session " + id + " (it ended, expired, or never was)");
+  return session;
+}
+
+void StudioServer::Impl::instructions(StudioSession& session, const httplib::Request& req, httplib::Response& res) {
   const auto body = nlohmann::json::parse(req.body, nullptr, /*allow_exceptions=*/false);
   if (body.is_discarded() || !body.is_object())
     return answer_error(res, 400, "the body must be a JSON object such as {\"text\": \"a person walks\", \"seconds\": 3}");
@@ -71,7 +81,8 @@ void StudioServer::Impl::instructions(const httplib::Request& req, httplib::Resp
   res.set_content(nlohmann::json{{"id", std::get<int64_t>(outcome)}}.dump(), "application/json");
 }
 
-void StudioServer::Impl::events(const httplib::Request& req, httplib::Response& res) {
+void StudioServer::Impl::events(std::shared_ptr<StudioSession> session, const httplib::Request& req,
+                                httplib::Response& res) {
   if (++watchers > options.max_watchers) {
     --watchers;
     return answer_error(res, 503, fmt::format("{} pages are watching already, the most this server allows", options.max_watchers));
@@ -87,19 +98,23 @@ void StudioServer::Impl::events(const httplib::Request& req, httplib::Response& 
   res.set_header("Cache-Control", "no-cache");
   auto position = std::make_shared<int64_t>(cursor);
   auto greeted = std::make_shared<bool>(false);
+  // A watcher keeps its session from expiring: it asks at least three times per idle period.
+  const auto wait = std::chrono::milliseconds(
+      std::clamp<int64_t>(static_cast<int64_t>(hub.options().idle_seconds * 1000.0 / 3.0), 10, 10000));
   res.set_chunked_content_provider(
       "text/event-stream",
-      [this, position, greeted](size_t, httplib::DataSink& sink) {
+      [session, position, greeted, wait](size_t, httplib::DataSink& sink) {
         std::string out;
         if (!*greeted) {
-          out = format_event(session.hello());
+          out = format_event(session->hello());
           *greeted = true;
         }
-        for (const Event& e : session.events_after(*position, std::chrono::seconds(10))) {
+        for (const Event& e : session->events_after(*position, wait)) {
           out += format_event(e);
-          *position = e.id;
+          if (e.id > 0) *position = e.id;
         }
-        if (session.stopping()) {
+        if (session->ended()) {
+          if (!out.empty()) sink.write(out.data(), out.size());
           sink.done();
           return true;
         }
@@ -109,25 +124,24 @@ void StudioServer::Impl::events(const httplib::Request& req, httplib::Response& 
       [this](bool) { --watchers; });
 }
 
-void StudioServer::Impl::download(const std::string& name, httplib::Response& res) {
-  const stream::Recording r = session.recording();
-  if (r.joints.rows() == 0) return answer_error(res, 404, "no motion yet: send an instruction first");
-  const std::filesystem::path file = scratch.path() / fmt::format("{}-{}", ++downloads, name);
-  std::string type = "application/octet-stream";
-  if (name == "motion.npy") {
-    write_npy<float>(file, {r.features.rows(), motion::kFeatureDim}, r.features.data());
-  } else if (name == "joints.npy") {
-    write_npy<float>(file, {r.joints.rows(), motion::kJoints, 3}, r.joints.data());
-  } else if (name == "motion.bvh") {
-    exporter::write_bvh(file, r.joints, session.fps());
-    type = "text/plain";
-  } else {
-    exporter::write_html_viewer(file, r.joints, session.fps(), r.segments, "motionstream studio");
-    type = "text/html";
-  }
-  res.set_content(read_file(file), type);
+void StudioServer::Impl::download(const StudioSession& session, const std::string& name, httplib::Response& res) {
+  if (session.frames() == 0) return answer_error(res, 404, "no motion yet: send an instruction first");
   res.set_header("Content-Disposition", "attachment; filename=\"" + name + "\"");
-  std::filesystem::remove(file);
+  if (name == "motion.html") {  // the newest viewer_seconds: bounded, made now
+    const std::filesystem::path file = scratch.path() / fmt::format("{}-{}", ++downloads, name);
+    session.write_viewer(file);
+    res.set_content(read_file(file), "text/html");
+    std::filesystem::remove(file);
+    return;
+  }
+  // Read from the session's file as it stood, a piece at a time: never the whole in memory.
+  const std::optional<GrowingFile::View> view = session.file(name);
+  if (!view) return answer_error(res, 404, "the session has ended");
+  res.set_content_provider(static_cast<size_t>(view->size()), name == "motion.bvh" ? "text/plain" : "application/octet-stream",
+                           [view](size_t offset, size_t length, httplib::DataSink& sink) {
+                             const std::string bytes = view->read(offset, std::min<size_t>(length, 1 << 20));
+                             return sink.write(bytes.data(), bytes.size());
+                           });
 }
 
 void StudioServer::Impl::routes() {
@@ -146,16 +160,44 @@ void StudioServer::Impl::routes() {
   server.set_write_timeout(10, 0);  // a page that stops reading is dropped, not waited for
 
   server.Get("/", [](const httplib::Request&, httplib::Response& res) { res.set_content(studio_page(), "text/html"); });
-  server.Post("/api/instructions",
-              [this](const httplib::Request& req, httplib::Response& res) { instructions(req, res); });
-  server.Get("/api/events", [this](const httplib::Request& req, httplib::Response& res) { events(req, res); });
-  server.Get("/api/state", [this](const httplib::Request&, httplib::Response& res) {
-    nlohmann::json state = session.state();
+  server.Post("/api/sessions", [this](const httplib::Request&, httplib::Response& res) {
+    const auto opened = hub.open();
+    if (const Refusal* refusal = std::get_if<Refusal>(&opened)) return answer_error(res, refusal->status, refusal->message);
+    res.status = 201;
+    res.set_content(nlohmann::json{{"id", std::get<std::shared_ptr<StudioSession>>(opened)->id()}}.dump(),
+                    "application/json");
+  });
+  server.Delete(R"(/api/sessions/([^/]+))", [this](const httplib::Request& req, httplib::Response& res) {
+    const std::string id = req.matches[1].str();
+    if (id == SessionHub::kDefaultSession) return answer_error(res, 400, "the default session cannot be ended");
+    if (!hub.close(id)) return answer_error(res, 404, "no session " + id + " (it ended, expired, or never was)");
+    res.set_content(nlohmann::json{{"ended", id}}.dump(), "application/json");
+  });
+  // Each session route twice: under /api/sessions/ID/ and, for the default session, /api/.
+  const auto both = [&](auto add, const std::string& tail, auto handler) {
+    (server.*add)("/api/sessions/([^/]+)/" + tail, handler);
+    (server.*add)("/api/" + tail, handler);
+  };
+  using Route = httplib::Server& (httplib::Server::*)(const std::string&, httplib::Server::Handler);
+  const Route get = &httplib::Server::Get, post = &httplib::Server::Post;
+  both(post, "instructions", [this](const httplib::Request& req, httplib::Response& res) {
+    if (const auto session = session_of(req, res)) instructions(*session, req, res);
+  });
+  both(get, "events", [this](const httplib::Request& req, httplib::Response& res) {
+    if (const auto session = session_of(req, res)) events(session, req, res);
+  });
+  both(get, "state", [this](const httplib::Request& req, httplib::Response& res) {
+    const auto session = session_of(req, res);
+    if (!session) return;
+    nlohmann::json state = session->state();
     state["watchers"] = watchers.load();
+    state["sessions_open"] = hub.open_sessions();
     res.set_content(state.dump(), "application/json");
   });
   for (const std::string name : {"motion.npy", "joints.npy", "motion.bvh", "motion.html"})
-    server.Get("/api/" + name, [this, name](const httplib::Request&, httplib::Response& res) { download(name, res); });
+    both(get, name, [this, name](const httplib::Request& req, httplib::Response& res) {
+      if (const auto session = session_of(req, res)) download(*session, name, res);
+    });
   server.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
     if (!res.body.empty()) return;  // a handler's own message
     if (res.status == 404) answer_error(res, 404, "no such path: " + req.method + " " + req.path);
@@ -174,8 +216,8 @@ void StudioServer::Impl::routes() {
   });
 }
 
-StudioServer::StudioServer(StudioSession& session, ServerOptions options)
-    : impl_(std::make_unique<Impl>(session, std::move(options))) {
+StudioServer::StudioServer(SessionHub& hub, ServerOptions options)
+    : impl_(std::make_unique<Impl>(hub, std::move(options))) {
   impl_->routes();
   const ServerOptions& o = impl_->options;
   impl_->port = o.port == 0 ? impl_->server.bind_to_any_port(o.host) : (impl_->server.bind_to_port(o.host, o.port) ? o.port : -1);
@@ -204,7 +246,7 @@ void StudioServer::run() {
 }
 
 void StudioServer::stop() {
-  impl_->session.stop();  // wakes the event streams, which then end
+  impl_->hub.stop();  // ends the sessions: their event streams wake and end
   for (;;) {
     {
       std::lock_guard<std::mutex> lock(impl_->lifecycle);

@@ -1,38 +1,46 @@
-// The live streaming studio's engine (`motionstream serve`): one MotionStream fed from a
-// bounded queue of instructions on its own thread, paced to real time, and a log of what
-// happened as Server-Sent Events that any number of pages read at their own speed.
+// One client's stream in `motionstream serve`: its own MotionStream (memory tokens,
+// decoder state, root state), its queue of instructions, its pacing, a bounded log of
+// what happened as Server-Sent Events, and its files, written as the frames come.
+// Sessions have no thread: the server's one engine (session_hub.h) generates for
+// whichever session's motion runs out first.
 //
-// Pacing: the stream is played back in real time from the moment its first frame exists.
-// The next queued instruction is generated when the motion already produced has less than
-// `lead_seconds` left to play, so an instruction typed while another one plays waits in
-// the queue (and can still be seen there), and a stream left idle continues from where it
+// Pacing: a session's stream is played back in real time from its first frame. Its next
+// queued instruction is due when the motion already produced has less than
+// `lead_seconds` left to play, so an instruction typed while another plays waits in the
+// queue (and can still be seen there), and a stream left idle continues from where it
 // stopped as soon as an instruction arrives.
 //
-// Readers never hold up the engine: the engine only appends to the log under a mutex;
-// each reader copies what is new since its own cursor and writes it out on its own thread.
+// Bounded for a long run: the event log holds the newest `history_seconds` of motion (a
+// reader from before it gets a `gap` event first), and the motion itself lives in the
+// session's folder (motion.npy, joints.npy, motion.bvh as in `motionstream stream`),
+// which downloads read as it grows. Readers never hold up the engine: it appends under
+// the session's mutex; each reader copies what is new since its cursor.
 #pragma once
 #include <nlohmann/json.hpp>
 
-#include <atomic>
 #include <chrono>
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
+#include <filesystem>
+#include <functional>
 #include <mutex>
 #include <optional>
 #include <string>
-#include <thread>
 #include <variant>
 #include <vector>
 
 #include "src/stream/motion_stream.h"
+#include "src/stream/stream_files.h"
 
 namespace ms::serve {
 
 struct StudioOptions {
-  int64_t queue_limit = 8;       // instructions waiting; more are refused with "queue full"
-  int64_t max_text_chars = 300;  // longer instructions are refused
-  double lead_seconds = 1.0;     // motion left to play when the next instruction is generated
+  int64_t queue_limit = 8;        // instructions waiting; more are refused with "queue full"
+  int64_t max_text_chars = 300;   // longer instructions are refused
+  double lead_seconds = 1.0;      // motion left to play when the next instruction is generated
+  double history_seconds = 600;   // motion whose events a reader can still catch up on
+  double viewer_seconds = 600;    // motion.html shows the newest this many seconds
 };
 
 // One Server-Sent Event: `id: <id>`, `event: <type>`, `data: <json>`.
@@ -40,63 +48,96 @@ struct Event {
   int64_t id = 0;
   std::string type;
   std::string data;  // JSON text
+  int64_t frames = 0;  // frames in the stream once it happened
 };
 
-// Why an instruction was not accepted; `status` is the HTTP status it answers.
+// Why a request was not accepted; `status` is the HTTP status it answers.
 struct Refusal {
   int status = 400;
   std::string message;
 };
 
+// What a client needs to send its next instruction in time, and whether it came in time.
+struct Playback {
+  std::chrono::steady_clock::time_point played_until;  // the end of the motion so far, played in real time
+  int64_t waiting = 0;  // instructions queued
+  bool generating = false;
+  // Times the motion ran out while an instruction sent before that was not yet streaming,
+  // and for how long in all.
+  int64_t underruns = 0;
+  double underrun_s = 0;
+};
+
 class StudioSession {
  public:
-  StudioSession(pipeline::TextToMotion& generator, StudioOptions options);
-  ~StudioSession();  // stops the engine after the instruction in progress
+  using Clock = std::chrono::steady_clock;
+  // Files go to `dir`, made by the first frames. `on_work` is called (without the
+  // session's lock) when an instruction is queued: the engine's wake-up.
+  StudioSession(std::string id, pipeline::TextToMotion& generator, StudioOptions options, std::filesystem::path dir,
+                std::function<void()> on_work);
+  ~StudioSession();  // end()
   StudioSession(const StudioSession&) = delete;
   StudioSession& operator=(const StudioSession&) = delete;
 
+  const std::string& id() const { return id_; }
+  const std::filesystem::path& dir() const { return dir_; }
+  double fps() const { return generator_.fps(); }
+
   // Checks and queues an instruction; its id on success.
   std::variant<int64_t, Refusal> submit(const std::string& text, std::optional<double> seconds);
-
-  // Events after `after_id` (0: from the start), waiting up to `timeout` for one; empty
-  // when none came or the session is stopping.
+  // Events after `after_id` (0: from the first still held), waiting up to `timeout` for
+  // one; empty when none came or the session ended. A cursor older than the window gets
+  // a `gap` event (id 0) naming the first frame and event still held, then the window.
   std::vector<Event> events_after(int64_t after_id, std::chrono::milliseconds timeout) const;
-  // The first event every reader gets: frame rate, skeleton, limits, frames so far.
+  // The first event every reader gets: session, frame rate, skeleton, limits, frames so far.
   Event hello() const;
-  // Queue, instruction in progress, counts: GET /api/state.
-  nlohmann::json state() const;
-  // The whole motion so far.
-  stream::Recording recording() const;
+  nlohmann::json state() const;  // queue, instruction in progress, counts
+  Playback playback() const;
+  int64_t frames() const;
+  // A file of the motion so far (motion.npy, joints.npy, motion.bvh); none before the
+  // first frames or after end().
+  std::optional<GrowingFile::View> file(const std::string& name) const;
+  void write_viewer(const std::filesystem::path& path) const;  // motion.html of the newest frames
 
-  void stop();
-  bool stopping() const { return stopping_; }
-  double fps() const { return generator_.fps(); }
+  // The engine's side. When the first queued instruction is due; none when none is.
+  std::optional<Clock::time_point> due() const;
+  // Generates the first queued instruction (if any) to its last frame.
+  void generate_next();
+  Clock::time_point last_active() const;  // the last instruction, read or frame
+  // No more instructions; readers end; the files get their final names, motion.html and
+  // timing.json. An instruction being generated runs on, its frames dropped.
+  void end();
+  bool ended() const;
 
  private:
   struct Pending {
     int64_t id;
     stream::Instruction instruction;
-    std::chrono::steady_clock::time_point received;
+    Clock::time_point received;
   };
-  void run();
   void append_event(const std::string& type, nlohmann::json data);  // with mutex_ held
   void on_frames(const stream::FrameChunk& chunk);
 
+  const std::string id_;
   pipeline::TextToMotion& generator_;
-  StudioOptions options_;
-  stream::MotionStream stream_;
+  const StudioOptions options_;
+  const std::filesystem::path dir_;
+  const std::function<void()> on_work_;
+  stream::MotionStream stream_;  // the engine's alone
 
   mutable std::mutex mutex_;
   mutable std::condition_variable changed_;
   std::deque<Pending> queue_;
   std::optional<Pending> current_;
-  std::vector<Event> events_;
-  stream::Recording recording_;
-  int64_t next_id_ = 1, finished_ = 0, failed_ = 0;
+  std::deque<Event> events_;
+  int64_t next_event_ = 1, next_id_ = 1, finished_ = 0, failed_ = 0, underruns_ = 0;
+  double underrun_s_ = 0;
+  stream::StreamFiles files_;
+  std::vector<stream::SegmentTiming> timings_;  // for timing.json
   // When the motion produced so far has played to its end, in real time.
-  std::chrono::steady_clock::time_point played_until_{};
-  std::atomic<bool> stopping_{false};
-  std::thread engine_;
+  Clock::time_point played_until_{};
+  mutable Clock::time_point last_active_;
+  bool ended_ = false;
 };
 
 }  // namespace ms::serve
