@@ -278,12 +278,16 @@ endif()
 if(MS_HAVE_STUDIO)
   ms_layer(ms_serve src/serve ms_stream)
   target_link_libraries(ms_serve PUBLIC ${MS_HTTPLIB})
+  target_link_libraries(ms_bench PUBLIC ms_serve)  # bench serve drives the server's engine
+else()
+  set_source_files_properties(${PROJECT_SOURCE_DIR}/src/bench/serve_benchmark.cpp PROPERTIES HEADER_FILE_ONLY ON)
 endif()
 
 # One binary, git-style subcommands; commands register themselves (src/cli/command.h).
 file(GLOB MS_CLI_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/cli/*.cpp)
 if(NOT MS_HAVE_STUDIO)
-  list(REMOVE_ITEM MS_CLI_SOURCES ${PROJECT_SOURCE_DIR}/src/cli/serve_command.cpp)
+  list(REMOVE_ITEM MS_CLI_SOURCES ${PROJECT_SOURCE_DIR}/src/cli/serve_command.cpp
+                                  ${PROJECT_SOURCE_DIR}/src/cli/bench_serve_command.cpp)
 endif()
 add_executable(motionstream ${MS_CLI_SOURCES})
 # jemalloc replaces malloc in the binary (src/cli/process_policy.cpp says why); under

@@ -22,7 +22,7 @@ set(MS_LAYERS
   "src/stream:src/util,src/motion,src/data,src/model/nn,src/model/vq,src/model/transformer,src/model,src/text,src/runtime,src/pipeline,src/export"
   "eval:src/util,src/motion,src/data,src/model/nn,src/model/vq,src/model/transformer,src/model,src/text,src/runtime,src/pipeline,src/stream,src/export"
   "train:src/util,src/motion,src/data,src/model/nn,src/model/vq,src/model/transformer,src/model,src/text,src/config,src/runtime,src/pipeline,src/stream,src/export,eval,src/kernels"
-  "src/bench:src/util,src/motion,src/data,src/model/nn,src/model/vq,src/model/transformer,src/model,src/text,src/config,src/runtime,src/pipeline,src/stream,src/export,eval,train,src/kernels"
+  "src/bench:src/util,src/motion,src/data,src/model/nn,src/model/vq,src/model/transformer,src/model,src/text,src/config,src/runtime,src/pipeline,src/stream,src/serve,src/export,eval,train,src/kernels"
   "src/experiment:src/util,src/config,eval,train"
   "src/serve:src/util,src/motion,src/data,src/model/nn,src/model/vq,src/model/transformer,src/model,src/text,src/runtime,src/pipeline,src/stream,src/export"
 )

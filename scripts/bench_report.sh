@@ -68,8 +68,8 @@ SECONDS=0
 precisions="float32 bfloat16"
 stages="tokenizer mask residual length evaluator"
 stream_threads=$(printf "%s\n" 1 "$threads" | sort -un)
-if [ $quick = 1 ]; then steps=2 warmup=1 instructions=10 motions=64 clips=200
-else steps=8 warmup=2 instructions=100 motions=640 clips=2000; fi
+if [ $quick = 1 ]; then steps=2 warmup=1 instructions=10 motions=64 clips=200 serve_sessions=1,2 serve_motion=6
+else steps=8 warmup=2 instructions=100 motions=640 clips=2000 serve_sessions=1,2,4,8,16 serve_motion=30; fi
 
 # Runs one command quietly; on failure shows the end of what it printed.
 quietly() {
@@ -132,6 +132,11 @@ for i in "${!binaries[@]}"; do
       quietly "$ms" bench eval --motions $motions --repeats 1 --set eval.mm_samples=0 --set threads="$threads" \
         --set precision="$precision" --json "$work/b0/eval_$precision.json"
     done
+    if "$ms" bench serve --help > /dev/null 2>&1; then  # a build with the studio
+      echo "bench_report: $who: serve" >&2
+      quietly "$ms" bench serve --sessions $serve_sessions --motion-seconds $serve_motion --set threads="$threads" \
+        --set precision=bfloat16 --json "$work/b0/serve.json"
+    fi
     echo "bench_report: $who: data" >&2
     quietly "$ms" bench data --clips $clips --json "$work/b0/data.json"
   else  # what the kernels table reads
@@ -225,6 +230,18 @@ block=$work/block.md
     j=$b0/eval_$p.json
     echo "| $p | $(field "$j" motions_generated) | $(field "$j" protocol_s) | $(field "$j" motions_per_s) | $(field "$j" evaluator_s) | $(field "$j" generation_s) | $(field "$j" gflop_per_motion) | $(field "$j" compute_bound_s) | $(field "$j" generation_over_bound) | $(field "$j" protocol_over_bound) | $(field "$j" peak_resident_mb) |"
   done
+  echo
+  echo "### Sessions one server keeps in real time"
+  echo
+  if [ -e "$b0/serve.json" ]; then
+    echo "\`bench serve --sessions $serve_sessions --motion-seconds $serve_motion\`, paper-size models at random weights, bfloat16, $threads threads: N sessions, each sent a 3 s instruction whenever its motion has 1 s left; latency from an instruction to its first frame. Largest N kept in real time: $(field "$b0/serve.json" max_realtime_sessions)."
+    echo
+    echo "| sessions | instructions | latency p50 (s) | latency p95 (s) | underruns | real time |"
+    echo "|---|---|---|---|---|---|"
+    serve_rows "$b0/serve.json"
+  else
+    echo "Not measured: the binary was built without the studio."
+  fi
   echo
   echo "### Data loading"
   echo

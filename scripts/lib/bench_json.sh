@@ -8,3 +8,16 @@ field() {
   elif awk "BEGIN { exit !($value >= 100) }"; then printf "%.0f" "$value"
   else printf "%.3g" "$value"; fi
 }
+
+# serve_rows FILE: a table row per entry of `bench serve`'s "by_sessions" (each entry's
+# keys one per line, in the binary's sorted order).
+serve_rows() {
+  awk '
+    /^  "by_sessions": \[/ { inside = 1; next }
+    inside && /^  \]/ { inside = 0 }
+    inside && /^      "/ { key = $1; gsub(/[":]/, "", key); value = $2; gsub(/,/, "", value); v[key] = value }
+    inside && /^    }/ {
+      printf "| %s | %s | %.3g | %.3g | %s | %s |\n", v["sessions"], v["instructions"], v["latency_p50_s"],
+             v["latency_p95_s"], v["underruns"], (v["realtime"] == "true" ? "yes" : "no")
+    }' "$1"
+}

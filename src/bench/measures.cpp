@@ -13,6 +13,15 @@
 
 namespace ms::bench {
 
+const std::vector<std::string>& benchmark_prompts() {
+  static const std::vector<std::string> prompts = {
+      "a person walks forward", "then turns around and walks back", "a person waves with the right hand",
+      "jumps up and down twice", "a man kicks with his left leg", "squats down and stands up",
+      "a person runs in a circle", "raises both arms over the head", "sits down on a chair",
+      "side steps to the left"};
+  return prompts;
+}
+
 double percentile(std::vector<double> values, double q) {
   std::sort(values.begin(), values.end());
   const double at = q * static_cast<double>(values.size() - 1);

@@ -4,9 +4,13 @@
 #pragma once
 #include <nlohmann/json.hpp>
 
+#include <string>
 #include <vector>
 
 namespace ms::bench {
+
+// The instructions the streaming benchmarks send, in turn.
+const std::vector<std::string>& benchmark_prompts();
 
 // The q-quantile (0 <= q <= 1) of non-empty `values`, interpolated between neighbours.
 double percentile(std::vector<double> values, double q);

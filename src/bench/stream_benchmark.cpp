@@ -16,16 +16,6 @@
 #include "src/util/error.h"
 
 namespace ms::bench {
-namespace {
-
-const std::vector<std::string> kPrompts = {
-    "a person walks forward", "then turns around and walks back", "a person waves with the right hand",
-    "jumps up and down twice", "a man kicks with his left leg", "squats down and stands up",
-    "a person runs in a circle", "raises both arms over the head", "sits down on a chair",
-    "side steps to the left"};
-
-}  // namespace
-
 nlohmann::json benchmark_stream(const train::RunConfig& c, const c10::Device& device,
                                 const StreamBenchmarkOptions& options) {
   const int64_t count = options.instructions;
@@ -33,7 +23,8 @@ nlohmann::json benchmark_stream(const train::RunConfig& c, const c10::Device& de
   if (count < 1) throw UsageError("--instructions must be at least 1");
   if (!(seconds > 0)) throw UsageError("--seconds must be positive");
   seed_everything(c.seed);
-  auto generator = pipeline::TextToMotion::untrained(train::text_to_motion_options(c), device, kPrompts);
+  const std::vector<std::string>& prompts = benchmark_prompts();
+  auto generator = pipeline::TextToMotion::untrained(train::text_to_motion_options(c), device, prompts);
   // The time inside the product and attention kernels up to each instruction's first
   // frame (read at its first chunk; everything runs on this thread).
   double kernel_s_at_first_chunk = 0;
@@ -44,14 +35,14 @@ nlohmann::json benchmark_stream(const train::RunConfig& c, const c10::Device& de
     kernel_s_at_first_chunk = kernels::kernel_activity().seconds_on_this_thread;
   });
 
-  const double warmup = motion_stream.generate({kPrompts[0], seconds}).to_first_frame_s;  // allocations, caches
+  const double warmup = motion_stream.generate({prompts[0], seconds}).to_first_frame_s;  // allocations, caches
   std::vector<double> first, kernels_s, text_s, base_s, residual_s, chunk_s;
   double motion_s = 0, compute_s = 0;
   OperatorProfile profile(options.profile);
   const kernels::KernelActivity team_before = kernels::kernel_activity();
   for (int64_t i = 0; i < count; ++i) {
     const double kernel_s_before = kernels::kernel_activity().seconds_on_this_thread;
-    const stream::SegmentTiming t = motion_stream.generate({kPrompts[static_cast<size_t>(i) % kPrompts.size()], seconds});
+    const stream::SegmentTiming t = motion_stream.generate({prompts[static_cast<size_t>(i) % prompts.size()], seconds});
     first.push_back(t.to_first_frame_s);
     kernels_s.push_back(kernel_s_at_first_chunk - kernel_s_before);
     text_s.push_back(t.codes.text_s);
@@ -64,8 +55,8 @@ nlohmann::json benchmark_stream(const train::RunConfig& c, const c10::Device& de
   profile.write("instruction", static_cast<double>(count));
   const kernels::KernelActivity team_after = kernels::kernel_activity();
   double text_tokens = 0;
-  for (const auto& p : kPrompts) text_tokens += static_cast<double>(generator->mask_text().token_ids(p).size());
-  text_tokens /= static_cast<double>(kPrompts.size());
+  for (const auto& p : prompts) text_tokens += static_cast<double>(generator->mask_text().token_ids(p).size());
+  text_tokens /= static_cast<double>(prompts.size());
   const int64_t tokens = generator->tokens_for(seconds);
   const double macs =
       stream::first_frame_macs(std::llround(text_tokens), tokens, c.generate.memory_tokens, *generator, 2);
