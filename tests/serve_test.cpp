@@ -7,6 +7,7 @@
 
 #include <gtest/gtest.h>
 
+#include <future>
 #include <thread>
 
 #include "src/util/error.h"
@@ -498,26 +499,42 @@ TEST(Serve, ListensOnLoopbackUnlessToldAndNamesAPortInUse) {
   EXPECT_NE(error.find("cannot listen on 127.0.0.1:" + std::to_string(taken.port)), std::string::npos) << error;
 }
 
-TEST(Serve, TheStudioPageStreamsThreeInstructionsInABrowser) {
+// Two pages side by side, as two people would open the studio: each page opens its own
+// session, and each sees only its own instructions.
+TEST(Serve, TwoStudioPagesStreamTheirOwnSessionsInABrowser) {
   // Skipped, naming what is absent, only where no browser could be installed:
   // scripts/setup.sh installs one.
   if (const std::string why = test::browser_missing(); !why.empty()) GTEST_SKIP() << why;
   Studio studio("serve_browser");
   const std::string shot = (studio.dir / "studio.png").string();
-  const std::vector<std::string> sent = {"a person walks forward", "a person waves", "jumps up"};
-  std::vector<std::string> arguments = {"--url", studio.http.url(), "--seconds", "2", "--screenshot", shot};
-  for (const auto& text : sent) arguments.insert(arguments.end(), {"--instruction", text});
-  const auto report = test::run_browser_script("studio_check.js", arguments);
-  ASSERT_FALSE(report.is_null());
-  EXPECT_EQ(report["status"], 200);
-  EXPECT_TRUE(report["console_errors"].empty()) << report["console_errors"];
-  EXPECT_TRUE(report["page_errors"].empty()) << report["page_errors"];
-  EXPECT_EQ(report["captions_shown"], nlohmann::json(sent));  // each caption once, in order
-  EXPECT_EQ(report["latencies_s"].size(), 3u);
-  EXPECT_EQ(report["frames_received"], 120);  // 3 × 2 s at 20 fps
-  EXPECT_GT(report["frames_drawn"].get<int64_t>(), 30);
-  EXPECT_GT(report["largest_joint_travel_mm"].get<double>(), 1.0);
-  EXPECT_GT(report["drawn_fraction"].get<double>(), 0.02);
+  const std::vector<std::vector<std::string>> sent = {{"a person walks forward", "a person waves", "jumps up"},
+                                                      {"sits down", "a person waves"}};
+  std::vector<std::future<nlohmann::json>> pages;
+  for (size_t page = 0; page < sent.size(); ++page) {
+    std::vector<std::string> arguments = {"--url", studio.http.url(), "--seconds", "2"};
+    if (page == 0) arguments.insert(arguments.end(), {"--screenshot", shot});
+    for (const auto& text : sent[page]) arguments.insert(arguments.end(), {"--instruction", text});
+    pages.push_back(std::async(std::launch::async, [arguments] { return test::run_browser_script("studio_check.js", arguments); }));
+  }
+  std::vector<nlohmann::json> reports;
+  for (auto& page : pages) reports.push_back(page.get());
+  for (size_t page = 0; page < sent.size(); ++page) {
+    SCOPED_TRACE(page);
+    const nlohmann::json& report = reports[page];
+    ASSERT_FALSE(report.is_null());
+    EXPECT_EQ(report["status"], 200);
+    EXPECT_TRUE(report["console_errors"].empty()) << report["console_errors"];
+    EXPECT_TRUE(report["page_errors"].empty()) << report["page_errors"];
+    EXPECT_EQ(report["captions_shown"], nlohmann::json(sent[page]));  // its own, each once, in order
+    EXPECT_EQ(report["latencies_s"].size(), sent[page].size());
+    EXPECT_EQ(report["frames_received"], 40 * static_cast<int64_t>(sent[page].size()));  // 2 s at 20 fps each
+    EXPECT_GT(report["frames_drawn"].get<int64_t>(), 30);
+    EXPECT_GT(report["largest_joint_travel_mm"].get<double>(), 1.0);
+    EXPECT_GT(report["drawn_fraction"].get<double>(), 0.02);
+    EXPECT_EQ(studio.state(report["session"].get<std::string>())["frames"], report["frames_received"]);
+  }
+  EXPECT_NE(reports[0]["session"], reports[1]["session"]);
+  EXPECT_EQ(studio.state()["frames"], 0);  // neither page used the default session
   EXPECT_TRUE(std::filesystem::exists(shot));
 }
 

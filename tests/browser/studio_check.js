@@ -62,7 +62,7 @@ async function main() {
       let moved = 0;
       for (const frame of f)
         frame.forEach((p, j) => { moved = Math.max(moved, Math.hypot(p[0] - f[0][j][0], p[1] - f[0][j][1], p[2] - f[0][j][2])); });
-      return { captions_shown: s.captions_shown, latencies_s: s.latencies_s, frames_received: s.frames_received,
+      return { session: s.session, captions_shown: s.captions_shown, latencies_s: s.latencies_s, frames_received: s.frames_received,
                frames_drawn: s.frames_drawn, largest_joint_travel_mm: moved,
                listed: Array.from(document.querySelectorAll('#instructions li')).map((li) => li.textContent) };
     }));
