@@ -490,6 +490,44 @@ TEST(Serve, TheExampleClientStreamsThreeInstructionsAndSavesTheJoints) {
   EXPECT_EQ(studio.state()["frames"], 0);  // the default session was not used
 }
 
+// A raw connection that sends half a request and then nothing (slowloris).
+int half_sent_request(int port) {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in address{};
+  address.sin_family = AF_INET;
+  address.sin_port = htons(static_cast<uint16_t>(port));
+  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  EXPECT_EQ(::connect(fd, reinterpret_cast<sockaddr*>(&address), sizeof address), 0);
+  const std::string part = "GET /api/state HTTP/1.1\r\nHost: 127.0.0.1\r\nX-Slow: ";
+  EXPECT_EQ(::send(fd, part.data(), part.size(), 0), static_cast<ssize_t>(part.size()));
+  return fd;
+}
+
+// 150 connections holding half-sent headers (each a thread for up to its 10 s read
+// timeout) leave the health check and a session's stream answering at once.
+TEST(Serve, HalfSentRequestsKeepNothingElseWaiting) {
+  Studio studio("serve_slowloris");
+  std::vector<int> slow;
+  for (int i = 0; i < 150; ++i) slow.push_back(half_sent_request(studio.http.port()));
+  const auto threads = [&] {
+    return nlohmann::json::parse(studio.client.Get("/api/health")->body)["connection_threads"].get<int64_t>();
+  };
+  for (int i = 0; i < 100 && threads() < 150; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  const auto asked = std::chrono::steady_clock::now();
+  const auto health = studio.client.Get("/api/health");
+  const double answered_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - asked).count();
+  ASSERT_TRUE(health);
+  EXPECT_EQ(health->status, 200);
+  EXPECT_LT(answered_s, 1.0);
+  const auto facts = nlohmann::json::parse(health->body);
+  EXPECT_EQ(facts["ok"], true);
+  EXPECT_GE(facts["connection_threads"].get<int64_t>(), 150);
+  const std::string session = studio.open_session();
+  ASSERT_EQ(studio.send("a person walks forward", 1.0, session)->status, 202);
+  EXPECT_EQ(started_texts(watch(studio.http.port(), finished(1), session)), std::vector<std::string>{"a person walks forward"});
+  for (const int fd : slow) ::close(fd);
+}
+
 TEST(Serve, ListensOnLoopbackUnlessToldAndNamesAPortInUse) {
   Studio studio("serve_bind");
   EXPECT_EQ(studio.http.url(), "http://127.0.0.1:" + std::to_string(studio.http.port()) + "/");

@@ -40,7 +40,9 @@ int run_serve(int argc, char** argv) {
       cxxopts::value<int64_t>()->default_value(std::to_string(hub_defaults.keep_sessions)))(
       "history-seconds", "Seconds of motion whose events a returning reader can catch up on",
       cxxopts::value<double>()->default_value(fmt::format("{}", studio_defaults.history_seconds)))(
-      "sessions-dir", "Where each session's files go (default: RUN_DIR/sessions)", cxxopts::value<std::string>());
+      "sessions-dir", "Where each session's files go (default: RUN_DIR/sessions)", cxxopts::value<std::string>())(
+      "max-connections", "Connections served at once, a thread each; more wait",
+      cxxopts::value<int64_t>()->default_value(std::to_string(server_defaults.max_connections)));
   add_random_weights_option(options);
   auto args = parse_or_throw(options, argc, argv);
   const int port = args["port"].as<int>();
@@ -64,6 +66,9 @@ int run_serve(int argc, char** argv) {
   server_options.port = port;
   server_options.max_watchers = args["max-watchers"].as<int64_t>();
   if (server_options.max_watchers < 1) throw UsageError("--max-watchers must be at least 1");
+  server_options.max_connections = args["max-connections"].as<int64_t>();
+  if (server_options.max_connections <= server_options.max_watchers)
+    throw UsageError("--max-connections must be more than --max-watchers (each watcher holds a connection)");
 
   GeneratorContext pipeline(args);
   hub_options.sessions_dir = args.count("sessions-dir") ? std::filesystem::path(args["sessions-dir"].as<std::string>())

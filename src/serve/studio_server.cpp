@@ -8,9 +8,12 @@
 #include <filesystem>
 #include <mutex>
 #include <thread>
+#include <type_traits>
+#include <utility>
 
 #include "src/export/bvh.h"
 #include "src/export/html_viewer.h"
+#include "src/serve/connection_threads.h"
 #include "src/serve/studio_page.h"
 #include "src/util/error.h"
 #include "src/util/files.h"
@@ -32,6 +35,28 @@ std::string format_event(const Event& e) {
   return (e.id > 0 ? fmt::format("id: {}\n", e.id) : std::string()) + "event: " + e.type + "\ndata: " + e.data + "\n\n";
 }
 
+// What TaskQueue::enqueue answers for a task taken: nothing, or true from cpp-httplib 0.15 on.
+template <typename Result>
+Result taken() {
+  if constexpr (std::is_same_v<Result, bool>) return true;
+}
+
+// httplib's TaskQueue on ConnectionThreads.
+class ConnectionQueue : public httplib::TaskQueue {
+ public:
+  explicit ConnectionQueue(size_t max_threads) : threads_(max_threads) {}
+  using Enqueued = decltype(std::declval<httplib::TaskQueue&>().enqueue(std::function<void()>()));
+  Enqueued enqueue(std::function<void()> task) override {
+    threads_.run(std::move(task));
+    return taken<Enqueued>();
+  }
+  void shutdown() override { threads_.shutdown(); }
+  size_t threads() const { return threads_.threads(); }
+
+ private:
+  ConnectionThreads threads_;
+};
+
 }  // namespace
 
 struct StudioServer::Impl {
@@ -41,6 +66,8 @@ struct StudioServer::Impl {
   int port = 0;
   std::atomic<int64_t> watchers{0};
   std::atomic<int64_t> downloads{0};
+  std::atomic<ConnectionQueue*> connections{nullptr};  // made by httplib when it listens
+  socket_t listening_socket = INVALID_SOCKET;
   ScratchDirectory scratch{"motionstream_serve"};
   // httplib's stop() does nothing until listen has started its loop: a stop() that comes
   // first (a test's quick teardown, SIGTERM at start-up) must keep run() from listening,
@@ -148,18 +175,32 @@ void StudioServer::Impl::routes() {
   server.set_payload_max_length(static_cast<size_t>(options.max_body_bytes));
   // SO_REUSEADDR only: httplib's default also sets SO_REUSEPORT, with which a second
   // server on the same port starts silently and the kernel splits the pages between them.
-  server.set_socket_options([](socket_t sock) {
+  server.set_socket_options([this](socket_t sock) {
     const int yes = 1;
     ::setsockopt(sock, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof yes);
+    listening_socket = sock;
   });
-  // Each open event stream holds a worker thread; the pool leaves room for the rest.
-  const size_t workers = static_cast<size_t>(options.max_watchers) + 8;
-  server.new_task_queue = [workers] { return new httplib::ThreadPool(workers); };
+  // A thread per connection (ConnectionThreads): event streams and slow senders hold one
+  // each without keeping other requests waiting.
+  server.new_task_queue = [this] {
+    auto* queue = new ConnectionQueue(static_cast<size_t>(options.max_connections));
+    connections = queue;
+    return queue;
+  };
   server.set_keep_alive_max_count(100);
   server.set_read_timeout(10, 0);
   server.set_write_timeout(10, 0);  // a page that stops reading is dropped, not waited for
 
   server.Get("/", [](const httplib::Request&, httplib::Response& res) { res.set_content(studio_page(), "text/html"); });
+  server.Get("/api/health", [this](const httplib::Request&, httplib::Response& res) {
+    const ConnectionQueue* queue = connections;
+    res.set_content(nlohmann::json{{"ok", !hub.stopping()},
+                                   {"sessions_open", hub.open_sessions()},
+                                   {"watchers", watchers.load()},
+                                   {"connection_threads", queue ? queue->threads() : 0}}
+                        .dump(),
+                    "application/json");
+  });
   server.Post("/api/sessions", [this](const httplib::Request&, httplib::Response& res) {
     const auto opened = hub.open();
     if (const Refusal* refusal = std::get_if<Refusal>(&opened)) return answer_error(res, refusal->status, refusal->message);
@@ -223,6 +264,10 @@ StudioServer::StudioServer(SessionHub& hub, ServerOptions options)
   impl_->port = o.port == 0 ? impl_->server.bind_to_any_port(o.host) : (impl_->server.bind_to_port(o.host, o.port) ? o.port : -1);
   if (impl_->port <= 0)
     throw UsageError(fmt::format("cannot listen on {}:{} (in use, or not an address of this host)", o.host, o.port));
+  // httplib listens with a backlog of 5 (compiled into Debian's library): a burst of
+  // connections beyond it waits for the clients' SYN retries (1 s, 3 s, ...) even while
+  // threads are free. Listening again on the bound socket sets a longer one.
+  if (impl_->listening_socket != INVALID_SOCKET) ::listen(impl_->listening_socket, 1024);
 }
 
 StudioServer::~StudioServer() { stop(); }
@@ -241,6 +286,7 @@ void StudioServer::run() {
     impl_->running = true;
   }
   impl_->server.listen_after_bind();
+  impl_->connections = nullptr;  // httplib has deleted its queue
   std::lock_guard<std::mutex> lock(impl_->lifecycle);
   impl_->running = false;
 }

@@ -4,6 +4,7 @@
 // client sends stops the server. docs/studio.md documents the API for programs.
 //
 //   GET    /                                  the studio page (src/serve/studio_page.h)
+//   GET    /api/health                        200 {"ok", "sessions_open", "watchers", "connection_threads"}
 //   POST   /api/sessions                      -> 201 {"id": ID}: a session of its own
 //   DELETE /api/sessions/ID                   ends it (its files stay under the sessions folder)
 //   POST   /api/sessions/ID/instructions      {"text": "...", "seconds": 3.0 (optional)} -> 202 {"id": N}
@@ -27,6 +28,7 @@ struct ServerOptions {
   int port = 8080;                 // 0: any free port
   int64_t max_watchers = 16;       // event streams open at once, all sessions; more get 503
   int64_t max_body_bytes = 4096;   // larger request bodies get 413
+  int64_t max_connections = 512;   // connections served at once (a thread each); more wait
 };
 
 class StudioServer {
