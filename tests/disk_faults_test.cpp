@@ -1,6 +1,6 @@
 // A full disk and a read-only run directory, for real: the motionstream binary runs on a
-// small tmpfs mounted in a private user and mount namespace (unshare), so no privilege is
-// needed where unprivileged user namespaces are on. A failed checkpoint or output write
+// small tmpfs mounted in a private mount namespace (unshare): within a new user namespace
+// where unprivileged ones are on, so no privilege is needed, or as root (CI). A failed checkpoint or output write
 // must stop the command with a message naming the file and the reason, leave every
 // earlier file byte for byte as it was, and leave a run that resumes once there is room.
 #include <gtest/gtest.h>
@@ -15,7 +15,20 @@ namespace {
 
 namespace fs = std::filesystem;
 
-bool namespaces_available() { return std::system("unshare --user --map-root-user --mount true 2>/dev/null") == 0; }
+// How the scripts get a private mount namespace in which they may mount a tmpfs: as root
+// of a new user namespace where unprivileged ones are on, or, as root (CI), a mount
+// namespace alone. "" where neither works.
+const std::string& namespace_launcher() {
+  static const std::string launcher = [] {
+    for (const std::string candidate : {"unshare --user --map-root-user --mount", "unshare --mount"})
+      if (std::system((candidate + " sh -c 'mount -t tmpfs tmpfs /mnt' 2>/dev/null").c_str()) == 0) return candidate;
+    return std::string();
+  }();
+  return launcher;
+}
+const char* const kNoNamespace =
+    "no private mount namespace for a tmpfs: unprivileged user namespaces are off (unshare --user fails) and this "
+    "is not root";
 
 std::string text_of(const fs::path& file) { return fs::exists(file) ? read_file(file) : "(missing " + file.string() + ")"; }
 
@@ -37,7 +50,7 @@ int run_in_namespace(const fs::path& scratch, const std::string& script) {
                          "fill() { avail=$(df --output=avail -k \"$m\" | tail -n 1); "
                          "dd if=/dev/zero of=\"$m/filler\" bs=1024 count=$((avail - $1)) 2>/dev/null; }\n"
                       << script;
-  const std::string command = "unshare --user --map-root-user --mount sh '" + file.string() + "' '" +
+  const std::string command = namespace_launcher() + " sh '" + file.string() + "' '" +
                               test::binary_path() + "' '" + scratch.string() + "' > '" +
                               (scratch / "script.log").string() + "' 2>&1";
   const int status = std::system(command.c_str());
@@ -45,7 +58,7 @@ int run_in_namespace(const fs::path& scratch, const std::string& script) {
 }
 
 TEST(DiskFaultsCli, AFullDiskOrAReadOnlyRunDirectoryStopsTrainingAndKeepsEveryCheckpoint) {
-  if (!namespaces_available()) GTEST_SKIP() << "unprivileged user namespaces are off here (unshare --user fails)";
+  if (namespace_launcher().empty()) GTEST_SKIP() << kNoNamespace;
   test::ScratchDir dir("disk_faults");
   ASSERT_EQ(test::run_cli("synth --out " + (dir / "data").string() + " --clips 24 --sequences 0 --seed 5").exit_code, 0);
   const std::string train = "train tokenizer --set data.root=" + (dir / "data").string() +
@@ -93,7 +106,7 @@ TEST(DiskFaultsCli, AFullDiskOrAReadOnlyRunDirectoryStopsTrainingAndKeepsEveryCh
 }
 
 TEST(DiskFaultsCli, AnOutputWriteOnAFullDiskKeepsThePreviousOutput) {
-  if (!namespaces_available()) GTEST_SKIP() << "unprivileged user namespaces are off here (unshare --user fails)";
+  if (namespace_launcher().empty()) GTEST_SKIP() << kNoNamespace;
   test::ScratchDir dir("disk_faults_output");
   ASSERT_EQ(test::run_cli("synth --out " + (dir / "data").string() + " --clips 24 --sequences 0 --seed 5").exit_code, 0);
   const std::string pack = "\"$ms\" data pack --root \"$w/data\" --out \"$m/data.h5\"";
@@ -109,6 +122,26 @@ TEST(DiskFaultsCli, AnOutputWriteOnAFullDiskKeepsThePreviousOutput) {
   EXPECT_NE(full.find("(the previous file is unchanged)"), std::string::npos) << full;
   EXPECT_EQ(text_of(dir / "after.sum"), text_of(dir / "before.sum"));
   EXPECT_EQ(text_of(dir / "after.ls"), ".\n..\ndata.h5\nfiller\n");  // no temporary left
+}
+
+// `stream` on a disk that fills while it streams: exit code 1 and a message naming the file
+// and the reason; the files of the instructions before stay readable.
+TEST(DiskFaultsCli, AStreamThatFillsTheDiskStopsNamingItsFile) {
+  if (namespace_launcher().empty()) GTEST_SKIP() << kNoNamespace;
+  test::ScratchDir dir("disk_faults_stream");
+  std::ofstream(dir / "prompts.txt") << "a person walks forward | 2\n" << "a person waves | 9\n";
+  const int rc = run_in_namespace(dir.path(),
+      // Room for the first instruction's frames (40 × 263 floats and their joints), not the second's.
+      "fill 160\n\"$ms\" stream --random-weights --prompts \"$w/prompts.txt\" --out \"$m/out\" > \"$w/full.log\" 2>&1; "
+      "echo $? > \"$w/full.rc\"\nls \"$m/out\" > \"$w/after.ls\"\n"
+      "head -c 128 \"$m/out/joints.npy.partial\" > \"$w/joints_header\" 2>/dev/null\n");
+  ASSERT_EQ(rc, 0) << text_of(dir / "script.log");
+  const std::string full = text_of(dir / "full.log");
+  EXPECT_EQ(text_of(dir / "full.rc"), "1\n") << full;
+  EXPECT_NE(full.find(".partial: cannot write: No space left on device"), std::string::npos) << full;
+  EXPECT_NE(text_of(dir / "after.ls").find("motion.npy.partial"), std::string::npos) << text_of(dir / "after.ls");
+  // The header as last flushed: the first instruction's 40 frames.
+  EXPECT_NE(text_of(dir / "joints_header").find("'shape': (40, 22, 3)"), std::string::npos) << text_of(dir / "joints_header");
 }
 
 }  // namespace
