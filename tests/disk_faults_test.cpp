@@ -7,7 +7,10 @@
 
 #include <fstream>
 
+#include <nlohmann/json.hpp>
+
 #include "src/util/files.h"
+#include "src/util/npy.h"
 #include "tests/test_support.h"
 
 namespace ms {
@@ -142,6 +145,48 @@ TEST(DiskFaultsCli, AStreamThatFillsTheDiskStopsNamingItsFile) {
   EXPECT_NE(text_of(dir / "after.ls").find("motion.npy.partial"), std::string::npos) << text_of(dir / "after.ls");
   // The header as last flushed: the first instruction's 40 frames.
   EXPECT_NE(text_of(dir / "joints_header").find("'shape': (40, 22, 3)"), std::string::npos) << text_of(dir / "joints_header");
+}
+
+// A motion server whose disk fills: the session whose files cannot be written says so
+// (files_failed, 507 for its downloads) and streams on; the server and a new session once
+// there is room are unharmed.
+TEST(DiskFaultsCli, AFullDiskStopsASessionsFilesNotItsStreamOrTheServer) {
+  if (namespace_launcher().empty()) GTEST_SKIP() << kNoNamespace;
+  if (test::run_cli("serve --help").exit_code != 0) GTEST_SKIP() << "built without the studio (no serve)";
+  test::ScratchDir dir("disk_faults_serve");
+  const int rc = run_in_namespace(dir.path(), R"SH(
+"$ms" serve --random-weights --port 0 --lead 86400 --sessions-dir "$m/sessions" > "$w/serve.log" 2>&1 &
+pid=$!
+url=
+for i in $(seq 600); do url=$(sed -n 's/^serving the studio at \(http[^ ]*\) .*/\1/p' "$w/serve.log"); [ -n "$url" ] && break; sleep 0.1; done
+[ -n "$url" ] || exit 80
+api=${url%/}/api
+open() { curl -s -d '' "$api/sessions" | sed -n 's/.*"id":"\([0-9a-f]*\)".*/\1/p'; }
+post() { curl -s -o /dev/null -H 'Content-Type: application/json' -d "{\"text\": \"a person walks\", \"seconds\": $2}" "$api/sessions/$1/instructions"; }
+finished() { for i in $(seq 600); do curl -s "$api/sessions/$1/state" | grep -q "\"finished\":$2" && return; sleep 0.1; done; }
+a=$(open)
+fill 160
+post "$a" 2; post "$a" 9; finished "$a" 2
+curl -s "$api/sessions/$a/state" > "$w/a_state.json"
+curl -s -o "$w/a_download.json" -w '%{http_code}' "$api/sessions/$a/joints.npy" > "$w/a_download.code"
+rm "$m/filler"
+c=$(open); post "$c" 2; finished "$c" 1
+curl -s -o "$w/c_joints.npy" -w '%{http_code}' "$api/sessions/$c/joints.npy" > "$w/c_download.code"
+curl -s "$api/health" > "$w/health.json"
+kill $pid; wait $pid
+)SH");
+  ASSERT_EQ(rc, 0) << text_of(dir / "script.log") << text_of(dir / "serve.log");
+  const auto a = nlohmann::json::parse(text_of(dir / "a_state.json"), nullptr, false);
+  ASSERT_TRUE(a.is_object()) << text_of(dir / "a_state.json") << text_of(dir / "serve.log");
+  EXPECT_EQ(a["finished"], 2) << a;  // both instructions streamed
+  EXPECT_EQ(a["frames"], 220) << a;  // 2 s + 9 s at 20 fps
+  ASSERT_TRUE(a["files_error"].is_string()) << a;
+  EXPECT_NE(a["files_error"].get<std::string>().find("No space left on device"), std::string::npos) << a;
+  EXPECT_EQ(text_of(dir / "a_download.code"), "507");
+  EXPECT_NE(text_of(dir / "a_download.json").find("the session's files stopped"), std::string::npos);
+  EXPECT_EQ(text_of(dir / "c_download.code"), "200");
+  EXPECT_EQ(read_npy<float>(dir / "c_joints.npy").shape, (std::vector<int64_t>{40, 22, 3}));
+  EXPECT_NE(text_of(dir / "health.json").find("\"ok\":true"), std::string::npos) << text_of(dir / "health.json");
 }
 
 }  // namespace

@@ -79,7 +79,7 @@ std::variant<int64_t, Refusal> StudioSession::submit(const std::string& raw_text
 }
 
 void StudioSession::append_event(const std::string& type, nlohmann::json data) {
-  const int64_t frames = files_.frames();
+  const int64_t frames = frames_;
   events_.push_back({next_event_++, type, data.dump(), frames});
   const int64_t window = static_cast<int64_t>(std::llround(options_.history_seconds * fps()));
   while (events_.size() > 1 && (events_.size() > kMaxEvents || events_.front().frames < frames - window))
@@ -97,8 +97,16 @@ void StudioSession::on_frames(const stream::FrameChunk& chunk) {
   const auto now = Clock::now();
   const std::lock_guard<std::mutex> lock(mutex_);
   if (ended_) return;
-  files_.add(chunk);
-  files_.flush();  // downloads see every frame sent
+  if (!files_error_) {
+    try {
+      files_.add(chunk);
+      files_.flush();  // downloads see every frame sent
+    } catch (const std::exception& e) {
+      files_error_ = e.what();
+      append_event("files_failed", {{"first_frame", chunk.first_frame}, {"error", *files_error_}});
+    }
+  }
+  frames_ += chunk.joints.rows();
   last_active_ = now;
   if (current_ && now > played_until_ && current_->received < played_until_) {
     ++underruns_;
@@ -126,7 +134,7 @@ void StudioSession::generate_next() {
   const auto started = Clock::now();
   append_event("started", {{"id", current_->id},
                            {"text", current_->instruction.text},
-                           {"first_frame", files_.frames()},
+                           {"first_frame", frames_},
                            {"waited_s", seconds_between(current_->received, started)}});
   const stream::Instruction instruction = current_->instruction;
   lock.unlock();
@@ -161,7 +169,7 @@ std::vector<Event> StudioSession::events_after(int64_t after_id, std::chrono::mi
   std::vector<Event> out;
   const int64_t first_held = events_.front().id;
   if (after_id + 1 < first_held) {
-    int64_t first_frame = files_.frames();
+    int64_t first_frame = frames_;
     for (const Event& e : events_)
       if (e.type == "frames") {
         first_frame = nlohmann::json::parse(e.data)["first_frame"].get<int64_t>();
@@ -179,7 +187,7 @@ Event StudioSession::hello() const {
   const std::lock_guard<std::mutex> lock(mutex_);
   const nlohmann::json data = {{"session", id_},
                                {"fps", fps()},
-                               {"frames", files_.frames()},
+                               {"frames", frames_},
                                {"parents", std::vector<int>(parents.begin(), parents.end())},
                                {"max_seconds", longest},
                                {"max_text_chars", options_.max_text_chars},
@@ -198,8 +206,8 @@ nlohmann::json StudioSession::state() const {
                                   : nlohmann::json(nullptr)},
           {"finished", finished_},
           {"failed", failed_},
-          {"frames", files_.frames()},
-          {"segments", files_.segments()},
+          {"frames", frames_},
+          {"files_error", files_error_ ? nlohmann::json(*files_error_) : nlohmann::json(nullptr)},
           {"events", next_event_ - 1},
           {"events_held", events_.size()},
           {"underruns", underruns_},
@@ -213,12 +221,13 @@ Playback StudioSession::playback() const {
 
 int64_t StudioSession::frames() const {
   const std::lock_guard<std::mutex> lock(mutex_);
-  return files_.frames();
+  return frames_;
 }
 
-std::optional<GrowingFile::View> StudioSession::file(const std::string& name) const {
+std::variant<std::optional<GrowingFile::View>, Refusal> StudioSession::file(const std::string& name) const {
   const std::lock_guard<std::mutex> lock(mutex_);
-  if (ended_) return std::nullopt;
+  if (files_error_) return Refusal{507, "the session's files stopped: " + *files_error_};
+  if (ended_) return std::optional<GrowingFile::View>();
   return files_.view(name);
 }
 
@@ -238,7 +247,7 @@ void StudioSession::end() {
   ended_ = true;
   queue_.clear();
   changed_.notify_all();
-  if (files_.frames() > 0) files_.finish(timings_);
+  if (files_.frames() > 0 && !files_error_) files_.finish(timings_);
 }
 
 bool StudioSession::ended() const {

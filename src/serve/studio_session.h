@@ -13,7 +13,8 @@
 // Bounded for a long run: the event log holds the newest `history_seconds` of motion (a
 // reader from before it gets a `gap` event first), and the motion itself lives in the
 // session's folder (motion.npy, joints.npy, motion.bvh as in `motionstream stream`),
-// which downloads read as it grows. Readers never hold up the engine: it appends under
+// which downloads read as it grows. When a file cannot be written (a full disk) the
+// session says so once (a `files_failed` event) and streams on without its files. Readers never hold up the engine: it appends under
 // the session's mutex; each reader copies what is new since its cursor.
 #pragma once
 #include <nlohmann/json.hpp>
@@ -95,8 +96,8 @@ class StudioSession {
   Playback playback() const;
   int64_t frames() const;
   // A file of the motion so far (motion.npy, joints.npy, motion.bvh); none before the
-  // first frames or after end().
-  std::optional<GrowingFile::View> file(const std::string& name) const;
+  // first frames or after end(). A Refusal (507) once the files have stopped.
+  std::variant<std::optional<GrowingFile::View>, Refusal> file(const std::string& name) const;
   void write_viewer(const std::filesystem::path& path) const;  // motion.html of the newest frames
 
   // The engine's side. When the first queued instruction is due; none when none is.
@@ -130,9 +131,11 @@ class StudioSession {
   std::deque<Pending> queue_;
   std::optional<Pending> current_;
   std::deque<Event> events_;
-  int64_t next_event_ = 1, next_id_ = 1, finished_ = 0, failed_ = 0, underruns_ = 0;
+  int64_t next_event_ = 1, next_id_ = 1, finished_ = 0, failed_ = 0, underruns_ = 0, frames_ = 0;
   double underrun_s_ = 0;
   stream::StreamFiles files_;
+  // Why the files stopped (a full disk); the stream goes on without them.
+  std::optional<std::string> files_error_;
   std::vector<stream::SegmentTiming> timings_;  // for timing.json
   // When the motion produced so far has played to its end, in real time.
   Clock::time_point played_until_{};
