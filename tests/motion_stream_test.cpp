@@ -59,6 +59,48 @@ TEST(MotionStream, StreamedFramesEqualAOneShotDecodeOfTheSameTokens) {
   EXPECT_EQ(recording.segment_features(1).rows(), second.frames);
 }
 
+// An interrupt's rewind: back to the end of the token holding a frame, the stream goes on
+// exactly as if it had stopped there: the memory tokens, decoder and root state of the
+// first k tokens, whatever was generated after them.
+TEST(MotionStream, ARewindContinuesAsIfTheStreamHadStoppedAtThatToken) {
+  Pipeline p("stream_rewind");
+  pipeline::TextToMotion& g = *p.generator;
+  Recording recording;
+  MotionStream stream(g, {1}, [&](const FrameChunk& chunk) {
+    if (chunk.first_frame < recording.features.rows()) {  // after a rewind: the frames replaced go
+      recording.features.conservativeResize(chunk.first_frame, Eigen::NoChange);
+      recording.joints.conservativeResize(chunk.first_frame, Eigen::NoChange);
+    }
+    recording.append(chunk);
+  });
+  const int64_t fpt = g.frames_per_token(), r = g.compression(), k = 3;
+  torch::manual_seed(5);
+  stream.generate({kCaptions[0], 2.0});
+  EXPECT_EQ(stream.rewind(k * fpt - 2), k * fpt);  // a frame of token k - 1: back to its end
+  EXPECT_EQ(stream.frames_emitted(), k * fpt);
+  EXPECT_EQ(stream.rewind(1000), k * fpt);  // nothing beyond the end to go back to
+  torch::manual_seed(9);
+  const SegmentTiming second = stream.generate({kCaptions[1], 1.0});
+
+  torch::manual_seed(5);
+  const int64_t n1 = g.tokens_for(2.0), n2 = g.tokens_for(1.0);
+  const torch::Tensor kept =
+      g.generate_codes({kCaptions[0]}, torch::full({1}, n1, torch::kInt64)).narrow(2, 0, n1).narrow(2, 0, k);
+  const int64_t m = std::min(g.memory_tokens(), k / r * r);
+  ASSERT_GT(m, 0);
+  torch::manual_seed(9);
+  const torch::Tensor codes2 =
+      g.generate_codes({kCaptions[1]}, torch::full({1}, n2, torch::kInt64), kept.narrow(2, k - m, m)).narrow(2, m, n2);
+  const motion::FeatureMatrix whole = g.decode(torch::cat({kept, codes2}, 2)[0]);
+  motion::RootState root;
+  const motion::JointMatrix joints = motion::recover_joints(whole, root);
+
+  EXPECT_EQ(second.frames, n2 * fpt);
+  ASSERT_EQ(recording.features.rows(), whole.rows());
+  EXPECT_LT((recording.features - whole).cwiseAbs().maxCoeff(), 1e-4);
+  EXPECT_LT((recording.joints - joints).cwiseAbs().maxCoeff(), 1e-3);  // the root went on from token k
+}
+
 TEST(MotionStream, LongestSegmentsFollowMemoryWhateverEachTransformersCompression) {
   // The mask transformer pads memory plus target to its R (here 2, against the residual
   // transformer's 1 or 2): the residual transformer takes memory plus target only.

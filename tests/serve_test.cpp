@@ -490,6 +490,45 @@ TEST(Serve, TheExampleClientStreamsThreeInstructionsAndSavesTheJoints) {
   EXPECT_EQ(studio.state()["frames"], 0);  // the default session was not used
 }
 
+// An instruction sent with "interrupt": true while another plays replaces what follows
+// the token on screen: a cut event at that token's end, the new segment from there, the
+// files cut to match.
+TEST(Serve, AnInterruptReplacesWhatFollowsThePlayingToken) {
+  StudioOptions paced;
+  paced.lead_seconds = 0.5;
+  Studio studio("serve_interrupt", paced);
+  std::vector<ParsedEvent> events;
+  std::thread watching([&] { events = watch(studio.http.port(), finished(2)); });
+  ASSERT_EQ(studio.send("a person walks forward", 4.0)->status, 202);
+  for (int i = 0; i < 200 && studio.state()["frames"] != 80; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  ASSERT_EQ(studio.state()["frames"], 80);  // all 4 s made at once, now playing
+  std::this_thread::sleep_for(std::chrono::milliseconds(1000));
+  const auto sent = studio.client.Post(
+      "/api/instructions", R"({"text": "jumps up", "seconds": 1.0, "interrupt": true})", "application/json");
+  ASSERT_EQ(sent->status, 202) << sent->body;
+  watching.join();
+  const auto cut = std::find_if(events.begin(), events.end(), [](const ParsedEvent& e) { return e.type == "cut"; });
+  ASSERT_NE(cut, events.end());
+  const int64_t from = cut->data["from_frame"];
+  EXPECT_EQ(from % 4, 0);  // a token's end
+  EXPECT_GE(from, 20);     // at least the second played
+  EXPECT_LE(from, 40);     // and not much more
+  const auto started = std::find_if(cut, events.end(), [](const ParsedEvent& e) { return e.type == "started"; });
+  ASSERT_NE(started, events.end());
+  EXPECT_EQ(started->data["text"], "jumps up");
+  EXPECT_EQ(started->data["first_frame"].get<int64_t>(), from);
+  EXPECT_LT(started->data["waited_s"].get<double>(), 0.5);  // due at once, not after the lead
+  const auto frames = std::find_if(started, events.end(), [](const ParsedEvent& e) { return e.type == "frames"; });
+  ASSERT_NE(frames, events.end());
+  EXPECT_EQ(frames->data["first_frame"].get<int64_t>(), from);
+  EXPECT_EQ(studio.state()["frames"], from + 20);
+  const auto joints = parse_npy<float>(studio.client.Get("/api/joints.npy")->body, "joints.npy");
+  EXPECT_EQ(joints.shape, (std::vector<int64_t>{from + 20, 22, 3}));
+  EXPECT_NE(studio.client.Get("/api/motion.bvh")->body.find("Frames: " + std::to_string(from + 20)), std::string::npos);
+  EXPECT_EQ(studio.client.Post("/api/instructions", R"({"text": "walks", "interrupt": "yes"})", "application/json")->status,
+            400);
+}
+
 // A raw connection that sends half a request and then nothing (slowloris).
 int half_sent_request(int port) {
   const int fd = ::socket(AF_INET, SOCK_STREAM, 0);

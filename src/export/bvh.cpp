@@ -1,5 +1,7 @@
 #include "src/export/bvh.h"
 
+#include <algorithm>
+
 #include <fmt/format.h>
 
 #include <cmath>
@@ -144,11 +146,24 @@ void BvhWriter::append(const motion::JointMatrix& joints_matrix) {
     hierarchy_ = std::make_unique<Hierarchy>(joints);
     hierarchy_text_ = hierarchy_->text();
     file_.append(hierarchy_text_ + frame_count_line());
+    appended_.emplace_back(0, file_.size());
   }
   std::string lines;
   for (const auto& frame : joints) lines += hierarchy_->frame_line(frame);
   file_.append(lines);
   frames_ += static_cast<int64_t>(joints.size());
+  appended_.emplace_back(frames_, file_.size());
+  if (appended_.size() > 4096) appended_.pop_front();  // a stream's last minutes of chunks
+}
+
+void BvhWriter::truncate(int64_t frames) {
+  const auto at = std::find_if(appended_.begin(), appended_.end(), [&](const auto& a) { return a.first == frames; });
+  if (at == appended_.end())
+    throw std::logic_error("BvhWriter::truncate: no recent append ended at frame " + std::to_string(frames));
+  file_.truncate(at->second);
+  frames_ = frames;
+  appended_.erase(at + 1, appended_.end());
+  flush();
 }
 
 void BvhWriter::flush() {

@@ -10,9 +10,11 @@
 // to the bones' length variation (exact for a fixed skeleton).
 #pragma once
 #include <cstdint>
+#include <deque>
 #include <filesystem>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "src/motion/skeleton.h"
@@ -35,6 +37,8 @@ class BvhWriter {
   void append(const motion::JointMatrix& joints);
   void flush();
   void finish();
+  // The first `frames` stay (flushed): a frame count at which one of the newest appends ended.
+  void truncate(int64_t frames);
   GrowingFile::View view() const { return file_.view(); }  // the frames of the last flush()
 
  private:
@@ -45,6 +49,7 @@ class BvhWriter {
   std::unique_ptr<Hierarchy> hierarchy_;  // from the first append
   std::string hierarchy_text_;
   int64_t frames_ = 0;
+  std::deque<std::pair<int64_t, uint64_t>> appended_;  // frames and file size after the newest appends
 };
 
 struct BvhMotion {

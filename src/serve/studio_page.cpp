@@ -30,6 +30,7 @@ a{color:#88aaff}
 <div id="panel">
   <form id="send"><input id="text" placeholder="type an instruction, Enter sends" autocomplete="off" autofocus>
     <input id="seconds" type="number" min="0.4" step="0.1" placeholder="auto s" title="duration in seconds (empty: estimated)">
+    <label title="replace the rest of what plays, after the token on screen"><input id="interrupt" type="checkbox"> interrupt</label>
     <button id="go" type="submit">send</button></form>
   <div id="status">connecting…</div>
   <ol id="instructions"></ol>
@@ -42,7 +43,8 @@ a{color:#88aaff}
 // studio.frames holds the frames from studio.base on (a gap, or frames let go of to keep
 // the page's memory to the server's history window); frame numbers elsewhere are the stream's.
 const studio = window.studio = {fps: 20, frames: [], base: 0, keep: Infinity, segments: [], captions_shown: [],
-                                latencies_s: {}, frames_received: 0, frames_drawn: 0, generating: null, session: null};
+                                latencies_s: {}, frames_received: 0, frames_drawn: 0, generating: null, session: null,
+                                cuts: []};
 const canvas = document.getElementById('view'), time = document.getElementById('time');
 const play = document.getElementById('play'), statusLine = document.getElementById('status');
 const list = document.getElementById('instructions');
@@ -125,6 +127,14 @@ function listen(source) {
     if (it && it.state === 'generating') { it.state = 'playing'; render(it); }
     if (studio.generating && studio.generating.id === d.id) studio.generating = null;
   });
+  source.addEventListener('cut', (e) => {
+    // An interrupt replaces the frames from from_frame on.
+    const d = JSON.parse(e.data);
+    studio.frames.length = Math.max(0, Math.min(studio.frames.length, d.from_frame - studio.base));
+    studio.segments = studio.segments.filter((s) => s.first < d.from_frame);
+    playhead = Math.min(playhead, Math.max(0, studio.frames.length - 1));
+    studio.cuts.push(d.from_frame);
+  });
   source.addEventListener('finished', (e) => {
     const d = JSON.parse(e.data), it = item(d.id);
     it.engine = d.to_first_frame_s; if (it.state !== 'playing') it.state = 'done'; render(it);
@@ -153,12 +163,13 @@ document.getElementById('send').addEventListener('submit', async (e) => {
   const text = input.value.trim();
   if (!text) return;
   const seconds = secondsInput.value === '' ? null : Number(secondsInput.value);
+  const interrupt = document.getElementById('interrupt').checked;
   const sentAt = performance.now();
   input.value = '';
   try {
     if (!api) { note = 'no session yet'; return; }
     const response = await fetch(api + 'instructions', {method: 'POST', headers: {'Content-Type': 'application/json'},
-                                                       body: JSON.stringify({text, seconds})});
+                                                       body: JSON.stringify({text, seconds, interrupt})});
     const answer = await response.json();
     if (response.status !== 202) { note = answer.error; return; }
     const it = item(answer.id);

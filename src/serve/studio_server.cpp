@@ -102,7 +102,12 @@ void StudioServer::Impl::instructions(StudioSession& session, const httplib::Req
     if (!body["seconds"].is_number()) return answer_error(res, 400, "\"seconds\" must be a number or null");
     seconds = body["seconds"].get<double>();
   }
-  const auto outcome = session.submit(body["text"].get<std::string>(), seconds);
+  bool interrupt = false;
+  if (body.contains("interrupt") && !body["interrupt"].is_null()) {
+    if (!body["interrupt"].is_boolean()) return answer_error(res, 400, "\"interrupt\" must be true or false");
+    interrupt = body["interrupt"].get<bool>();
+  }
+  const auto outcome = session.submit(body["text"].get<std::string>(), seconds, interrupt);
   if (const Refusal* refusal = std::get_if<Refusal>(&outcome)) return answer_error(res, refusal->status, refusal->message);
   res.status = 202;
   res.set_content(nlohmann::json{{"id", std::get<int64_t>(outcome)}}.dump(), "application/json");

@@ -34,7 +34,8 @@ StudioSession::StudioSession(std::string id, pipeline::TextToMotion& generator, 
       options_(options),
       dir_(std::move(dir)),
       on_work_(std::move(on_work)),
-      stream_(generator, {}, [this](const stream::FrameChunk& chunk) { on_frames(chunk); }),
+      // A token a chunk: an interrupt can cut after any token.
+      stream_(generator, {1}, [this](const stream::FrameChunk& chunk) { on_frames(chunk); }),
       files_(dir_, generator.fps(), options.viewer_seconds),
       last_active_(Clock::now()) {}
 
@@ -46,7 +47,8 @@ StudioSession::~StudioSession() {
   }
 }
 
-std::variant<int64_t, Refusal> StudioSession::submit(const std::string& raw_text, std::optional<double> length) {
+std::variant<int64_t, Refusal> StudioSession::submit(const std::string& raw_text, std::optional<double> length,
+                                                     bool interrupt) {
   const std::string text = trimmed(raw_text);
   if (text.empty()) return Refusal{400, "the instruction is empty"};
   if (static_cast<int64_t>(text.size()) > options_.max_text_chars)
@@ -68,11 +70,14 @@ std::variant<int64_t, Refusal> StudioSession::submit(const std::string& raw_text
                                       queue_.size())};
     id = next_id_++;
     last_active_ = Clock::now();
-    queue_.push_back({id, {text, length.value_or(0.0)}, last_active_});
+    const Pending pending{id, {text, length.value_or(0.0)}, last_active_, interrupt};
+    if (interrupt) queue_.push_front(pending);
+    else queue_.push_back(pending);
     append_event("queued", {{"id", id},
                             {"text", text},
                             {"seconds", length ? nlohmann::json(*length) : nlohmann::json(nullptr)},
-                            {"position", queue_.size()}});
+                            {"position", interrupt ? 1 : queue_.size()},
+                            {"interrupt", interrupt}});
   }
   on_work_();
   return id;
@@ -123,7 +128,27 @@ void StudioSession::on_frames(const stream::FrameChunk& chunk) {
 std::optional<StudioSession::Clock::time_point> StudioSession::due() const {
   const std::lock_guard<std::mutex> lock(mutex_);
   if (ended_ || queue_.empty()) return std::nullopt;
+  if (queue_.front().interrupt) return queue_.front().received;
   return played_until_ - seconds(options_.lead_seconds);
+}
+
+void StudioSession::cut_at_the_playing_token(int64_t by) {
+  const double left_s = std::max(0.0, seconds_between(Clock::now(), played_until_));
+  const int64_t playing = std::max<int64_t>(0, frames_ - std::llround(std::ceil(left_s * fps())));
+  // The frame after the one on screen: the cut falls at the end of the token playing.
+  const int64_t cut = stream_.rewind(playing + 1);
+  if (cut >= frames_) return;  // nothing generated beyond it
+  if (!files_error_) {
+    try {
+      files_.truncate(cut);
+    } catch (const std::exception& e) {
+      files_error_ = e.what();
+      append_event("files_failed", {{"first_frame", cut}, {"error", *files_error_}});
+    }
+  }
+  played_until_ -= seconds(static_cast<double>(frames_ - cut) / fps());
+  frames_ = cut;
+  append_event("cut", {{"from_frame", cut}, {"by", by}});
 }
 
 void StudioSession::generate_next() {
@@ -131,6 +156,7 @@ void StudioSession::generate_next() {
   if (ended_ || queue_.empty()) return;
   current_ = queue_.front();
   queue_.pop_front();
+  if (current_->interrupt) cut_at_the_playing_token(current_->id);
   const auto started = Clock::now();
   append_event("started", {{"id", current_->id},
                            {"text", current_->instruction.text},

@@ -84,8 +84,12 @@ class StudioSession {
   const std::filesystem::path& dir() const { return dir_; }
   double fps() const { return generator_.fps(); }
 
-  // Checks and queues an instruction; its id on success.
-  std::variant<int64_t, Refusal> submit(const std::string& text, std::optional<double> seconds);
+  // Checks and queues an instruction; its id on success. An interrupt goes first in the
+  // queue, is due at once, and replaces what follows the token now playing (a `cut`
+  // event names the first frame replaced): the new motion continues from what was
+  // played, its memory tokens those of the played tokens.
+  std::variant<int64_t, Refusal> submit(const std::string& text, std::optional<double> seconds,
+                                        bool interrupt = false);
   // Events after `after_id` (0: from the first still held), waiting up to `timeout` for
   // one; empty when none came or the session ended. A cursor older than the window gets
   // a `gap` event (id 0) naming the first frame and event still held, then the window.
@@ -115,7 +119,9 @@ class StudioSession {
     int64_t id;
     stream::Instruction instruction;
     Clock::time_point received;
+    bool interrupt = false;
   };
+  void cut_at_the_playing_token(int64_t by);  // with mutex_ held, on the engine's thread
   void append_event(const std::string& type, nlohmann::json data);  // with mutex_ held
   void on_frames(const stream::FrameChunk& chunk);
 

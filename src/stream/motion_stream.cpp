@@ -1,5 +1,7 @@
 #include "src/stream/motion_stream.h"
 
+#include <algorithm>
+
 #include <cmath>
 #include <istream>
 #include <memory>
@@ -90,8 +92,10 @@ SegmentTiming MotionStream::generate(const Instruction& instruction) {
   const auto decoding = std::chrono::steady_clock::now();
 
   const int64_t segment = segments_++;
+  while (!boundaries_.empty() && boundaries_.front().segment < segment - 1) boundaries_.pop_front();
   for (int64_t first = 0; first < tokens; first += options_.chunk_tokens) {
     const int64_t n = std::min(options_.chunk_tokens, tokens - first);
+    boundaries_.push_back({segment, frames_emitted_, first, memory_, fresh, decoder_, root_});
     const torch::Tensor frames = generator_.tokenizer()->detokenize_stream(fresh.narrow(2, first, n), decoder_)[0];
     FrameChunk chunk;
     chunk.segment = segment;
@@ -111,14 +115,31 @@ SegmentTiming MotionStream::generate(const Instruction& instruction) {
   }
   timing.to_last_frame_s = seconds_since(start);
 
-  // Keep the newest memory_tokens tokens (a multiple of R): the only history carried.
-  const torch::Tensor history = m > 0 ? torch::cat({memory_, fresh}, 2) : fresh;
-  const int64_t r = generator_.compression();
-  const int64_t keep = std::min(generator_.memory_tokens(), history.size(2) / r * r);
-  memory_ = keep > 0 ? history.narrow(2, history.size(2) - keep, keep).clone() : torch::Tensor();
+  memory_ = memory_after(memory_, fresh, tokens);
   timings_.push_back(timing);
   if (options_.on_segment) options_.on_segment(timing);
   return timing;
+}
+
+torch::Tensor MotionStream::memory_after(const torch::Tensor& before, const torch::Tensor& fresh, int64_t tokens) const {
+  // Keep the newest memory_tokens tokens (a multiple of R): the only history carried.
+  const torch::Tensor done = fresh.narrow(2, 0, tokens);
+  const torch::Tensor history = before.defined() ? torch::cat({before, done}, 2) : done;
+  const int64_t r = generator_.compression();
+  const int64_t keep = std::min(generator_.memory_tokens(), history.size(2) / r * r);
+  return keep > 0 ? history.narrow(2, history.size(2) - keep, keep).clone() : torch::Tensor();
+}
+
+int64_t MotionStream::rewind(int64_t frame) {
+  const auto at = std::find_if(boundaries_.begin(), boundaries_.end(), [&](const Boundary& b) { return b.frame >= frame; });
+  if (at == boundaries_.end()) return frames_emitted_;
+  torch::InferenceMode inference;
+  memory_ = memory_after(at->memory_before, at->fresh, at->tokens);
+  decoder_ = at->decoder;
+  root_ = at->root;
+  frames_emitted_ = at->frame;
+  boundaries_.erase(at, boundaries_.end());
+  return frames_emitted_;
 }
 
 int64_t MotionStream::state_elements() const {

@@ -70,6 +70,14 @@ class MotionStream {
   // One instruction, now (run() calls this); returns its timing.
   SegmentTiming generate(const Instruction& instruction);
 
+  // An interrupt: the stream back to its first chunk boundary at or after `frame`, as if
+  // nothing after it had been generated (memory tokens, decoder and root state as they
+  // were there), so the next instruction continues from what was played. Reaches back
+  // over the newest two segments; returns the frame it went back to, frames_emitted()
+  // where there is no boundary to go back to.
+  int64_t rewind(int64_t frame);
+  int64_t frames_emitted() const { return frames_emitted_; }
+
   const std::vector<SegmentTiming>& timings() const { return timings_; }
   // Tensor elements of the state carried between instructions (memory codes and the
   // decoder's state): bounded, whatever the number of instructions streamed.
@@ -85,11 +93,22 @@ class MotionStream {
   std::deque<Instruction> queue_;
   bool closed_ = false;
 
+  // The memory tokens once the first `tokens` of a segment's `fresh` codes follow `before`.
+  torch::Tensor memory_after(const torch::Tensor& before, const torch::Tensor& fresh, int64_t tokens) const;
+
   torch::Tensor memory_;  // (1, Q, <= memory_tokens) codes at the end of the stream
   model::DecoderState decoder_;
   motion::RootState root_;
   int64_t segments_ = 0, frames_emitted_ = 0;
   std::vector<SegmentTiming> timings_;
+  // Where rewind() can go back to: the state before each chunk of the newest segments.
+  struct Boundary {
+    int64_t segment, frame, tokens;  // `tokens` of the segment's `fresh` codes decoded
+    torch::Tensor memory_before, fresh;
+    model::DecoderState decoder;  // its tensors are replaced, never written, by decoding
+    motion::RootState root;
+  };
+  std::deque<Boundary> boundaries_;
 };
 
 // The whole stream kept as it is emitted, with each segment's caption and frames.

@@ -51,6 +51,17 @@ void StreamFiles::flush() {
   bvh_->flush();
 }
 
+void StreamFiles::truncate(int64_t keep) {
+  if (!features_ || keep >= frames()) return;
+  const int64_t dropped = frames() - keep;
+  features_->truncate(keep);
+  joints_->truncate(keep);
+  bvh_->truncate(keep);
+  for (int64_t i = 0; i < dropped && !viewer_.empty(); ++i) viewer_.pop_back();
+  while (!viewer_segments_.empty() && viewer_segments_.back().first_frame >= keep) viewer_segments_.pop_back();
+  if (!viewer_segments_.empty()) viewer_segments_.back().end_frame = std::min(viewer_segments_.back().end_frame, keep);
+}
+
 std::optional<GrowingFile::View> StreamFiles::view(const std::string& name) const {
   if (!features_) return std::nullopt;
   if (name == "motion.npy") return features_->view();

@@ -25,6 +25,8 @@ class StreamFiles {
   void add(const FrameChunk& chunk);  // the stream's frame callback
   // Brings the files up to date now (add() does at the end of every instruction).
   void flush();
+  // An interrupt: the first `frames` stay (a chunk boundary of the newest chunks).
+  void truncate(int64_t frames);
   void finish(const std::vector<SegmentTiming>& timings);
   // While the stream runs: "motion.npy", "joints.npy" or "motion.bvh" as of the last
   // flush, to read as it grows (no frames yet: nullopt).

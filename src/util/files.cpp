@@ -157,6 +157,14 @@ void GrowingFile::rewrite_header(const std::string& header) {
   viewed_size_ = size_;
 }
 
+void GrowingFile::truncate(uint64_t bytes) {
+  if (bytes < header_.size() || bytes > size_) throw std::logic_error(partial_path().string() + ": cannot cut there");
+  if (::ftruncate(fd_, static_cast<off_t>(bytes)) != 0 || ::lseek(fd_, static_cast<off_t>(bytes), SEEK_SET) < 0)
+    throw DataError(partial_path().string() + ": cannot cut: " + std::strerror(errno));
+  size_ = bytes;
+  viewed_size_ = std::min(viewed_size_, bytes);
+}
+
 GrowingFile::View GrowingFile::view() const {
   View v;
   const int fd = ::open(partial_path().c_str(), O_RDONLY | O_CLOEXEC);

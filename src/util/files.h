@@ -69,6 +69,9 @@ class GrowingFile {
   void append(const std::string& bytes);
   void rewrite_header(const std::string& header);  // exactly as long as the first append
   void finish();                                    // fsync, then rename over the path
+  // Drops what follows the first `bytes` (at least the header); the next append goes there.
+  void truncate(uint64_t bytes);
+  uint64_t size() const { return size_; }
   std::filesystem::path partial_path() const;
   View view() const;  // not after finish()
 

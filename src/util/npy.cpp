@@ -244,6 +244,13 @@ void NpyRowWriter::append(const float* rows, int64_t count) {
 
 void NpyRowWriter::flush() { file_.rewrite_header(header()); }
 
+void NpyRowWriter::truncate(int64_t rows) {
+  if (rows < 0 || rows > rows_) throw std::logic_error("NpyRowWriter::truncate: " + std::to_string(rows) + " rows of " + std::to_string(rows_));
+  file_.truncate(header().size() + static_cast<uint64_t>(rows * row_size_) * sizeof(float));
+  rows_ = rows;
+  flush();
+}
+
 void NpyRowWriter::finish() {
   flush();
   file_.finish();

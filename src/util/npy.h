@@ -54,6 +54,7 @@ class NpyRowWriter {
   void append(const float* rows, int64_t count);  // count rows, C order
   void flush();
   void finish();
+  void truncate(int64_t rows);  // the first `rows` stay (flushed)
   int64_t rows() const { return rows_; }
   GrowingFile::View view() const { return file_.view(); }  // the rows of the last flush()
 
