@@ -261,20 +261,23 @@ TEST(Serve, AFloodIsRefusedWithQueueFull) {
   EXPECT_EQ(nlohmann::json::parse(studio.client.Get("/api/state")->body)["finished"], accepted);
 }
 
-// A raw connection that asks for the events and then never reads, with a tiny receive
-// buffer so that the server's writes to it soon block.
-int stalled_watcher(int port) {
+// A raw loopback connection that sends `bytes` and then reads nothing; a receive buffer
+// of `receive_buffer` bytes (0: the system's) makes the server's writes to it block soon.
+int raw_connection(int port, const std::string& bytes, int receive_buffer = 0) {
   const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  const int tiny = 1024;
-  ::setsockopt(fd, SOL_SOCKET, SO_RCVBUF, &tiny, sizeof tiny);
+  if (receive_buffer > 0) ::setsockopt(fd, SOL_SOCKET, SO_RCVBUF, &receive_buffer, sizeof receive_buffer);
   sockaddr_in address{};
   address.sin_family = AF_INET;
   address.sin_port = htons(static_cast<uint16_t>(port));
   address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
   EXPECT_EQ(::connect(fd, reinterpret_cast<sockaddr*>(&address), sizeof address), 0);
-  const std::string request = "GET /api/events HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n";
-  EXPECT_EQ(::send(fd, request.data(), request.size(), 0), static_cast<ssize_t>(request.size()));
+  EXPECT_EQ(::send(fd, bytes.data(), bytes.size(), 0), static_cast<ssize_t>(bytes.size()));
   return fd;
+}
+
+// Asks for the events, then never reads.
+int stalled_watcher(int port) {
+  return raw_connection(port, "GET /api/events HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n", 1024);
 }
 
 TEST(Serve, AStalledOrVanishedWatcherHoldsNothingUp) {
@@ -529,17 +532,9 @@ TEST(Serve, AnInterruptReplacesWhatFollowsThePlayingToken) {
             400);
 }
 
-// A raw connection that sends half a request and then nothing (slowloris).
+// Half a request, then nothing (slowloris).
 int half_sent_request(int port) {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in address{};
-  address.sin_family = AF_INET;
-  address.sin_port = htons(static_cast<uint16_t>(port));
-  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  EXPECT_EQ(::connect(fd, reinterpret_cast<sockaddr*>(&address), sizeof address), 0);
-  const std::string part = "GET /api/state HTTP/1.1\r\nHost: 127.0.0.1\r\nX-Slow: ";
-  EXPECT_EQ(::send(fd, part.data(), part.size(), 0), static_cast<ssize_t>(part.size()));
-  return fd;
+  return raw_connection(port, "GET /api/state HTTP/1.1\r\nHost: 127.0.0.1\r\nX-Slow: ");
 }
 
 // 150 connections holding half-sent headers (each a thread for up to its 10 s read
