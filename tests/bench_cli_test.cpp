@@ -215,5 +215,29 @@ TEST_F(BenchCli, EvalRunsTheWholeProtocolOnTheAskedTestSize) {
   EXPECT_NE(nowhere.output.find((dir / "missing").string()), std::string::npos) << nowhere.output;
 }
 
+// bench serve on the tiny config: a row per session count, each instruction counted, and
+// the interrupts' cuts within one token of the frame on screen.
+TEST_F(BenchCli, ServeCountsEverySessionsInstructionsAndTheInterrupts) {
+  if (test::run_cli("bench serve --help").exit_code != 0) GTEST_SKIP() << "built without the studio (no serve)";
+  auto bench = test::run_cli("bench serve --config " + tiny_config() + " --run-dir " + run.string() +
+                             " --sessions 2,1 --seconds 1 --motion-seconds 2 --interrupts 3 --json " +
+                             (dir / "bench.json").string());
+  ASSERT_EQ(bench.exit_code, 0) << bench.output;
+  expect_run_directory_untouched();
+  const auto result = nlohmann::json::parse(read_file(dir / "bench.json"));
+  ASSERT_EQ(result["by_sessions"].size(), 2u);
+  EXPECT_EQ(result["by_sessions"][0]["sessions"], 1);  // in increasing order
+  EXPECT_EQ(result["by_sessions"][0]["instructions"], 2);
+  EXPECT_EQ(result["by_sessions"][1]["instructions"], 4);
+  EXPECT_GT(result["by_sessions"][1]["latency_p50_s"].get<double>(), 0.0);
+  const int64_t largest = result["max_realtime_sessions"];
+  EXPECT_TRUE(largest == 0 || largest == 1 || largest == 2);
+  EXPECT_EQ(result["interrupts"]["count"], 3);
+  EXPECT_GE(result["interrupts"]["due_p50_s"].get<double>(), 0.0);
+  EXPECT_LE(result["interrupts"]["due_p95_s"].get<double>(), 0.2 + 1e-9);  // one token at 20 fps
+  EXPECT_GT(result["interrupts"]["latency_p50_s"].get<double>(), 0.0);
+  EXPECT_EQ(test::run_cli("bench serve --config " + tiny_config() + " --sessions 0").exit_code, 2);
+}
+
 }  // namespace
 }  // namespace ms

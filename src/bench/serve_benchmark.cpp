@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <random>
 #include <memory>
 #include <thread>
 
@@ -97,6 +98,59 @@ Measured run_sessions(pipeline::TextToMotion& generator, int64_t count, const Se
   return out;
 }
 
+// One session streaming 9 s instructions, each replaced by an interrupt after 0.3 to 1.5 s
+// of it has played.
+nlohmann::json measure_interrupts(pipeline::TextToMotion& generator, const ServeBenchmarkOptions& options) {
+  const ScratchDirectory scratch("motionstream_bench_serve_interrupts");
+  serve::HubOptions hub_options;
+  hub_options.studio.lead_seconds = options.lead_seconds;
+  hub_options.studio.history_seconds = 1e6;  // every event stays for the count
+  hub_options.sessions_dir = scratch.path();
+  hub_options.idle_seconds = 1e9;
+  serve::SessionHub hub(generator, hub_options);
+  const auto session = std::get<std::shared_ptr<serve::StudioSession>>(hub.open());
+  const auto& prompts = benchmark_prompts();
+  const auto streaming = [&] {
+    for (serve::Playback p = session->playback(); p.waiting > 0 || p.generating; p = session->playback())
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  };
+  session->submit(prompts[0], 9.0);
+  streaming();
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> after(0.3, 1.5);
+  for (int64_t i = 0; i < options.interrupts; ++i) {
+    std::this_thread::sleep_for(std::chrono::duration<double>(after(rng)));
+    session->submit(prompts[static_cast<size_t>(i + 1) % prompts.size()], 9.0, /*interrupt=*/true);
+    streaming();
+  }
+  std::map<int64_t, double> waited, due;
+  std::vector<double> latency_s, due_s;
+  for (int64_t after_id = 0;;) {
+    const std::vector<serve::Event> events = session->events_after(after_id, std::chrono::milliseconds(0));
+    if (events.empty()) break;
+    for (const serve::Event& e : events) {
+      if (e.id > 0) after_id = e.id;
+      const auto data = nlohmann::json::parse(e.data);
+      if (e.type == "cut")
+        due[data["by"]] = (data["from_frame"].get<double>() - data["playing_frame"].get<double>()) / generator.fps();
+      if (e.type == "started") waited[data["id"]] = data["waited_s"];
+      if (e.type == "finished" && due.count(data["id"])) {
+        latency_s.push_back(waited[data["id"]] + data["to_first_frame_s"].get<double>());
+        due_s.push_back(due[data["id"]]);
+      }
+    }
+  }
+  if (latency_s.empty()) throw std::runtime_error("bench serve: no interrupt cut the motion");
+  int64_t in_time = 0;
+  for (size_t i = 0; i < latency_s.size(); ++i) in_time += latency_s[i] <= due_s[i] ? 1 : 0;
+  return {{"count", latency_s.size()},
+          {"due_p50_s", percentile(due_s, 0.5)},
+          {"due_p95_s", percentile(due_s, 0.95)},
+          {"latency_p50_s", percentile(latency_s, 0.5)},
+          {"latency_p95_s", percentile(latency_s, 0.95)},
+          {"first_frame_in_time", in_time}};
+}
+
 }  // namespace
 
 nlohmann::json benchmark_serve(const train::RunConfig& c, const c10::Device& device, const ServeBenchmarkOptions& options) {
@@ -130,7 +184,10 @@ nlohmann::json benchmark_serve(const train::RunConfig& c, const c10::Device& dev
                            {"realtime", realtime},
                            {"wall_s", m.wall_s}});
   }
+  nlohmann::json interrupts = nullptr;
+  if (options.interrupts > 0) interrupts = measure_interrupts(*generator, options);
   return {{"precision", model::precision_name(c.precision)},
+          {"interrupts", interrupts},
           {"threads", c.threads},
           {"thread_environment", thread_environment()},
           {"seconds_per_instruction", options.seconds},

@@ -19,11 +19,14 @@ struct ServeBenchmarkOptions {
   double seconds = 3;            // motion per instruction
   double motion_seconds = 30;    // motion per session and N
   double lead_seconds = 1.0;     // serve's --lead
+  int64_t interrupts = 0;        // then this many interrupts of one session's playing motion
 };
 
 // Per N: latency from an instruction to its first frame (p50, p95), playback underruns
 // (a session whose motion ran out before its next frames came) and whether every session
-// stayed real time; max_realtime_sessions is the largest N that did.
+// stayed real time; max_realtime_sessions is the largest N that did. With interrupts:
+// for each, the motion still due to play before the cut (`due_s`: what is left of the
+// token on screen) and the time from the request to the first new frame (`latency_s`).
 nlohmann::json benchmark_serve(const train::RunConfig& c, const c10::Device& device,
                                const ServeBenchmarkOptions& options);
 

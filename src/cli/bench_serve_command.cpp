@@ -42,6 +42,8 @@ int run_bench_serve(int argc, char** argv) {
       "motion-seconds", "Motion per session for each N",
       cxxopts::value<double>()->default_value(fmt::format("{}", defaults.motion_seconds)))(
       "lead", "serve's --lead", cxxopts::value<double>()->default_value(fmt::format("{}", defaults.lead_seconds)))(
+      "interrupts", "Then this many interrupts of one session's playing motion (0: none)",
+      cxxopts::value<int64_t>()->default_value("0"))(
       "json", "Also write the result as JSON to this file", cxxopts::value<std::string>());
   auto args = parse_or_throw(options, argc, argv);
   bench::ServeBenchmarkOptions measure;
@@ -49,6 +51,8 @@ int run_bench_serve(int argc, char** argv) {
   measure.seconds = args["seconds"].as<double>();
   measure.motion_seconds = args["motion-seconds"].as<double>();
   measure.lead_seconds = args["lead"].as<double>();
+  measure.interrupts = args["interrupts"].as<int64_t>();
+  if (measure.interrupts < 0) throw UsageError("--interrupts must be at least 0");
   const ScratchDirectory scratch("motionstream_bench_serve_run");
   const train::ResolvedConfig resolved = load_benchmark_config(args, "run_dir=" + scratch.path().string());
   train::RunConfig c = resolved.config;

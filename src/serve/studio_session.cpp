@@ -148,7 +148,7 @@ void StudioSession::cut_at_the_playing_token(int64_t by) {
   }
   played_until_ -= seconds(static_cast<double>(frames_ - cut) / fps());
   frames_ = cut;
-  append_event("cut", {{"from_frame", cut}, {"by", by}});
+  append_event("cut", {{"from_frame", cut}, {"playing_frame", playing}, {"by", by}});
 }
 
 void StudioSession::generate_next() {
