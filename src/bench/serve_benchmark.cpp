@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <map>
 #include <random>
 #include <memory>
@@ -26,21 +27,28 @@ struct Measured {
   double underrun_s = 0, wall_s = 0;
 };
 
+// Every event a session holds, in order, as its type and data.
+void for_each_event(const serve::StudioSession& session,
+                    const std::function<void(const std::string&, const nlohmann::json&)>& visit) {
+  for (int64_t after = 0;;) {
+    const std::vector<serve::Event> events = session.events_after(after, std::chrono::milliseconds(0));
+    if (events.empty()) return;
+    for (const serve::Event& e : events) {
+      if (e.id > 0) after = e.id;
+      visit(e.type, nlohmann::json::parse(e.data));
+    }
+  }
+}
+
 // Each instruction's time from being sent to its first frame: its wait in the queue
 // (`started`'s waited_s) and the engine's time to the first frame (`finished`'s).
 void collect_latencies(const serve::StudioSession& session, Measured& out) {
   std::map<int64_t, double> waited;
-  for (int64_t after = 0;;) {
-    const std::vector<serve::Event> events = session.events_after(after, std::chrono::milliseconds(0));
-    if (events.empty()) break;
-    for (const serve::Event& e : events) {
-      if (e.id > 0) after = e.id;
-      const auto data = nlohmann::json::parse(e.data);
-      if (e.type == "started") waited[data["id"]] = data["waited_s"];
-      if (e.type == "finished") out.latency_s.push_back(waited[data["id"]] + data["to_first_frame_s"].get<double>());
-      if (e.type == "failed") ++out.failed;
-    }
-  }
+  for_each_event(session, [&](const std::string& type, const nlohmann::json& data) {
+    if (type == "started") waited[data["id"]] = data["waited_s"];
+    if (type == "finished") out.latency_s.push_back(waited[data["id"]] + data["to_first_frame_s"].get<double>());
+    if (type == "failed") ++out.failed;
+  });
 }
 
 Measured run_sessions(pipeline::TextToMotion& generator, int64_t count, const ServeBenchmarkOptions& options) {
@@ -125,21 +133,15 @@ nlohmann::json measure_interrupts(pipeline::TextToMotion& generator, const Serve
   }
   std::map<int64_t, double> waited, due;
   std::vector<double> latency_s, due_s;
-  for (int64_t after_id = 0;;) {
-    const std::vector<serve::Event> events = session->events_after(after_id, std::chrono::milliseconds(0));
-    if (events.empty()) break;
-    for (const serve::Event& e : events) {
-      if (e.id > 0) after_id = e.id;
-      const auto data = nlohmann::json::parse(e.data);
-      if (e.type == "cut")
-        due[data["by"]] = (data["from_frame"].get<double>() - data["playing_frame"].get<double>()) / generator.fps();
-      if (e.type == "started") waited[data["id"]] = data["waited_s"];
-      if (e.type == "finished" && due.count(data["id"])) {
-        latency_s.push_back(waited[data["id"]] + data["to_first_frame_s"].get<double>());
-        due_s.push_back(due[data["id"]]);
-      }
+  for_each_event(*session, [&](const std::string& type, const nlohmann::json& data) {
+    if (type == "cut")
+      due[data["by"]] = (data["from_frame"].get<double>() - data["playing_frame"].get<double>()) / generator.fps();
+    if (type == "started") waited[data["id"]] = data["waited_s"];
+    if (type == "finished" && due.count(data["id"])) {
+      latency_s.push_back(waited[data["id"]] + data["to_first_frame_s"].get<double>());
+      due_s.push_back(due[data["id"]]);
     }
-  }
+  });
   if (latency_s.empty()) throw std::runtime_error("bench serve: no interrupt cut the motion");
   int64_t in_time = 0;
   for (size_t i = 0; i < latency_s.size(); ++i) in_time += latency_s[i] <= due_s[i] ? 1 : 0;

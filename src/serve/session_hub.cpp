@@ -1,7 +1,6 @@
 #include "src/serve/session_hub.h"
 
 #include <fmt/format.h>
-#include <spdlog/spdlog.h>
 
 #include <algorithm>
 #include <random>
@@ -20,15 +19,6 @@ std::string new_session_id() {
   return fmt::format("{:016x}", bits);
 }
 
-// Ends a session where nothing may throw; a full disk leaves its files .partial.
-void end_quietly(StudioSession& session) {
-  try {
-    session.end();
-  } catch (const std::exception& e) {
-    spdlog::warn("session {}: {}", session.id(), e.what());
-  }
-}
-
 }  // namespace
 
 SessionHub::SessionHub(pipeline::TextToMotion& generator, HubOptions options)
@@ -41,7 +31,7 @@ SessionHub::SessionHub(pipeline::TextToMotion& generator, HubOptions options)
 SessionHub::~SessionHub() {
   stop();
   engine_.join();
-  for (auto& [id, session] : sessions_) end_quietly(*session);
+  for (auto& [id, session] : sessions_) session->end();
 }
 
 std::shared_ptr<StudioSession> SessionHub::make_session(const std::string& id) {
@@ -98,7 +88,7 @@ void SessionHub::stop() {
     const std::lock_guard<std::mutex> lock(mutex_);
     for (auto& [id, session] : sessions_) open.push_back(session);
   }
-  for (auto& session : open) end_quietly(*session);  // readers wake and end
+  for (auto& session : open) session->end();  // readers wake and end
 }
 
 bool SessionHub::stopping() const {
@@ -113,7 +103,7 @@ void SessionHub::wake() {
 }
 
 void SessionHub::retire(const std::vector<std::shared_ptr<StudioSession>>& ended_sessions) {
-  for (const auto& session : ended_sessions) end_quietly(*session);
+  for (const auto& session : ended_sessions) session->end();
   std::vector<std::pair<std::filesystem::file_time_type, std::filesystem::path>> ended;
   std::error_code ec;
   {

@@ -159,16 +159,16 @@ void StudioServer::Impl::events(std::shared_ptr<StudioSession> session, const ht
 void StudioServer::Impl::download(const StudioSession& session, const std::string& name, httplib::Response& res) {
   if (session.frames() == 0) return answer_error(res, 404, "no motion yet: send an instruction first");
   res.set_header("Content-Disposition", "attachment; filename=\"" + name + "\"");
-  const auto file = session.file(name == "motion.html" ? "joints.npy" : name);
-  if (const Refusal* refusal = std::get_if<Refusal>(&file)) return answer_error(res, refusal->status, refusal->message);
   if (name == "motion.html") {  // the newest viewer_seconds: bounded, made now
     const std::filesystem::path file = scratch.path() / fmt::format("{}-{}", ++downloads, name);
-    session.write_viewer(file);
+    if (const auto refusal = session.write_viewer(file)) return answer_error(res, refusal->status, refusal->message);
     res.set_content(read_file(file), "text/html");
     std::filesystem::remove(file);
     return;
   }
   // Read from the session's file as it stood, a piece at a time: never the whole in memory.
+  const auto file = session.file(name);
+  if (const Refusal* refusal = std::get_if<Refusal>(&file)) return answer_error(res, refusal->status, refusal->message);
   const std::optional<GrowingFile::View>& view = std::get<std::optional<GrowingFile::View>>(file);
   if (!view) return answer_error(res, 404, "the session has ended");
   res.set_content_provider(static_cast<size_t>(view->size()), name == "motion.bvh" ? "text/plain" : "application/octet-stream",

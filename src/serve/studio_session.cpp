@@ -1,6 +1,7 @@
 #include "src/serve/studio_session.h"
 
 #include <fmt/format.h>
+#include <spdlog/spdlog.h>
 
 #include <cmath>
 
@@ -39,11 +40,15 @@ StudioSession::StudioSession(std::string id, pipeline::TextToMotion& generator, 
       files_(dir_, generator.fps(), options.viewer_seconds),
       last_active_(Clock::now()) {}
 
-StudioSession::~StudioSession() {
+StudioSession::~StudioSession() { end(); }
+
+void StudioSession::write_files(int64_t frame, const std::function<void()>& write) {
+  if (files_error_) return;
   try {
-    end();
-  } catch (const std::exception&) {
-    // A full disk at the end: the .partial files keep what was written.
+    write();
+  } catch (const std::exception& e) {
+    files_error_ = e.what();
+    append_event("files_failed", {{"first_frame", frame}, {"error", *files_error_}});
   }
 }
 
@@ -102,15 +107,10 @@ void StudioSession::on_frames(const stream::FrameChunk& chunk) {
   const auto now = Clock::now();
   const std::lock_guard<std::mutex> lock(mutex_);
   if (ended_) return;
-  if (!files_error_) {
-    try {
-      files_.add(chunk);
-      files_.flush();  // downloads see every frame sent
-    } catch (const std::exception& e) {
-      files_error_ = e.what();
-      append_event("files_failed", {{"first_frame", chunk.first_frame}, {"error", *files_error_}});
-    }
-  }
+  write_files(chunk.first_frame, [&] {
+    files_.add(chunk);
+    files_.flush();  // downloads see every frame sent
+  });
   frames_ += chunk.joints.rows();
   last_active_ = now;
   if (current_ && now > played_until_ && current_->received < played_until_) {
@@ -138,14 +138,7 @@ void StudioSession::cut_at_the_playing_token(int64_t by) {
   // The frame after the one on screen: the cut falls at the end of the token playing.
   const int64_t cut = stream_.rewind(playing + 1);
   if (cut >= frames_) return;  // nothing generated beyond it
-  if (!files_error_) {
-    try {
-      files_.truncate(cut);
-    } catch (const std::exception& e) {
-      files_error_ = e.what();
-      append_event("files_failed", {{"first_frame", cut}, {"error", *files_error_}});
-    }
-  }
+  write_files(cut, [&] { files_.truncate(cut); });
   played_until_ -= seconds(static_cast<double>(frames_ - cut) / fps());
   frames_ = cut;
   append_event("cut", {{"from_frame", cut}, {"playing_frame", playing}, {"by", by}});
@@ -252,14 +245,18 @@ int64_t StudioSession::frames() const {
 
 std::variant<std::optional<GrowingFile::View>, Refusal> StudioSession::file(const std::string& name) const {
   const std::lock_guard<std::mutex> lock(mutex_);
-  if (files_error_) return Refusal{507, "the session's files stopped: " + *files_error_};
+  if (files_error_) return files_stopped();
   if (ended_) return std::optional<GrowingFile::View>();
   return files_.view(name);
 }
 
-void StudioSession::write_viewer(const std::filesystem::path& path) const {
+Refusal StudioSession::files_stopped() const { return {507, "the session's files stopped: " + *files_error_}; }
+
+std::optional<Refusal> StudioSession::write_viewer(const std::filesystem::path& path) const {
   const std::lock_guard<std::mutex> lock(mutex_);
+  if (files_error_) return files_stopped();
   files_.write_viewer(path, "motionstream studio");
+  return std::nullopt;
 }
 
 StudioSession::Clock::time_point StudioSession::last_active() const {
@@ -273,7 +270,13 @@ void StudioSession::end() {
   ended_ = true;
   queue_.clear();
   changed_.notify_all();
-  if (files_.frames() > 0 && !files_error_) files_.finish(timings_);
+  if (files_.frames() == 0 || files_error_) return;
+  try {
+    files_.finish(timings_);
+  } catch (const std::exception& e) {  // a full disk now: the .partial files keep what was written
+    files_error_ = e.what();
+    spdlog::warn("session {}: {}", id_, e.what());
+  }
 }
 
 bool StudioSession::ended() const {

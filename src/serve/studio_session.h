@@ -102,7 +102,8 @@ class StudioSession {
   // A file of the motion so far (motion.npy, joints.npy, motion.bvh); none before the
   // first frames or after end(). A Refusal (507) once the files have stopped.
   std::variant<std::optional<GrowingFile::View>, Refusal> file(const std::string& name) const;
-  void write_viewer(const std::filesystem::path& path) const;  // motion.html of the newest frames
+  // motion.html of the newest frames; a Refusal (507) once the files have stopped.
+  std::optional<Refusal> write_viewer(const std::filesystem::path& path) const;
 
   // The engine's side. When the first queued instruction is due; none when none is.
   std::optional<Clock::time_point> due() const;
@@ -110,7 +111,8 @@ class StudioSession {
   void generate_next();
   Clock::time_point last_active() const;  // the last instruction, read or frame
   // No more instructions; readers end; the files get their final names, motion.html and
-  // timing.json. An instruction being generated runs on, its frames dropped.
+  // timing.json (a failure to write them is logged: the .partial files stay). An
+  // instruction being generated runs on, its frames dropped. Never throws.
   void end();
   bool ended() const;
 
@@ -122,6 +124,10 @@ class StudioSession {
     bool interrupt = false;
   };
   void cut_at_the_playing_token(int64_t by);  // with mutex_ held, on the engine's thread
+  // Runs `write` on the files unless they have stopped; a failure stops them, with a
+  // files_failed event at `frame` (mutex_ held).
+  void write_files(int64_t frame, const std::function<void()>& write);
+  Refusal files_stopped() const;  // the 507 for a download once they have
   void append_event(const std::string& type, nlohmann::json data);  // with mutex_ held
   void on_frames(const stream::FrameChunk& chunk);
 
