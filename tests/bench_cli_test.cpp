@@ -236,6 +236,8 @@ TEST_F(BenchCli, ServeCountsEverySessionsInstructionsAndTheInterrupts) {
   EXPECT_GE(result["interrupts"]["due_p50_s"].get<double>(), 0.0);
   EXPECT_LE(result["interrupts"]["due_p95_s"].get<double>(), 0.2 + 1e-9);  // one token at 20 fps
   EXPECT_GT(result["interrupts"]["latency_p50_s"].get<double>(), 0.0);
+  EXPECT_EQ(result["weights"], "random");
+  EXPECT_TRUE(result["interrupts"]["joins"].is_null());  // random weights: the jerk of noise is not scored
   EXPECT_EQ(test::run_cli("bench serve --config " + tiny_config() + " --sessions 0").exit_code, 2);
 }
 

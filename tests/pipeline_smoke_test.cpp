@@ -473,6 +473,26 @@ TEST_F(PipelineSmoke, Serve) {
   EXPECT_EQ(read_npy<float>(folders[0] / "joints.npy").shape, (std::vector<int64_t>{40, 22, 3}));
 }
 
+// `bench serve --trained` on the trained run: two interrupts and two ordinary joins, each
+// scored in its transition window as the composition protocol scores joins.
+TEST_F(PipelineSmoke, ServeBenchScoresTheJoinsAtInterrupts) {
+  const std::filesystem::path json = dir() / "bench_serve.json";
+  auto bench = test::run_cli("bench serve --trained " + stages() +
+                             " --sessions 1 --seconds 3 --motion-seconds 3 --interrupts 2 --json " + json.string());
+  ASSERT_EQ(bench.exit_code, 0) << bench.output;
+  const nlohmann::json result = read_json(json);
+  EXPECT_EQ(result["weights"], "trained (" + run() + ")");
+  const nlohmann::json& joins = result["interrupts"]["joins"];
+  EXPECT_EQ(joins["window_frames"], 60);
+  for (const char* kind : {"at_interrupts", "ordinary"}) {
+    SCOPED_TRACE(kind);
+    EXPECT_EQ(joins[kind]["transitions"], 2);
+    EXPECT_GT(joins[kind]["peak_jerk"].get<double>(), 0.0);
+    EXPECT_GT(joins[kind]["auj"].get<double>(), 0.0);
+  }
+  EXPECT_NE(joins["at_interrupts"]["peak_jerk"], joins["ordinary"]["peak_jerk"]);  // two motions, two scores
+}
+
 }  // namespace
 }  // namespace ms
 #else
@@ -480,6 +500,9 @@ namespace ms {
 namespace {
 
 TEST_F(PipelineSmoke, Serve) {
+  GTEST_SKIP() << "this build has no studio (MS_STUDIO=OFF or cpp-httplib not found at configure time)";
+}
+TEST_F(PipelineSmoke, ServeBenchScoresTheJoinsAtInterrupts) {
   GTEST_SKIP() << "this build has no studio (MS_STUDIO=OFF or cpp-httplib not found at configure time)";
 }
 

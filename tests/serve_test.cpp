@@ -8,6 +8,7 @@
 #include <gtest/gtest.h>
 
 #include <future>
+#include <iostream>
 #include <thread>
 
 #include "src/util/error.h"
@@ -608,6 +609,33 @@ TEST(Serve, TwoStudioPagesStreamTheirOwnSessionsInABrowser) {
   EXPECT_NE(reports[0]["session"], reports[1]["session"]);
   EXPECT_EQ(studio.state()["frames"], 0);  // neither page used the default session
   EXPECT_TRUE(std::filesystem::exists(shot));
+}
+
+// The page's interrupt box, ticked as a person would while a 4 s instruction plays: the
+// page receives the cut, drops what it held beyond it, and shows the new caption after the
+// first one instead of after its 4 s.
+TEST(Serve, TheStudioPagesInterruptBoxReplacesWhatPlaysInABrowser) {
+  if (const std::string why = test::browser_missing(); !why.empty()) GTEST_SKIP() << why;
+  StudioOptions paced;
+  paced.lead_seconds = 0.5;
+  Studio studio("serve_browser_interrupt", paced);
+  const nlohmann::json report = test::run_browser_script(
+      "studio_check.js", {"--url", studio.http.url(), "--seconds", "4", "--instruction", "a person walks forward",
+                          "--interrupt", "jumps up", "--interrupt-after-ms", "1000"});
+  ASSERT_FALSE(report.is_null());
+  EXPECT_TRUE(report["console_errors"].empty()) << report["console_errors"];
+  EXPECT_TRUE(report["page_errors"].empty()) << report["page_errors"];
+  EXPECT_EQ(report["captions_shown"], nlohmann::json({"a person walks forward", "jumps up"}));
+  ASSERT_EQ(report["cuts"].size(), 1u) << report;
+  const int64_t cut = report["cuts"][0];
+  EXPECT_EQ(cut % 4, 0);  // a token's end
+  EXPECT_GE(cut, 20);     // after the second it waited, within the 4 s (80 frames) playing
+  EXPECT_LT(cut, 80);
+  // What the page holds is the stream: the played part, then the interrupt's 4 s.
+  EXPECT_EQ(report["frames_held"], cut + 80);
+  EXPECT_EQ(studio.state(report["session"].get<std::string>())["frames"], cut + 80);
+  EXPECT_EQ(report["frames_received"], 80 + 80);  // both segments came whole; the cut dropped the rest
+  std::cout << "interrupt: on screen " << report["latencies_s"] << " s after Enter, cut at frame " << cut << "\n";
 }
 
 }  // namespace

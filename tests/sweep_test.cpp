@@ -210,6 +210,32 @@ TEST(SweepLocal, RunsWhatIsNotDoneLinksSharedStagesAndContinuesAfterAFailure) {
   }
 }
 
+TEST(SweepLocal, RunsMadeUnderAnotherConfigFileOrDefaultAreNotTakenForThisOne) {
+  test::ScratchDir dir("sweep_config_changed");
+  test::write_text(dir / "base.yaml", "generate: {memory_tokens: 4}\n");
+  const Sweep sweep = load_sweep(write_sweep(dir, std::regex_replace(kSweep, std::regex("seeds:"), "config: base.yaml\nseeds:")));
+  std::vector<Job> jobs = plan_sweep(sweep, {"R1", 1});
+  // The stamp records the values the commands resolve to, defaults included.
+  const std::string stamp = stamp_text(job(jobs, "R1/seed1/mask"));
+  EXPECT_NE(stamp.find("\ngenerate.memory_tokens=4\n"), std::string::npos) << stamp;
+  EXPECT_NE(stamp.find("\ntokenizer.code_mask_fraction="), std::string::npos) << stamp;
+  EXPECT_NE(stamp.find("\nmask.compression=1\n"), std::string::npos) << stamp;
+  run_local(jobs, fake_binary(dir));
+  for (const auto& j : plan_sweep(sweep, {"R1", 1})) EXPECT_EQ(j.state, Job::State::kDone) << j.id;
+
+  // The config file changes, the sweep file and its command lines do not.
+  test::write_text(dir / "base.yaml", "generate: {memory_tokens: 6}\n");
+  try {
+    plan_sweep(sweep, {"R1", 1});
+    ADD_FAILURE() << "runs made under the old config must not be reused";
+  } catch (const UsageError& e) {
+    EXPECT_NE(std::string(e.what()).find("(it has `generate.memory_tokens=4`, this sweep now gives "
+                                         "`generate.memory_tokens=6`)"),
+              std::string::npos)
+        << e.what();
+  }
+}
+
 TEST(SweepSlurm, OneArrayPerKindOfJobWithDependenciesAndRequeue) {
   test::ScratchDir dir("sweep_slurm");
   const Sweep sweep = load_sweep(write_sweep(dir));

@@ -594,7 +594,7 @@ TEST(Tokenizer, DefaultsArePaperConfiguration) {
   EXPECT_DOUBLE_EQ(q.ema_decay(), 0.99);
   EXPECT_DOUBLE_EQ(q.commitment_weight(), 0.02);
   EXPECT_DOUBLE_EQ(q.quantizer_dropout_prob(), 0.2);
-  EXPECT_DOUBLE_EQ(q.code_mask_fraction(), 0.1);
+  EXPECT_DOUBLE_EQ(q.code_mask_fraction(), 0.2);
   EXPECT_EQ(o.frames_per_token(), 4);
   TokenizerOptions bad_mask;
   bad_mask.quantizer().code_mask_fraction(1.5);

@@ -96,18 +96,33 @@ void check_relations(const RunConfig& c, const std::string& source) {
   }
 }
 
+// Reads `file` and `overrides` into `c` through `schema`, checks them and fills in what
+// follows from them. Returns the source's name.
+std::string read_run_config(RunConfig& c, config::Schema& schema, const fs::path& file,
+                            const std::vector<std::string>& overrides, bool check_paths) {
+  declare(c, OptionDeclarations(schema));
+  const std::string source = config::read_config(schema, file, overrides, check_paths);
+  check_relations(c, source);
+  // The official loader keeps sources a little longer than the model window.
+  c.data.max_source_frames = std::max(c.data.max_source_frames, c.data.max_frames);
+  return source;
+}
+
 }  // namespace
 
 ResolvedConfig load_config(const fs::path& file, const std::vector<std::string>& overrides) {
   ResolvedConfig r;
   config::Schema schema;
-  declare(r.config, OptionDeclarations(schema));
-  r.source = config::read_config(schema, file, overrides);
-  check_relations(r.config, r.source);
-  // The official loader keeps sources a little longer than the model window.
-  r.config.data.max_source_frames = std::max(r.config.data.max_source_frames, r.config.data.max_frames);
+  r.source = read_run_config(r.config, schema, file, overrides, true);
   r.yaml = "# motionstream resolved config (from " + r.source + ")\n" + schema.to_yaml();
   return r;
+}
+
+std::string resolved_assignments(const fs::path& file, const std::vector<std::string>& overrides) {
+  RunConfig c;
+  config::Schema schema;
+  read_run_config(c, schema, file, overrides, false);
+  return schema.to_assignments();
 }
 
 std::string describe_config_keys() {

@@ -75,6 +75,11 @@ struct ResolvedConfig {
 // `overrides` ("key=value"). Throws UsageError naming file:line and key on any problem.
 ResolvedConfig load_config(const std::filesystem::path& file, const std::vector<std::string>& overrides);
 
+// The values `file` and `overrides` resolve to, one `key=value` per line, the paths they
+// name not checked (they may be made later): what a sweep's stamp records, so that a run
+// made under other defaults is not taken for this one.
+std::string resolved_assignments(const std::filesystem::path& file, const std::vector<std::string>& overrides);
+
 // A listing of every key with type, default and help.
 std::string describe_config_keys();
 

@@ -29,7 +29,7 @@ tokenizer:                        # paper §4.1.3: 6 quantisers of 1,024 codes o
   dropout: 0.2                    # MoMask's ResConv1DBlock (models/vq/resnet.py)
   quantizer_dropout_prob: 0.2     # MoMask's quantize_dropout_prob (the paper's "quantization layer dropout", §3.1)
   commitment_weight: 0.02         # MoMask's commit
-  code_mask_fraction: 0.1         # paper §3.1 code masking; the paper gives no fraction: this framework's choice
+  code_mask_fraction: 0.2         # paper §3.1 code masking; the paper gives no fraction: this framework's choice (docs/method.md)
 
 text:                             # paper §4.1.3: CLIP ViT-B/32, frozen as in MoMask; its features are cached once
   encoder: clip

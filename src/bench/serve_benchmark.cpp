@@ -8,6 +8,7 @@
 #include <memory>
 #include <thread>
 
+#include "eval/jerk.h"
 #include "src/bench/measures.h"
 #include "src/model/nn/precision.h"
 #include "src/pipeline/text_to_motion.h"
@@ -15,6 +16,7 @@
 #include "src/util/compute_settings.h"
 #include "src/util/error.h"
 #include "src/util/files.h"
+#include "src/util/npy.h"
 
 namespace ms::bench {
 namespace {
@@ -106,34 +108,87 @@ Measured run_sessions(pipeline::TextToMotion& generator, int64_t count, const Se
   return out;
 }
 
-// One session streaming 9 s instructions, each replaced by an interrupt after 0.3 to 1.5 s
-// of it has played.
-nlohmann::json measure_interrupts(pipeline::TextToMotion& generator, const ServeBenchmarkOptions& options) {
-  const ScratchDirectory scratch("motionstream_bench_serve_interrupts");
-  serve::HubOptions hub_options;
-  hub_options.studio.lead_seconds = options.lead_seconds;
-  hub_options.studio.history_seconds = 1e6;  // every event stays for the count
-  hub_options.sessions_dir = scratch.path();
-  hub_options.idle_seconds = 1e9;
-  serve::SessionHub hub(generator, hub_options);
-  const auto session = std::get<std::shared_ptr<serve::StudioSession>>(hub.open());
-  const auto& prompts = benchmark_prompts();
-  const auto streaming = [&] {
+// One session of its own hub, idle expiry off and every event kept for the count.
+struct OneSession {
+  OneSession(pipeline::TextToMotion& generator, double lead_seconds)
+      : scratch("motionstream_bench_serve_one"), hub(generator, options(scratch.path(), lead_seconds)),
+        session(std::get<std::shared_ptr<serve::StudioSession>>(hub.open())) {}
+  static serve::HubOptions options(const std::filesystem::path& dir, double lead_seconds) {
+    serve::HubOptions o;
+    o.studio.lead_seconds = lead_seconds;
+    o.studio.history_seconds = 1e6;
+    o.sessions_dir = dir;
+    o.idle_seconds = 1e9;
+    return o;
+  }
+  void submit(const std::string& text, double seconds, bool interrupt = false) {
+    const auto outcome = session->submit(text, seconds, interrupt);
+    if (const auto* refused = std::get_if<serve::Refusal>(&outcome))
+      throw std::runtime_error("bench serve: an instruction was refused: " + refused->message);
+  }
+  void wait_until_streamed() const {
     for (serve::Playback p = session->playback(); p.waiting > 0 || p.generating; p = session->playback())
       std::this_thread::sleep_for(std::chrono::milliseconds(1));
-  };
-  session->submit(prompts[0], 9.0);
-  streaming();
+  }
+  // The first frame of every segment after the first, as each started.
+  std::vector<int64_t> joins() const {
+    std::vector<int64_t> frames;
+    for_each_event(*session, [&](const std::string& type, const nlohmann::json& data) {
+      if (type == "started" && data["first_frame"].get<int64_t>() > 0) frames.push_back(data["first_frame"]);
+    });
+    return frames;
+  }
+
+  const ScratchDirectory scratch;
+  serve::SessionHub hub;
+  const std::shared_ptr<serve::StudioSession> session;
+};
+
+// AUJ's reference jerk: the config's, else FlowMDM's HumanML3D constant (no data here to
+// measure one on).
+double auj_reference(const train::RunConfig& c) { return c.eval.gt_jerk > 0 ? c.eval.gt_jerk : eval::kGtMeanJerkHumanML3D; }
+
+// Peak Jerk and AUJ of the joins at `frames` of the session's motion (its folder's
+// motion.npy, once ended), each in a transition window as the composition protocol
+// scores one (eval/jerk.h); joins without a whole window are left out.
+nlohmann::json join_smoothness(OneSession& one, const std::vector<int64_t>& frames, const train::RunConfig& c) {
+  one.session->end();
+  const Array<float> motion = read_npy<float>(one.session->dir() / "motion.npy");
+  eval::SegmentedMotion m;
+  m.frames = Eigen::Map<const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
+                 motion.data.data(), motion.dim(0), motion.dim(1))
+                 .cast<double>();
+  const int window = static_cast<int>(c.eval.transition_window);
+  for (const int64_t b : frames) {
+    const int64_t first = eval::transition_window_start(b, window);
+    if (first >= 0 && first + window <= m.frames.rows()) m.boundaries.push_back(b);
+  }
+  if (m.boundaries.empty()) throw std::runtime_error("bench serve: no join has a whole transition window");
+  const eval::TransitionJerk jerk =
+      eval::transition_jerk(eval::transition_windows({m}, window, eval::FrameKind::features), auj_reference(c));
+  return {{"peak_jerk", jerk.peak_jerk}, {"auj", jerk.auj}, {"transitions", jerk.transitions}};
+}
+
+// One session streaming 9 s instructions, each replaced by an interrupt after 1.6 to
+// 2.8 s of it has played (so that a transition window holds one join); with trained
+// models, the joins' smoothness beside that of ordinary joins: as many instructions of
+// `seconds`, queued one after another (unpaced: the motion is the same).
+nlohmann::json measure_interrupts(pipeline::TextToMotion& generator, const train::RunConfig& c,
+                                  const ServeBenchmarkOptions& options) {
+  OneSession interrupted(generator, options.lead_seconds);
+  const auto& prompts = benchmark_prompts();
+  interrupted.submit(prompts[0], 9.0);
+  interrupted.wait_until_streamed();
   std::mt19937 rng(7);
-  std::uniform_real_distribution<double> after(0.3, 1.5);
+  std::uniform_real_distribution<double> after(1.6, 2.8);
   for (int64_t i = 0; i < options.interrupts; ++i) {
     std::this_thread::sleep_for(std::chrono::duration<double>(after(rng)));
-    session->submit(prompts[static_cast<size_t>(i + 1) % prompts.size()], 9.0, /*interrupt=*/true);
-    streaming();
+    interrupted.submit(prompts[static_cast<size_t>(i + 1) % prompts.size()], 9.0, /*interrupt=*/true);
+    interrupted.wait_until_streamed();
   }
   std::map<int64_t, double> waited, due;
   std::vector<double> latency_s, due_s;
-  for_each_event(*session, [&](const std::string& type, const nlohmann::json& data) {
+  for_each_event(*interrupted.session, [&](const std::string& type, const nlohmann::json& data) {
     if (type == "cut")
       due[data["by"]] = (data["from_frame"].get<double>() - data["playing_frame"].get<double>()) / generator.fps();
     if (type == "started") waited[data["id"]] = data["waited_s"];
@@ -145,12 +200,25 @@ nlohmann::json measure_interrupts(pipeline::TextToMotion& generator, const Serve
   if (latency_s.empty()) throw std::runtime_error("bench serve: no interrupt cut the motion");
   int64_t in_time = 0;
   for (size_t i = 0; i < latency_s.size(); ++i) in_time += latency_s[i] <= due_s[i] ? 1 : 0;
+  nlohmann::json joins = nullptr;  // random weights: the motion is noise, its jerk means nothing
+  if (options.trained) {
+    OneSession queued(generator, 1e6);
+    for (int64_t i = 0; i <= options.interrupts; ++i) {
+      queued.submit(prompts[static_cast<size_t>(i) % prompts.size()], options.seconds);
+      queued.wait_until_streamed();
+    }
+    joins = {{"window_frames", c.eval.transition_window},
+             {"gt_mean_jerk", auj_reference(c)},
+             {"at_interrupts", join_smoothness(interrupted, interrupted.joins(), c)},
+             {"ordinary", join_smoothness(queued, queued.joins(), c)}};
+  }
   return {{"count", latency_s.size()},
           {"due_p50_s", percentile(due_s, 0.5)},
           {"due_p95_s", percentile(due_s, 0.95)},
           {"latency_p50_s", percentile(latency_s, 0.5)},
           {"latency_p95_s", percentile(latency_s, 0.95)},
-          {"first_frame_in_time", in_time}};
+          {"first_frame_in_time", in_time},
+          {"joins", joins}};
 }
 
 }  // namespace
@@ -162,7 +230,9 @@ nlohmann::json benchmark_serve(const train::RunConfig& c, const c10::Device& dev
   if (!(options.seconds > 0) || !(options.motion_seconds >= options.seconds))
     throw UsageError("--seconds must be positive and --motion-seconds at least --seconds");
   seed_everything(c.seed);
-  auto generator = pipeline::TextToMotion::untrained(train::text_to_motion_options(c), device, benchmark_prompts());
+  const pipeline::TextToMotionOptions generation = train::text_to_motion_options(c);
+  auto generator = options.trained ? std::make_unique<pipeline::TextToMotion>(generation, device)
+                                   : pipeline::TextToMotion::untrained(generation, device, benchmark_prompts());
   run_sessions(*generator, 1, {{1}, options.seconds, options.seconds, options.lead_seconds});  // allocations, caches
 
   std::vector<int64_t> counts = options.sessions;
@@ -187,8 +257,9 @@ nlohmann::json benchmark_serve(const train::RunConfig& c, const c10::Device& dev
                            {"wall_s", m.wall_s}});
   }
   nlohmann::json interrupts = nullptr;
-  if (options.interrupts > 0) interrupts = measure_interrupts(*generator, options);
+  if (options.interrupts > 0) interrupts = measure_interrupts(*generator, c, options);
   return {{"precision", model::precision_name(c.precision)},
+          {"weights", options.trained ? "trained (" + c.run_dir + ")" : std::string("random")},
           {"interrupts", interrupts},
           {"threads", c.threads},
           {"thread_environment", thread_environment()},

@@ -1,5 +1,6 @@
 // motionstream bench serve: how many sessions `serve` keeps in real time on this machine
-// (paper-size models, random weights; src/bench/serve_benchmark.h).
+// (paper-size models, random weights; or with --trained the run's own models, whose
+// joins --interrupts then also scores for smoothness; src/bench/serve_benchmark.h).
 #include <fmt/format.h>
 
 #include <sstream>
@@ -32,8 +33,8 @@ std::vector<int64_t> parse_counts(const std::string& text) {
 int run_bench_serve(int argc, char** argv) {
   cxxopts::Options options(argv[0],
                            "Sessions one `serve` keeps in real time: its engine in-process with paper-size models "
-                           "(random weights; --config picks the sizes), N sessions each sent an instruction "
-                           "whenever its motion has --lead seconds left.");
+                           "(random weights; --config picks the sizes; --trained: the run's own models), N sessions "
+                           "each sent an instruction whenever its motion has --lead seconds left.");
   add_config_options(options);
   const bench::ServeBenchmarkOptions defaults;
   options.add_options()("sessions", "Session counts N, each measured on its own",
@@ -42,8 +43,11 @@ int run_bench_serve(int argc, char** argv) {
       "motion-seconds", "Motion per session for each N",
       cxxopts::value<double>()->default_value(fmt::format("{}", defaults.motion_seconds)))(
       "lead", "serve's --lead", cxxopts::value<double>()->default_value(fmt::format("{}", defaults.lead_seconds)))(
-      "interrupts", "Then this many interrupts of one session's playing motion (0: none)",
+      "interrupts",
+      "Then this many interrupts of one session's playing motion (0: none); with --trained also the Peak Jerk and "
+      "AUJ of their joins beside as many ordinary joins",
       cxxopts::value<int64_t>()->default_value("0"))(
+      "trained", "Measure the run's trained models (RUN_DIR, read only) instead of random weights")(
       "json", "Also write the result as JSON to this file", cxxopts::value<std::string>());
   auto args = parse_or_throw(options, argc, argv);
   bench::ServeBenchmarkOptions measure;
@@ -53,8 +57,10 @@ int run_bench_serve(int argc, char** argv) {
   measure.lead_seconds = args["lead"].as<double>();
   measure.interrupts = args["interrupts"].as<int64_t>();
   if (measure.interrupts < 0) throw UsageError("--interrupts must be at least 0");
+  measure.trained = args.count("trained") > 0;
   const ScratchDirectory scratch("motionstream_bench_serve_run");
-  const train::ResolvedConfig resolved = load_benchmark_config(args, "run_dir=" + scratch.path().string());
+  const train::ResolvedConfig resolved =
+      measure.trained ? load_config(args) : load_benchmark_config(args, "run_dir=" + scratch.path().string());
   train::RunConfig c = resolved.config;
   const c10::Device device = resolve_device(c.device);
   configure_process(c, device, c.threads);

@@ -38,7 +38,8 @@ void apply_file(Schema& schema, const fs::path& file, std::set<fs::path>& seen) 
 
 }  // namespace
 
-std::string read_config(Schema& schema, const fs::path& file, const std::vector<std::string>& overrides) {
+std::string read_config(Schema& schema, const fs::path& file, const std::vector<std::string>& overrides,
+                        bool check_paths) {
   std::string source;
   if (file.empty()) {
     source = "configs/tiny.yaml (embedded)";
@@ -49,7 +50,7 @@ std::string read_config(Schema& schema, const fs::path& file, const std::vector<
     apply_file(schema, file, seen);
   }
   for (const auto& assignment : overrides) schema.apply_override(assignment);
-  schema.validate_final();
+  if (check_paths) schema.validate_final();
   return source;
 }
 

@@ -15,9 +15,11 @@ namespace ms::config {
 
 // Reads `file` (empty: the embedded tiny config) with its base chain into `schema`'s
 // fields, then `overrides` ("key=value"), and checks what needs every layer (existing
-// paths). Returns the name of the source ("configs/tiny.yaml (embedded)" without a file).
+// paths; not with `check_paths` false, for a config read before the runs that make its
+// files). Returns the name of the source ("configs/tiny.yaml (embedded)" without a file).
 // Throws UsageError naming file:line and key on any problem.
-std::string read_config(Schema& schema, const std::filesystem::path& file, const std::vector<std::string>& overrides);
+std::string read_config(Schema& schema, const std::filesystem::path& file, const std::vector<std::string>& overrides,
+                        bool check_paths = true);
 
 // The value of one key of a resolved config's YAML, as YAML text (for scripts).
 std::string get_value(const std::string& resolved_yaml, const std::string& key);

@@ -354,6 +354,12 @@ std::string Schema::to_yaml(bool with_help) const {
   return out.str();
 }
 
+std::string Schema::to_assignments() const {
+  std::string out;
+  for (const auto& option : options_) out += option->key + "=" + flow(option->value()) + "\n";
+  return out;
+}
+
 std::string Schema::describe() const {
   std::ostringstream out;
   for (const auto& o : options_)

@@ -51,6 +51,8 @@ class Schema : public OptionSink {
 
   // The resolved configuration as nested block YAML, each key preceded by its help.
   std::string to_yaml(bool with_help = true) const;
+  // One `key=value` line per option (values as `--set` takes them), in declaration order.
+  std::string to_assignments() const;
   // One line per option: key, type, default, help.
   std::string describe() const;
   std::vector<std::string> keys() const;

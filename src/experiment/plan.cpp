@@ -17,6 +17,7 @@
 
 #include "src/util/error.h"
 #include "src/util/files.h"
+#include "train/run_config.h"
 
 extern char** environ;
 
@@ -38,24 +39,35 @@ std::vector<std::string> command(std::vector<std::string> words, const std::vect
   return words;
 }
 
-// The command a protocol runs, and its stamp's name in RUN_DIR/eval.
-std::vector<std::string> protocol_command(const std::string& protocol, const std::vector<std::string>& config_args,
-                                          const Sweep& sweep) {
-  std::vector<std::string> args = config_args;
-  args.insert(args.end(), {"--split", sweep.split});
-  if (protocol == "composition")
-    args.insert(args.end(), {"--set", "eval.compositions=" + (sweep.run_root / "compositions.json").string()});
-  return command({"eval", protocol}, args);
+// The overrides a protocol's evaluation reads.
+std::vector<std::string> protocol_overrides(const std::string& protocol, std::vector<std::string> overrides,
+                                            const Sweep& sweep) {
+  if (protocol == "composition") overrides.push_back("eval.compositions=" + (sweep.run_root / "compositions.json").string());
+  return overrides;
 }
 
-// Whether `job` has finished: its stamp exists. A stamp recording other commands is a
-// UsageError (the outputs belong to another config).
+// The first line where `recorded` and `now` differ, as "`old`, this sweep now gives `new`".
+std::string first_difference(const std::string& recorded, const std::string& now) {
+  std::istringstream a(recorded), b(now);
+  std::string x, y;
+  while (true) {
+    const bool more_a = static_cast<bool>(std::getline(a, x)), more_b = static_cast<bool>(std::getline(b, y));
+    if (!more_a) x = "(nothing)";
+    if (!more_b) y = "(nothing)";
+    if (x != y || (!more_a && !more_b)) return "`" + x + "`, this sweep now gives `" + y + "`";
+  }
+}
+
+// Whether `job` has finished: its stamp exists. A stamp recording other commands or
+// another config is a UsageError (the outputs belong to that config).
 bool finished(const Job& job) {
   if (!fs::exists(job.stamp)) return false;
-  if (read_file(job.stamp) != stamp_text(job))
-    throw UsageError("job " + job.id + ": " + job.stamp.string() +
-                     " records other commands than this sweep file gives now: its outputs belong to another "
-                     "config. Remove that stamp and the job's outputs (or choose another run_root) to rerun it");
+  const std::string recorded = read_file(job.stamp), now = stamp_text(job);
+  if (recorded != now)
+    throw UsageError("job " + job.id + ": " + job.stamp.string() + " was written for other commands or another config (it has " +
+                     first_difference(recorded, now) +
+                     "): its outputs belong to that config. Remove that stamp and the job's outputs (or choose another "
+                     "run_root) to rerun it");
   return true;
 }
 
@@ -141,7 +153,7 @@ std::string stamp_text(const Job& job) {
     for (size_t i = 0; i < c.size(); ++i) text += (i ? " " : "") + c[i];
     text += "\n";
   }
-  return text;
+  return text + job.config;
 }
 
 std::vector<Job> plan_sweep(const Sweep& sweep, const PlanOptions& options) {
@@ -169,13 +181,16 @@ std::vector<Job> plan_sweep(const Sweep& sweep, const PlanOptions& options) {
     job.stamp = data / "sweep_stamp.txt";
     sweep_jobs.push_back(add(std::move(job)));
   }
-  const auto base_args = [&](const fs::path& run_dir) {
-    return config_arguments(sweep, variant_overrides(sweep, base, seeds.front(), run_dir));
+  const auto resolve = [&](const std::vector<std::string>& overrides) {
+    return train::resolved_assignments(sweep.config, overrides);
   };
+  const auto base_overrides = [&](const fs::path& run_dir) { return variant_overrides(sweep, base, seeds.front(), run_dir); };
   if (trains_evaluator(sweep)) {
     Job job;
     job.id = "evaluator";
-    job.commands = {command({"train", "evaluator", "--resume"}, base_args(evaluator_run_dir(sweep)))};
+    const std::vector<std::string> overrides = base_overrides(evaluator_run_dir(sweep));
+    job.commands = {command({"train", "evaluator", "--resume"}, config_arguments(sweep, overrides))};
+    job.config = resolve(overrides);
     job.after = sweep_jobs;
     job.stamp = evaluator_run_dir(sweep) / "sweep_stamp.txt";
     add(std::move(job));
@@ -184,9 +199,11 @@ std::vector<Job> plan_sweep(const Sweep& sweep, const PlanOptions& options) {
   if (std::count(sweep.protocols.begin(), sweep.protocols.end(), "composition")) {
     Job job;
     job.id = "compositions";
+    const std::vector<std::string> overrides = base_overrides(sweep.run_root / "compositions_run");
     job.commands = {command({"eval", "compositions", "--split", sweep.split, "--out",
                              (sweep.run_root / "compositions.json").string()},
-                            base_args(sweep.run_root / "compositions_run"))};
+                            config_arguments(sweep, overrides))};
+    job.config = resolve(overrides);
     job.after = sweep_jobs;
     job.stamp = sweep.run_root / "compositions_stamp.txt";
     compositions = add(std::move(job));
@@ -196,7 +213,9 @@ std::vector<Job> plan_sweep(const Sweep& sweep, const PlanOptions& options) {
     for (int64_t seed : seeds) {
       const fs::path run_dir = variant_run_dir(sweep, v, seed);
       const std::string prefix = v.name + "/seed" + std::to_string(seed) + "/";
-      const std::vector<std::string> args = config_arguments(sweep, variant_overrides(sweep, v, seed));
+      const std::vector<std::string> overrides = variant_overrides(sweep, v, seed);
+      const std::vector<std::string> args = config_arguments(sweep, overrides);
+      const std::string config = resolve(overrides);
       std::vector<std::pair<fs::path, fs::path>> links;
       for (const auto& stage : kModelStages)
         if (std::find(v.train.begin(), v.train.end(), stage) == v.train.end())
@@ -213,6 +232,7 @@ std::vector<Job> plan_sweep(const Sweep& sweep, const PlanOptions& options) {
         Job job;
         job.id = prefix + stage;
         job.commands = {command({"train", stage, "--resume"}, args)};
+        job.config = config;
         job.after = sweep_jobs;
         if (stage != "tokenizer") job.after.push_back(stage_job("tokenizer"));
         job.links = links;
@@ -222,7 +242,9 @@ std::vector<Job> plan_sweep(const Sweep& sweep, const PlanOptions& options) {
       for (const auto& protocol : sweep.protocols) {
         Job job;
         job.id = prefix + "eval-" + protocol;
-        job.commands = {protocol_command(protocol, args, sweep)};
+        const std::vector<std::string> eval_overrides = protocol_overrides(protocol, overrides, sweep);
+        job.commands = {command({"eval", protocol}, command(config_arguments(sweep, eval_overrides), {"--split", sweep.split}))};
+        job.config = resolve(eval_overrides);
         job.after = sweep_jobs;
         if (trains_evaluator(sweep)) job.after.push_back(index.at("evaluator"));
         if (protocol == "composition") job.after.push_back(compositions);
@@ -271,8 +293,11 @@ std::string describe_plan(const std::vector<Job>& jobs) {
     }
     out << "\n";
     for (const auto& [link, target] : job.links) out << "      link " << link.string() << " -> " << target.string() << "\n";
-    std::istringstream lines(stamp_text(job));
-    for (std::string line; std::getline(lines, line);) out << "      motionstream " << line << "\n";
+    for (const auto& c : job.commands) {
+      out << "      motionstream";
+      for (const auto& word : c) out << " " << word;
+      out << "\n";
+    }
   }
   return out.str();
 }

@@ -2,7 +2,7 @@
 // the synthetic data and the evaluator), its motionstream command lines, the jobs it
 // waits for, and whether it is already done. Every stage is a pure function of its
 // resolved config and its inputs' run directories, so a finished job is skipped when
-// its commands are unchanged, and a stopped sweep continues where it stopped (training
+// its commands and the config they resolve to are unchanged, and a stopped sweep continues where it stopped (training
 // stages resume from their checkpoints).
 #pragma once
 #include <filesystem>
@@ -16,6 +16,7 @@ namespace ms::experiment {
 struct Job {
   std::string id;                                 // "data", "evaluator", "<variant>/seed<N>/<stage>"
   std::vector<std::vector<std::string>> commands;  // motionstream arguments, run in order
+  std::string config;  // the values its commands' config resolves to, `key=value` lines ("" for the data)
   std::vector<size_t> after;                      // jobs (indices) this one waits for
   std::filesystem::path stamp;                    // written when the job succeeded
   // A stage this variant takes from the first variant: `link` (in its run directory)
@@ -29,8 +30,10 @@ struct PlanOptions {
   int64_t seeds = 0;   // the first N seeds (more: the last one + 1, + 2, ...), 0 = the file's
 };
 
-// The jobs in dependency order. A job whose stamp records other commands than today's
-// is a UsageError naming it (its outputs belong to another config: remove them to rerun).
+// The jobs in dependency order. A job whose stamp records other commands or another
+// resolved config than today's (a default or a config file changed) is a UsageError
+// naming it and the first line that differs (its outputs belong to another config:
+// remove them to rerun).
 std::vector<Job> plan_sweep(const Sweep& sweep, const PlanOptions& options);
 
 // The seeds a plan uses.
@@ -47,7 +50,7 @@ std::string describe_plan(const std::vector<Job>& jobs);
 // DataError naming the job, raised once the other running jobs have ended.
 void run_local(std::vector<Job>& jobs, const std::filesystem::path& binary, int parallel = 1);
 
-// The stamp file's content for `job`: its commands, one per line.
+// The stamp file's content for `job`: its commands, one per line, then its config.
 std::string stamp_text(const Job& job);
 
 }  // namespace ms::experiment

@@ -72,8 +72,9 @@ struct ResidualVQOptions {
   TORCH_ARG(double, quantizer_dropout_prob) = 0.2;
   // Per training batch and layer: this fraction of positions (Bernoulli per position)
   // gets a uniformly random code of that layer's codebook before decoding (the paper's
-  // code masking, §3.1; the paper gives no fraction: 0.1 is this framework's choice).
-  TORCH_ARG(double, code_mask_fraction) = 0.1;
+  // code masking, §3.1; the paper gives no fraction: 0.2 is this framework's choice, by
+  // the rule and the runs in docs/method.md).
+  TORCH_ARG(double, code_mask_fraction) = 0.2;
 
  public:
   void declare(const OptionDeclarations& d) {
