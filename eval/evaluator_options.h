@@ -37,7 +37,11 @@ struct EvaluatorOptions {
 // The evaluator a run trains (`train evaluator`) and scores with.
 struct TextMotionEvaluatorOptions {
   std::string glove;       // folder with our_vab_{data.npy,words.pkl,idx.pkl}; "" = learned word embedding
-  double feat_bias = 25.0;  // its own normalisation: Std.npy with the root/foot dims divided by this
+  // Its own normalisation: Std.npy with the root/foot dims divided by this. 25 is read in
+  // the T2M evaluator's distributed statistics (Comp_v6_KLD01/meta/std.npy, as MDM's
+  // dataset/t2m_std.npy): 1/25 of Std.npy on those dims (Normalization test
+  // EvaluatorStdIsDatasetStdWithFeatBias25); T2M's options default to 5.
+  double feat_bias = 25.0;
   EvaluatorOptions network;
 
   void declare(const OptionDeclarations& d) {
@@ -46,7 +50,9 @@ struct TextMotionEvaluatorOptions {
           "embedding learned over the training captions.",
           {{}, {}, {}, "", "", true});
     d.add("feat_bias", &feat_bias,
-          "The evaluator's own normalisation: root and foot-contact std divided by this (T2M: 25).", {{1e-6}, {1e6}});
+          "The evaluator's own normalisation: root and foot-contact std divided by this (25: the ratio in T2M's "
+          "evaluator statistics, Comp_v6_KLD01/meta/std.npy, to HumanML3D's Std.npy).",
+          {{1e-6}, {1e6}});
     network.declare(d);
   }
 };

@@ -3,8 +3,9 @@
 # unpaced (--lead 86400: each instruction is generated as soon as it is taken up), driven
 # over HTTP with curl. N instructions (default 10,000) of 0.4 s through one session, then
 # S sessions (default 1,000) opened, each sent one instruction and left to expire
-# (--session-idle 1). Records the server's resident memory after instruction 1,000 and N
-# and after the sessions, checks that the session's joints.npy holds every frame streamed
+# (--session-idle 1). Records the server's resident memory after instruction 1,000 and N,
+# after the long session's download and its end (its files finished: motion.html,
+# timing.json), and after the sessions, checks that the session's joints.npy holds every frame streamed
 # and that at most --keep-sessions (100) ended folders stay, and writes a Markdown table:
 #   scripts/soak_serve.sh [N] [S] [OUT.md]
 # Needs a built binary with the studio (scripts/setup.sh) and curl; files go to a scratch folder.
@@ -68,6 +69,10 @@ frames=$(curl -s "$one/state" | json_number frames)
 # The downloaded file's shape, from its header: every frame streamed is in it.
 curl -s -o "$work/joints.npy" "$one/joints.npy"
 shape=$(head -c 128 "$work/joints.npy" | LC_ALL=C sed -n "s/.*'shape': (\([0-9]*\),.*/\1/p")
+echo "| its joints.npy downloaded | $(rss_mib) |" | tee -a "$out"
+# It expires (idle 1 s); its files are finished, timing.json last.
+until [ -f "$work/sessions/$session/timing.json" ]; do sleep 0.2; done
+echo "| its session ended | $(rss_mib) |" | tee -a "$out"
 
 for ((k = 1; k <= sessions; ++k)); do
   id=$(curl -s -d '' "$api/sessions" | sed -n 's/.*"id":"\([0-9a-f]*\)".*/\1/p')

@@ -22,6 +22,7 @@
 #include "src/util/error.h"
 #include "src/util/files.h"
 #include "tests/browser_check.h"
+#include "tests/expect_error.h"
 #include "tests/humanml3d_fixture.h"
 #include "tests/test_support.h"
 
@@ -234,6 +235,16 @@ TEST(SweepLocal, RunsMadeUnderAnotherConfigFileOrDefaultAreNotTakenForThisOne) {
               std::string::npos)
         << e.what();
   }
+  // A stamp of an older motionstream (its commands alone) is not taken for this config either.
+  test::write_text(dir / "base.yaml", "generate: {memory_tokens: 4}\n");
+  const std::vector<Job> again = plan_sweep(sweep, {"R1", 1});
+  const Job& mask = job(again, "R1/seed1/mask");
+  std::string commands_only = stamp_text(mask);
+  commands_only.resize(commands_only.size() - mask.config.size());
+  test::write_text(mask.stamp, commands_only);
+  const std::string error = test::error_of<UsageError>([&] { plan_sweep(sweep, {"R1", 1}); });
+  EXPECT_NE(error.find("job R1/seed1/mask"), std::string::npos) << error;
+  EXPECT_NE(error.find("(it ends where this sweep now gives `"), std::string::npos) << error;
 }
 
 TEST(SweepSlurm, OneArrayPerKindOfJobWithDependenciesAndRequeue) {

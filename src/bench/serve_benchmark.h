@@ -1,8 +1,9 @@
 // `bench serve`'s measurement: how many sessions one `motionstream serve` keeps in real
 // time on this machine. The server's own engine (serve::SessionHub) runs in-process, no
-// HTTP, with paper-size models at random weights (or a run's trained ones); each of N sessions gets a new
-// instruction whenever its motion has `lead` seconds left to play, as a client typing one
-// instruction per `seconds` of motion would, for `motion_seconds` of motion each.
+// HTTP, with paper-size models at random weights (or a run's trained ones); each of N
+// sessions gets a new instruction whenever its motion has `lead` seconds left to play, as
+// a client typing one instruction per `seconds` of motion would, for `motion_seconds` of
+// motion each.
 #pragma once
 #include <c10/core/Device.h>
 #include <nlohmann/json.hpp>

@@ -16,8 +16,9 @@ class Normalizer {
 
   // The T2M evaluator's weighting: std divided by feat_bias on the root dims 0..3
   // and the 4 foot-contact dims 259..262, so those few dims weigh feat_bias times
-  // more after normalisation (text-to-motion's Text2MotionDataset; its evaluator
-  // statistics t2m_std.npy are Std.npy with feat_bias = 25).
+  // more after normalisation (text-to-motion's Text2MotionDataset). The T2M evaluator's
+  // distributed statistics (Comp_v6_KLD01/meta/std.npy, MDM's dataset/t2m_std.npy) are
+  // Std.npy so divided by 25, as tests/normalization_test.cpp checks.
   Normalizer with_feat_bias(double feat_bias) const;
 
   motion::FeatureMatrix normalize(const motion::FeatureMatrix& features) const;

@@ -46,15 +46,14 @@ std::vector<std::string> protocol_overrides(const std::string& protocol, std::ve
   return overrides;
 }
 
-// The first line where `recorded` and `now` differ, as "`old`, this sweep now gives `new`".
+// The first line where a stamp (`recorded`) and today's (`now`) differ, in words.
 std::string first_difference(const std::string& recorded, const std::string& now) {
   std::istringstream a(recorded), b(now);
-  std::string x, y;
-  while (true) {
+  for (std::string x, y;;) {
     const bool more_a = static_cast<bool>(std::getline(a, x)), more_b = static_cast<bool>(std::getline(b, y));
-    if (!more_a) x = "(nothing)";
-    if (!more_b) y = "(nothing)";
-    if (x != y || (!more_a && !more_b)) return "`" + x + "`, this sweep now gives `" + y + "`";
+    if (!more_a) return "it ends where this sweep now gives `" + y + "`";  // an older stamp: commands only
+    if (!more_b) return "it has `" + x + "` where this sweep now gives nothing more";
+    if (x != y) return "it has `" + x + "`, this sweep now gives `" + y + "`";
   }
 }
 
@@ -64,7 +63,7 @@ bool finished(const Job& job) {
   if (!fs::exists(job.stamp)) return false;
   const std::string recorded = read_file(job.stamp), now = stamp_text(job);
   if (recorded != now)
-    throw UsageError("job " + job.id + ": " + job.stamp.string() + " was written for other commands or another config (it has " +
+    throw UsageError("job " + job.id + ": " + job.stamp.string() + " was written for other commands or another config (" +
                      first_difference(recorded, now) +
                      "): its outputs belong to that config. Remove that stamp and the job's outputs (or choose another "
                      "run_root) to rerun it");

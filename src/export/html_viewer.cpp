@@ -60,34 +60,39 @@ void replace(std::string& text, const std::string& key, const std::string& value
 
 void write_html_viewer(const std::filesystem::path& path, const motion::JointMatrix& joints, double fps,
                        const std::vector<Segment>& segments, const std::string& title) {
-  nlohmann::json frames = nlohmann::json::array();
-  for (Eigen::Index t = 0; t < joints.rows(); ++t) {
-    nlohmann::json frame = nlohmann::json::array();
-    for (int j = 0; j < motion::kJoints; ++j)
-      frame.push_back({std::lround(joints(t, 3 * j) * 1000.0), std::lround(joints(t, 3 * j + 1) * 1000.0),
-                       std::lround(joints(t, 3 * j + 2) * 1000.0)});
-    frames.push_back(std::move(frame));
-  }
   nlohmann::json segment_list = nlohmann::json::array();
   for (const auto& s : segments) segment_list.push_back({{"caption", s.caption}, {"first", s.first_frame}, {"end", s.end_frame}});
   const auto& parents = motion::Skeleton::parents();
-  const nlohmann::json data = {{"fps", fps},
-                               {"parents", std::vector<int>(parents.begin(), parents.end())},
-                               {"segments", segment_list},
-                               {"joints", frames}};
-  std::string page = kPage;
   // JSON inside <script>: "</" must not appear (a caption could contain "</script>").
-  std::string json = data.dump();
-  for (size_t at = json.find("</"); at != std::string::npos; at = json.find("</", at + 3)) json.replace(at, 2, "<\\/");
+  std::string head = nlohmann::json{{"fps", fps},
+                                    {"parents", std::vector<int>(parents.begin(), parents.end())},
+                                    {"segments", segment_list}}
+                         .dump();
+  for (size_t at = head.find("</"); at != std::string::npos; at = head.find("</", at + 3)) head.replace(at, 2, "<\\/");
+  head.pop_back();  // its closing brace: the joints come last
   std::string safe_title = title;
   for (const auto& [from, to] : {std::pair{"&", "&amp;"}, std::pair{"<", "&lt;"}, std::pair{">", "&gt;"}}) {
     for (size_t at = safe_title.find(from); at != std::string::npos; at = safe_title.find(from, at + std::strlen(to)))
       safe_title.replace(at, 1, to);
   }
+  std::string page = kPage;
   replace(page, "@TITLE@", safe_title);
   replace(page, "@VIEW@", skeleton_view_script());
-  replace(page, "@DATA@", json);
-  write_file_atomic(path, [&](std::ostream& out) { out << page; });
+  const std::string data_key = "@DATA@";
+  const size_t data_at = page.find(data_key);
+  // The frames go straight into the file, in millimetres: a long motion's frames never
+  // become a JSON tree in memory (tens of bytes per number, kept by the allocator after).
+  write_file_atomic(path, [&](std::ostream& out) {
+    out << page.substr(0, data_at) << head << ",\"joints\":[";
+    for (Eigen::Index t = 0; t < joints.rows(); ++t) {
+      out << (t ? ",[" : "[");
+      for (int j = 0; j < motion::kJoints; ++j)
+        out << (j ? ",[" : "[") << std::lround(joints(t, 3 * j) * 1000.0) << ','
+            << std::lround(joints(t, 3 * j + 1) * 1000.0) << ',' << std::lround(joints(t, 3 * j + 2) * 1000.0) << ']';
+      out << ']';
+    }
+    out << "]}" << page.substr(data_at + data_key.size());
+  });
 }
 
 }  // namespace ms::exporter

@@ -87,11 +87,17 @@ void StreamFiles::finish(const std::vector<SegmentTiming>& timings) {
   bvh_->finish();
   write_viewer(dir_ / "motion.html", "motionstream");
 
-  nlohmann::json timing = nlohmann::json::array();
-  for (const auto& t : timings)
-    timing.push_back({{"text", t.text}, {"frames", t.frames}, {"to_first_frame_s", t.to_first_frame_s},
-                      {"to_last_frame_s", t.to_last_frame_s}});
-  write_file_atomic(dir_ / "timing.json", [&](std::ostream& s) { s << timing.dump(2) << "\n"; });
+  // One instruction a line, written as it goes: a long stream's list never becomes one JSON tree.
+  write_file_atomic(dir_ / "timing.json", [&](std::ostream& s) {
+    s << "[";
+    for (size_t i = 0; i < timings.size(); ++i) {
+      const SegmentTiming& t = timings[i];
+      s << (i ? ",\n  " : "\n  ")
+        << nlohmann::json{{"text", t.text}, {"frames", t.frames}, {"to_first_frame_s", t.to_first_frame_s},
+                          {"to_last_frame_s", t.to_last_frame_s}}.dump();
+    }
+    s << (timings.empty() ? "]\n" : "\n]\n");
+  });
 }
 
 }  // namespace ms::stream
