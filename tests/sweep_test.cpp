@@ -214,7 +214,8 @@ TEST(SweepLocal, RunsWhatIsNotDoneLinksSharedStagesAndContinuesAfterAFailure) {
 TEST(SweepLocal, RunsMadeUnderAnotherConfigFileOrDefaultAreNotTakenForThisOne) {
   test::ScratchDir dir("sweep_config_changed");
   test::write_text(dir / "base.yaml", "generate: {memory_tokens: 4}\n");
-  const Sweep sweep = load_sweep(write_sweep(dir, std::regex_replace(kSweep, std::regex("seeds:"), "config: base.yaml\nseeds:")));
+  const Sweep sweep =
+      load_sweep(write_sweep(dir, std::regex_replace(kSweep, std::regex("seeds:"), "config: base.yaml\nseeds:")));
   std::vector<Job> jobs = plan_sweep(sweep, {"R1", 1});
   // The stamp records the values the commands resolve to, defaults included.
   const std::string stamp = stamp_text(job(jobs, "R1/seed1/mask"));

@@ -53,17 +53,48 @@ void collect_latencies(const serve::StudioSession& session, Measured& out) {
   });
 }
 
-Measured run_sessions(pipeline::TextToMotion& generator, int64_t count, const ServeBenchmarkOptions& options) {
-  const ScratchDirectory scratch("motionstream_bench_serve");
-  serve::HubOptions hub_options;
-  hub_options.studio.lead_seconds = options.lead_seconds;
-  hub_options.studio.history_seconds = options.motion_seconds + 60;  // every event stays for the count
-  hub_options.sessions_dir = scratch.path();
-  hub_options.max_sessions = count;
-  hub_options.idle_seconds = 1e9;
-  serve::SessionHub hub(generator, hub_options);
+// `count` sessions of a hub of their own in a scratch folder, idle expiry off and every
+// event kept for the count.
+struct BenchSessions {
+  BenchSessions(pipeline::TextToMotion& generator, int64_t count, double lead_seconds)
+      : scratch("motionstream_bench_serve"), hub(generator, options(scratch.path(), count, lead_seconds)) {
+    for (int64_t i = 0; i < count; ++i) sessions.push_back(std::get<std::shared_ptr<serve::StudioSession>>(hub.open()));
+  }
+  static serve::HubOptions options(const std::filesystem::path& dir, int64_t count, double lead_seconds) {
+    serve::HubOptions o;
+    o.studio.lead_seconds = lead_seconds;
+    o.studio.history_seconds = 1e9;
+    o.sessions_dir = dir;
+    o.max_sessions = count;
+    o.idle_seconds = 1e9;
+    return o;
+  }
+  void submit(size_t i, const std::string& text, double seconds, bool interrupt = false) {
+    const auto outcome = sessions[i]->submit(text, seconds, interrupt);
+    if (const auto* refused = std::get_if<serve::Refusal>(&outcome))
+      throw std::runtime_error("bench serve: an instruction was refused: " + refused->message);
+  }
+  void wait_until_streamed(size_t i) const {
+    for (serve::Playback p = sessions[i]->playback(); p.waiting > 0 || p.generating; p = sessions[i]->playback())
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  // The first frame of every segment of session `i` after its first, as each started.
+  std::vector<int64_t> joins(size_t i) const {
+    std::vector<int64_t> frames;
+    for_each_event(*sessions[i], [&](const std::string& type, const nlohmann::json& data) {
+      if (type == "started" && data["first_frame"].get<int64_t>() > 0) frames.push_back(data["first_frame"]);
+    });
+    return frames;
+  }
+
+  const ScratchDirectory scratch;
+  serve::SessionHub hub;
   std::vector<std::shared_ptr<serve::StudioSession>> sessions;
-  for (int64_t i = 0; i < count; ++i) sessions.push_back(std::get<std::shared_ptr<serve::StudioSession>>(hub.open()));
+};
+
+Measured run_sessions(pipeline::TextToMotion& generator, int64_t count, const ServeBenchmarkOptions& options) {
+  BenchSessions bench(generator, count, options.lead_seconds);
+  const auto& sessions = bench.sessions;
 
   const int64_t per_session = std::max<int64_t>(1, std::llround(std::ceil(options.motion_seconds / options.seconds)));
   const auto lead = std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(options.lead_seconds));
@@ -87,12 +118,8 @@ Measured run_sessions(pipeline::TextToMotion& generator, int64_t count, const Se
       }
       // The next instruction when `lead` of its motion is left to play, as serve paces it.
       const bool needed = sent[i] == 0 ? now >= first_at[i] : now >= p.played_until - lead;
-      if (sent[i] < per_session && needed) {
-        const auto outcome = sessions[i]->submit(prompts[static_cast<size_t>(sent[i]) % prompts.size()], options.seconds);
-        if (const serve::Refusal* refused = std::get_if<serve::Refusal>(&outcome))
-          throw std::runtime_error("bench serve: an instruction was refused: " + refused->message);
-        ++sent[i];
-      }
+      if (sent[i] < per_session && needed)
+        bench.submit(i, prompts[static_cast<size_t>(sent[i]++) % prompts.size()], options.seconds);
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(2));
   }
@@ -108,52 +135,19 @@ Measured run_sessions(pipeline::TextToMotion& generator, int64_t count, const Se
   return out;
 }
 
-// One session of its own hub, idle expiry off and every event kept for the count.
-struct OneSession {
-  OneSession(pipeline::TextToMotion& generator, double lead_seconds)
-      : scratch("motionstream_bench_serve_one"), hub(generator, options(scratch.path(), lead_seconds)),
-        session(std::get<std::shared_ptr<serve::StudioSession>>(hub.open())) {}
-  static serve::HubOptions options(const std::filesystem::path& dir, double lead_seconds) {
-    serve::HubOptions o;
-    o.studio.lead_seconds = lead_seconds;
-    o.studio.history_seconds = 1e6;
-    o.sessions_dir = dir;
-    o.idle_seconds = 1e9;
-    return o;
-  }
-  void submit(const std::string& text, double seconds, bool interrupt = false) {
-    const auto outcome = session->submit(text, seconds, interrupt);
-    if (const auto* refused = std::get_if<serve::Refusal>(&outcome))
-      throw std::runtime_error("bench serve: an instruction was refused: " + refused->message);
-  }
-  void wait_until_streamed() const {
-    for (serve::Playback p = session->playback(); p.waiting > 0 || p.generating; p = session->playback())
-      std::this_thread::sleep_for(std::chrono::milliseconds(1));
-  }
-  // The first frame of every segment after the first, as each started.
-  std::vector<int64_t> joins() const {
-    std::vector<int64_t> frames;
-    for_each_event(*session, [&](const std::string& type, const nlohmann::json& data) {
-      if (type == "started" && data["first_frame"].get<int64_t>() > 0) frames.push_back(data["first_frame"]);
-    });
-    return frames;
-  }
-
-  const ScratchDirectory scratch;
-  serve::SessionHub hub;
-  const std::shared_ptr<serve::StudioSession> session;
-};
-
 // AUJ's reference jerk: the config's, else FlowMDM's HumanML3D constant (no data here to
 // measure one on).
-double auj_reference(const train::RunConfig& c) { return c.eval.gt_jerk > 0 ? c.eval.gt_jerk : eval::kGtMeanJerkHumanML3D; }
+double auj_reference(const train::RunConfig& c) {
+  return c.eval.gt_jerk > 0 ? c.eval.gt_jerk : eval::kGtMeanJerkHumanML3D;
+}
 
-// Peak Jerk and AUJ of the joins at `frames` of the session's motion (its folder's
-// motion.npy, once ended), each in a transition window as the composition protocol
-// scores one (eval/jerk.h); joins without a whole window are left out.
-nlohmann::json join_smoothness(OneSession& one, const std::vector<int64_t>& frames, const train::RunConfig& c) {
-  one.session->end();
-  const Array<float> motion = read_npy<float>(one.session->dir() / "motion.npy");
+// Peak Jerk and AUJ of the joins of `one`'s session (its folder's motion.npy, once it has
+// ended), each in a transition window as the composition protocol scores one
+// (eval/jerk.h); joins without a whole window are left out.
+nlohmann::json join_smoothness(BenchSessions& one, const train::RunConfig& c) {
+  const std::vector<int64_t> frames = one.joins(0);
+  one.sessions[0]->end();
+  const Array<float> motion = read_npy<float>(one.sessions[0]->dir() / "motion.npy");
   eval::SegmentedMotion m;
   m.frames = Eigen::Map<const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
                  motion.data.data(), motion.dim(0), motion.dim(1))
@@ -175,20 +169,20 @@ nlohmann::json join_smoothness(OneSession& one, const std::vector<int64_t>& fram
 // `seconds`, queued one after another (unpaced: the motion is the same).
 nlohmann::json measure_interrupts(pipeline::TextToMotion& generator, const train::RunConfig& c,
                                   const ServeBenchmarkOptions& options) {
-  OneSession interrupted(generator, options.lead_seconds);
+  BenchSessions interrupted(generator, 1, options.lead_seconds);
   const auto& prompts = benchmark_prompts();
-  interrupted.submit(prompts[0], 9.0);
-  interrupted.wait_until_streamed();
+  interrupted.submit(0, prompts[0], 9.0);
+  interrupted.wait_until_streamed(0);
   std::mt19937 rng(7);
   std::uniform_real_distribution<double> after(1.6, 2.8);
   for (int64_t i = 0; i < options.interrupts; ++i) {
     std::this_thread::sleep_for(std::chrono::duration<double>(after(rng)));
-    interrupted.submit(prompts[static_cast<size_t>(i + 1) % prompts.size()], 9.0, /*interrupt=*/true);
-    interrupted.wait_until_streamed();
+    interrupted.submit(0, prompts[static_cast<size_t>(i + 1) % prompts.size()], 9.0, /*interrupt=*/true);
+    interrupted.wait_until_streamed(0);
   }
   std::map<int64_t, double> waited, due;
   std::vector<double> latency_s, due_s;
-  for_each_event(*interrupted.session, [&](const std::string& type, const nlohmann::json& data) {
+  for_each_event(*interrupted.sessions[0], [&](const std::string& type, const nlohmann::json& data) {
     if (type == "cut")
       due[data["by"]] = (data["from_frame"].get<double>() - data["playing_frame"].get<double>()) / generator.fps();
     if (type == "started") waited[data["id"]] = data["waited_s"];
@@ -202,15 +196,15 @@ nlohmann::json measure_interrupts(pipeline::TextToMotion& generator, const train
   for (size_t i = 0; i < latency_s.size(); ++i) in_time += latency_s[i] <= due_s[i] ? 1 : 0;
   nlohmann::json joins = nullptr;  // random weights: the motion is noise, its jerk means nothing
   if (options.trained) {
-    OneSession queued(generator, 1e6);
+    BenchSessions queued(generator, 1, 1e6);
     for (int64_t i = 0; i <= options.interrupts; ++i) {
-      queued.submit(prompts[static_cast<size_t>(i) % prompts.size()], options.seconds);
-      queued.wait_until_streamed();
+      queued.submit(0, prompts[static_cast<size_t>(i) % prompts.size()], options.seconds);
+      queued.wait_until_streamed(0);
     }
     joins = {{"window_frames", c.eval.transition_window},
              {"gt_mean_jerk", auj_reference(c)},
-             {"at_interrupts", join_smoothness(interrupted, interrupted.joins(), c)},
-             {"ordinary", join_smoothness(queued, queued.joins(), c)}};
+             {"at_interrupts", join_smoothness(interrupted, c)},
+             {"ordinary", join_smoothness(queued, c)}};
   }
   return {{"count", latency_s.size()},
           {"due_p50_s", percentile(due_s, 0.5)},

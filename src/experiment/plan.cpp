@@ -183,7 +183,9 @@ std::vector<Job> plan_sweep(const Sweep& sweep, const PlanOptions& options) {
   const auto resolve = [&](const std::vector<std::string>& overrides) {
     return train::resolved_assignments(sweep.config, overrides);
   };
-  const auto base_overrides = [&](const fs::path& run_dir) { return variant_overrides(sweep, base, seeds.front(), run_dir); };
+  const auto base_overrides = [&](const fs::path& run_dir) {
+    return variant_overrides(sweep, base, seeds.front(), run_dir);
+  };
   if (trains_evaluator(sweep)) {
     Job job;
     job.id = "evaluator";
@@ -242,7 +244,8 @@ std::vector<Job> plan_sweep(const Sweep& sweep, const PlanOptions& options) {
         Job job;
         job.id = prefix + "eval-" + protocol;
         const std::vector<std::string> eval_overrides = protocol_overrides(protocol, overrides, sweep);
-        job.commands = {command({"eval", protocol}, command(config_arguments(sweep, eval_overrides), {"--split", sweep.split}))};
+        job.commands = {
+            command({"eval", protocol}, command(config_arguments(sweep, eval_overrides), {"--split", sweep.split}))};
         job.config = resolve(eval_overrides);
         job.after = sweep_jobs;
         if (trains_evaluator(sweep)) job.after.push_back(index.at("evaluator"));
