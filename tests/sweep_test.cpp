@@ -227,15 +227,10 @@ TEST(SweepLocal, RunsMadeUnderAnotherConfigFileOrDefaultAreNotTakenForThisOne) {
 
   // The config file changes, the sweep file and its command lines do not.
   test::write_text(dir / "base.yaml", "generate: {memory_tokens: 6}\n");
-  try {
-    plan_sweep(sweep, {"R1", 1});
-    ADD_FAILURE() << "runs made under the old config must not be reused";
-  } catch (const UsageError& e) {
-    EXPECT_NE(std::string(e.what()).find("(it has `generate.memory_tokens=4`, this sweep now gives "
-                                         "`generate.memory_tokens=6`)"),
-              std::string::npos)
-        << e.what();
-  }
+  const std::string changed = test::error_of<UsageError>([&] { plan_sweep(sweep, {"R1", 1}); });
+  EXPECT_NE(changed.find("(it has `generate.memory_tokens=4`, this sweep now gives `generate.memory_tokens=6`)"),
+            std::string::npos)
+      << changed;
   // A stamp of an older motionstream (its commands alone) is not taken for this config either.
   test::write_text(dir / "base.yaml", "generate: {memory_tokens: 4}\n");
   const std::vector<Job> again = plan_sweep(sweep, {"R1", 1});
@@ -243,9 +238,9 @@ TEST(SweepLocal, RunsMadeUnderAnotherConfigFileOrDefaultAreNotTakenForThisOne) {
   std::string commands_only = stamp_text(mask);
   commands_only.resize(commands_only.size() - mask.config.size());
   test::write_text(mask.stamp, commands_only);
-  const std::string error = test::error_of<UsageError>([&] { plan_sweep(sweep, {"R1", 1}); });
-  EXPECT_NE(error.find("job R1/seed1/mask"), std::string::npos) << error;
-  EXPECT_NE(error.find("(it ends where this sweep now gives `"), std::string::npos) << error;
+  const std::string older = test::error_of<UsageError>([&] { plan_sweep(sweep, {"R1", 1}); });
+  EXPECT_NE(older.find("job R1/seed1/mask"), std::string::npos) << older;
+  EXPECT_NE(older.find("(it ends where this sweep now gives `"), std::string::npos) << older;
 }
 
 TEST(SweepSlurm, OneArrayPerKindOfJobWithDependenciesAndRequeue) {
