@@ -8,6 +8,7 @@
 #include <gtest/gtest.h>
 
 #include <future>
+#include <map>
 #include <iostream>
 #include <thread>
 
@@ -561,6 +562,89 @@ TEST(Serve, HalfSentRequestsKeepNothingElseWaiting) {
   ASSERT_EQ(studio.send("a person walks forward", 1.0, session)->status, 202);
   EXPECT_EQ(started_texts(watch(studio.http.port(), finished(1), session)), std::vector<std::string>{"a person walks forward"});
   for (const int fd : slow) ::close(fd);
+}
+
+// The first line the server answers on a raw connection ("HTTP/1.1 200 OK"), or "" when
+// it closes the connection or says nothing for 10 s.
+std::string status_line(int fd) {
+  timeval timeout{10, 0};
+  ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &timeout, sizeof timeout);
+  std::string text;
+  char c = 0;
+  while (text.size() < 200 && ::recv(fd, &c, 1, 0) == 1 && c != '\r') text += c;
+  return text;
+}
+
+// All at once: 150 half-sent requests, 40 watchers against a limit of 33, malformed
+// framing and bodies, and 400 instructions from 8 clients into one session. Every refusal
+// is a 4xx or 503 (or a closed connection for what is not HTTP), the health check
+// answers within a second, and another session streams its instruction.
+TEST(Serve, UnderAbuseRefusalsAreClearAndOtherSessionsStream) {
+  ServerOptions server = Studio::any_port();
+  server.max_watchers = 33;
+  Studio studio("serve_abuse", Studio::no_pacing(), server);
+  const int port = studio.http.port();
+  std::vector<int> held;
+  for (int i = 0; i < 150; ++i) held.push_back(half_sent_request(port));
+  std::map<std::string, int> watcher_answers;
+  for (int i = 0; i < 40; ++i) {
+    held.push_back(raw_connection(port, "GET /api/events HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n"));
+    ++watcher_answers[status_line(held.back())];
+  }
+  EXPECT_EQ(watcher_answers["HTTP/1.1 200 OK"], 33) << nlohmann::json(watcher_answers);
+  EXPECT_EQ(watcher_answers["HTTP/1.1 503 Service Unavailable"], 7) << nlohmann::json(watcher_answers);
+
+  std::vector<std::thread> flood;
+  std::vector<std::map<int, int>> statuses(8);
+  for (size_t client = 0; client < statuses.size(); ++client)
+    flood.emplace_back([&, client] {
+      httplib::Client c("127.0.0.1", port);
+      for (int i = 0; i < 50; ++i) {
+        const auto r = c.Post("/api/instructions", R"({"text": "a person walks forward", "seconds": 0.4})",
+                              "application/json");
+        ++statuses[client][r ? r->status : 0];
+      }
+    });
+  // Malformed framing and bodies, each on its own connection, answered while the rest goes
+  // on (a declared body that never comes is answered at the 10 s read timeout).
+  std::vector<std::future<std::string>> malformed;
+  for (const std::string& bad :
+       {std::string("POST /api/instructions HTTP/1.1\r\nHost: x\r\nContent-Length: abc\r\n\r\n"),
+        std::string("POST /api/instructions HTTP/1.1\r\nHost: x\r\nContent-Length: 5\r\n\r\n{bad}"),
+        std::string("POST /api/instructions HTTP/1.1\r\nHost: x\r\nContent-Length: 99999999\r\n\r\n{}"),
+        std::string("GET /api/state HTTP/1.1\r\nX-Long: ") + std::string(100000, 'a') + "\r\n\r\n",
+        std::string("NOT HTTP AT ALL\r\n\r\n")})
+    malformed.push_back(std::async(std::launch::async, [port, bad] {
+      const int fd = raw_connection(port, bad);
+      const std::string answer = status_line(fd);
+      ::close(fd);
+      return answer;
+    }));
+  const std::string session = studio.open_session();
+  ASSERT_EQ(studio.send("sits down", 1.0, session)->status, 202);
+  const auto asked = std::chrono::steady_clock::now();
+  const auto health = studio.client.Get("/api/health");
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - asked).count(), 1.0);
+  ASSERT_TRUE(health);
+  EXPECT_EQ(health->status, 200);
+  for (auto& t : flood) t.join();
+  for (auto& answer : malformed) {
+    const std::string line = answer.get();
+    EXPECT_TRUE(line.empty() || line.rfind("HTTP/1.1 4", 0) == 0) << line;
+  }
+  int accepted = 0;
+  for (const auto& by_status : statuses)
+    for (const auto& [status, count] : by_status) {
+      EXPECT_TRUE(status == 202 || status == 429) << status;
+      accepted += status == 202 ? count : 0;
+    }
+  EXPECT_GE(accepted, 8);  // at least a queue's worth
+  nlohmann::json state;
+  for (int i = 0; i < 300 && (state = studio.state(session))["finished"] != 1; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  EXPECT_EQ(state["finished"], 1) << state;
+  EXPECT_EQ(state["frames"], 20);
+  for (const int fd : held) ::close(fd);
 }
 
 TEST(Serve, ListensOnLoopbackUnlessToldAndNamesAPortInUse) {
