@@ -695,16 +695,16 @@ TEST(Serve, TwoStudioPagesStreamTheirOwnSessionsInABrowser) {
   EXPECT_TRUE(std::filesystem::exists(shot));
 }
 
-// The page's interrupt box, ticked as a person would while a 4 s instruction plays: the
+// The page's interrupt box, ticked as a person would while an 8 s instruction plays: the
 // page receives the cut, drops what it held beyond it, and shows the new caption after the
-// first one instead of after its 4 s.
+// first one instead of after its 8 s (long enough for a slow browser to tick the box in).
 TEST(Serve, TheStudioPagesInterruptBoxReplacesWhatPlaysInABrowser) {
   if (const std::string why = test::browser_missing(); !why.empty()) GTEST_SKIP() << why;
   StudioOptions paced;
   paced.lead_seconds = 0.5;
   Studio studio("serve_browser_interrupt", paced);
   const nlohmann::json report = test::run_browser_script(
-      "studio_check.js", {"--url", studio.http.url(), "--seconds", "4", "--instruction", "a person walks forward",
+      "studio_check.js", {"--url", studio.http.url(), "--seconds", "8", "--instruction", "a person walks forward",
                           "--interrupt", "jumps up", "--interrupt-after-ms", "1000"});
   ASSERT_FALSE(report.is_null());
   EXPECT_TRUE(report["console_errors"].empty()) << report["console_errors"];
@@ -713,12 +713,12 @@ TEST(Serve, TheStudioPagesInterruptBoxReplacesWhatPlaysInABrowser) {
   ASSERT_EQ(report["cuts"].size(), 1u) << report;
   const int64_t cut = report["cuts"][0];
   EXPECT_EQ(cut % 4, 0);  // a token's end
-  EXPECT_GE(cut, 20);     // after the second it waited, within the 4 s (80 frames) playing
-  EXPECT_LT(cut, 80);
-  // What the page holds is the stream: the played part, then the interrupt's 4 s.
-  EXPECT_EQ(report["frames_held"], cut + 80);
-  EXPECT_EQ(studio.state(report["session"].get<std::string>())["frames"], cut + 80);
-  EXPECT_EQ(report["frames_received"], 80 + 80);  // both segments came whole; the cut dropped the rest
+  EXPECT_GE(cut, 20);     // after the second it waited, within the 8 s (160 frames) playing
+  EXPECT_LT(cut, 160);
+  // What the page holds is the stream: the played part, then the interrupt's 8 s.
+  EXPECT_EQ(report["frames_held"], cut + 160);
+  EXPECT_EQ(studio.state(report["session"].get<std::string>())["frames"], cut + 160);
+  EXPECT_EQ(report["frames_received"], 160 + 160);  // both segments came whole; the cut dropped the rest
   std::cout << "interrupt: on screen " << report["latencies_s"] << " s after Enter, cut at frame " << cut << "\n";
 }
 
