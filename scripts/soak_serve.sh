@@ -5,8 +5,9 @@
 # S sessions (default 1,000) opened, each sent one instruction and left to expire
 # (--session-idle 1). Records the server's resident memory after instruction 1,000 and N,
 # after the long session's download and its end (its files finished: motion.html,
-# timing.json), and after the sessions, checks that the session's joints.npy holds every frame streamed
-# and that at most --keep-sessions (100) ended folders stay, and writes a Markdown table:
+# timing.json), and after the sessions; checks that the session's joints.npy holds every
+# frame streamed and that at most --keep-sessions (100) ended folders stay; and writes a
+# Markdown table:
 #   scripts/soak_serve.sh [N] [S] [OUT.md]
 # Needs a built binary with the studio (scripts/setup.sh) and curl; files go to a scratch folder.
 set -euo pipefail

@@ -87,7 +87,8 @@ void StreamFiles::finish(const std::vector<SegmentTiming>& timings) {
   bvh_->finish();
   write_viewer(dir_ / "motion.html", "motionstream");
 
-  // One instruction a line, written as it goes: a long stream's list never becomes one JSON tree.
+  // One instruction a line, each written straight into the file: a long stream's list
+  // never becomes one JSON tree in memory.
   write_file_atomic(dir_ / "timing.json", [&](std::ostream& s) {
     s << "[";
     for (size_t i = 0; i < timings.size(); ++i) {
