@@ -42,15 +42,17 @@ void for_each_event(const serve::StudioSession& session,
   }
 }
 
-// Each instruction's time from being sent to its first frame: its wait in the queue
-// (`started`'s waited_s) and the engine's time to the first frame (`finished`'s).
-void collect_latencies(const serve::StudioSession& session, Measured& out) {
-  std::map<int64_t, double> waited;
+// Each finished instruction's time from being sent to its first frame, by id: its wait in
+// the queue (`started`'s waited_s) and the engine's time to the first frame (`finished`'s).
+// `failed`, when given, counts the instructions that failed.
+std::map<int64_t, double> latencies(const serve::StudioSession& session, int64_t* failed = nullptr) {
+  std::map<int64_t, double> waited, latency;
   for_each_event(session, [&](const std::string& type, const nlohmann::json& data) {
     if (type == "started") waited[data["id"]] = data["waited_s"];
-    if (type == "finished") out.latency_s.push_back(waited[data["id"]] + data["to_first_frame_s"].get<double>());
-    if (type == "failed") ++out.failed;
+    if (type == "finished") latency[data["id"]] = waited[data["id"]] + data["to_first_frame_s"].get<double>();
+    if (type == "failed" && failed) ++*failed;
   });
+  return latency;
 }
 
 // `count` sessions of a hub of their own in a scratch folder, idle expiry off and every
@@ -126,7 +128,7 @@ Measured run_sessions(pipeline::TextToMotion& generator, int64_t count, const Se
   Measured out;
   out.wall_s = std::chrono::duration<double>(Clock::now() - start).count();
   for (const auto& session : sessions) {
-    collect_latencies(*session, out);
+    for (const auto& [id, seconds] : latencies(*session, &out.failed)) out.latency_s.push_back(seconds);
     const serve::Playback p = session->playback();
     out.underruns += p.underruns;
     out.underrun_s += p.underrun_s;
@@ -180,17 +182,17 @@ nlohmann::json measure_interrupts(pipeline::TextToMotion& generator, const train
     interrupted.submit(0, prompts[static_cast<size_t>(i + 1) % prompts.size()], 9.0, /*interrupt=*/true);
     interrupted.wait_until_streamed(0);
   }
-  std::map<int64_t, double> waited, due;
-  std::vector<double> latency_s, due_s;
+  std::map<int64_t, double> due;  // by the interrupting instruction's id
   for_each_event(*interrupted.sessions[0], [&](const std::string& type, const nlohmann::json& data) {
     if (type == "cut")
       due[data["by"]] = (data["from_frame"].get<double>() - data["playing_frame"].get<double>()) / generator.fps();
-    if (type == "started") waited[data["id"]] = data["waited_s"];
-    if (type == "finished" && due.count(data["id"])) {
-      latency_s.push_back(waited[data["id"]] + data["to_first_frame_s"].get<double>());
-      due_s.push_back(due[data["id"]]);
-    }
   });
+  std::vector<double> latency_s, due_s;
+  for (const auto& [id, seconds] : latencies(*interrupted.sessions[0]))
+    if (due.count(id)) {
+      latency_s.push_back(seconds);
+      due_s.push_back(due[id]);
+    }
   if (latency_s.empty()) throw std::runtime_error("bench serve: no interrupt cut the motion");
   int64_t in_time = 0;
   for (size_t i = 0; i < latency_s.size(); ++i) in_time += latency_s[i] <= due_s[i] ? 1 : 0;

@@ -39,6 +39,13 @@ std::vector<std::string> command(std::vector<std::string> words, const std::vect
   return words;
 }
 
+// A command's words, joined by spaces.
+std::string command_line(const std::vector<std::string>& words) {
+  std::string line;
+  for (size_t i = 0; i < words.size(); ++i) line += (i ? " " : "") + words[i];
+  return line;
+}
+
 // The overrides a protocol's evaluation reads.
 std::vector<std::string> protocol_overrides(const std::string& protocol, std::vector<std::string> overrides,
                                             const Sweep& sweep) {
@@ -119,9 +126,7 @@ pid_t start_command(const Job& job, size_t command, const fs::path& binary) {
   std::vector<char*> argv;
   for (auto& w : words) argv.push_back(w.data());
   argv.push_back(nullptr);
-  std::fprintf(stderr, "== sweep job %s: motionstream", job.id.c_str());
-  for (const auto& a : args) std::fprintf(stderr, " %s", a.c_str());
-  std::fprintf(stderr, "\n");
+  std::fprintf(stderr, "== sweep job %s: motionstream %s\n", job.id.c_str(), command_line(args).c_str());
   pid_t pid = 0;
   if (posix_spawn(&pid, binary.c_str(), nullptr, nullptr, argv.data(), environ) != 0)
     throw DataError("job " + job.id + ": cannot start " + binary.string());
@@ -148,10 +153,7 @@ std::vector<int64_t> plan_seeds(const Sweep& sweep, const PlanOptions& options) 
 
 std::string stamp_text(const Job& job) {
   std::string text;
-  for (const auto& c : job.commands) {
-    for (size_t i = 0; i < c.size(); ++i) text += (i ? " " : "") + c[i];
-    text += "\n";
-  }
+  for (const auto& c : job.commands) text += command_line(c) + "\n";
   return text + job.config;
 }
 
@@ -295,11 +297,7 @@ std::string describe_plan(const std::vector<Job>& jobs) {
     }
     out << "\n";
     for (const auto& [link, target] : job.links) out << "      link " << link.string() << " -> " << target.string() << "\n";
-    for (const auto& c : job.commands) {
-      out << "      motionstream";
-      for (const auto& word : c) out << " " << word;
-      out << "\n";
-    }
+    for (const auto& c : job.commands) out << "      motionstream " << command_line(c) << "\n";
   }
   return out.str();
 }
