@@ -241,5 +241,25 @@ TEST_F(BenchCli, ServeCountsEverySessionsInstructionsAndTheInterrupts) {
   EXPECT_EQ(test::run_cli("bench serve --config " + tiny_config() + " --sessions 0").exit_code, 2);
 }
 
+// Double-round tokenizer training changes its head and tail lengths every step. Before the
+// binary let jemalloc split its kept pages for smaller requests, each step mapped fresh
+// ones: 60 steps peaked at 337 MB and 600 at 1,133 MB; now both at 288 (docs/training.md,
+// "Memory").
+TEST_F(BenchCli, DoubleRoundTrainingHoldsItsMemory) {
+  const fs::path data = dir / "data";
+  ASSERT_EQ(test::run_cli("synth --out " + data.string() + " --clips 64 --sequences 0 --seed 5").exit_code, 0);
+  const auto peak_mb = [&](int steps) {
+    const fs::path json = dir / ("train_" + std::to_string(steps) + ".json");
+    auto bench = test::run_cli("bench train --stage tokenizer --config " + tiny_config() + " --run-dir " +
+                               run.string() + " --set data.root=" + data.string() +
+                               " --set threads=1 --set train.tokenizer.double_round=true --warmup 0 --steps " +
+                               std::to_string(steps) + " --json " + json.string());
+    EXPECT_EQ(bench.exit_code, 0) << bench.output;
+    return nlohmann::json::parse(read_file(json))["peak_resident_mb"].get<double>();
+  };
+  const double short_run = peak_mb(60), long_run = peak_mb(600);
+  EXPECT_LT(long_run - short_run, 200.0) << "60 steps peaked at " << short_run << " MB, 600 at " << long_run;
+}
+
 }  // namespace
 }  // namespace ms

@@ -24,9 +24,16 @@
 // kernel zeroes them. The binary links jemalloc instead, told here never to purge freed
 // pages: they are reused by the next step. Resident memory then stays at the run's peak
 // instead of dropping between steps; jemalloc's default purging was slower than glibc.
+// Kept pages are reused only if jemalloc may split a large free extent for a small
+// request, which by default it refuses beyond 64 times the request
+// (lg_extent_max_active_fit: 6). Double-round tokenizer training, whose head and tail
+// lengths change every step, then mapped fresh pages each step and grew without bound
+// while what it had allocated stayed small; allowing splits up to 2^16 times the request
+// holds it flat (docs/training.md, "Memory"; BenchCli.DoubleRoundTrainingHoldsItsMemory).
 extern "C" {
-// jemalloc reads this symbol at its first allocation (Debian builds it unprefixed).
-const char* malloc_conf = "dirty_decay_ms:-1,muzzy_decay_ms:-1";
+// jemalloc reads this symbol at its first allocation (Debian builds it unprefixed); a
+// MALLOC_CONF in the environment overrides it option by option.
+const char* malloc_conf = "dirty_decay_ms:-1,muzzy_decay_ms:-1,lg_extent_max_active_fit:16";
 }
 
 namespace ms::cli {
