@@ -205,10 +205,11 @@ std::pair<std::string, double> rank0_outcome(const std::string& test, const fs::
 
 // As rank 1: joins the group, takes part in one all-reduce, then dies. As rank 0: its next
 // all-reduce must fail at once, naming rank 1. (Dying right after joining raced rank 0's
-// own joining, which then failed instead of the all-reduce.)
+// own joining, which then failed instead of the all-reduce.) The timeout is long so that a
+// rank started late on a loaded machine still joins; failing at once means well inside it.
 TEST(Distributed, ADeadRankMakesTheOtherFailWithAClearError) {
   if (const char* rank = std::getenv("MS_TEST_RANK")) {
-    auto collective = make_collective(rendezvous_from_environment(), std::chrono::seconds(5));
+    auto collective = make_collective(rendezvous_from_environment(), std::chrono::seconds(30));
     std::vector<torch::Tensor> tensors = {torch::ones({4})};
     collective->all_reduce_mean(tensors);  // both get this far
     if (std::atoi(rank) == 1) std::_Exit(9);
@@ -217,7 +218,7 @@ TEST(Distributed, ADeadRankMakesTheOtherFailWithAClearError) {
   }
   test::ScratchDir dir("distributed_dead");
   const auto [out, seconds] = rank0_outcome("Distributed.ADeadRankMakesTheOtherFailWithAClearError", dir.path(), 9);
-  EXPECT_LT(seconds, 60);
+  EXPECT_LT(seconds, 25);
   EXPECT_NE(out.find("rank 0 of 2: all-reduce failed: rank 1 did not answer (it died or hangs"), std::string::npos) << out;
 }
 
