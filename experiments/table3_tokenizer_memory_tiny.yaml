@@ -1,7 +1,7 @@
 # Paper Table 3 at tiny scale: the tokenizer's code masking and double-round training,
 # and the memory tokens, on the synthetic data with 3 seeds; beside them our studies of
-# the frames per token and of the paper's literal tokenizer loss (about two and a half
-# hours on 2 CPU cores). A tokenizer variant trains its own transformers on its own
+# the frames per token and of the paper's literal tokenizer loss (about an hour and a
+# half on 2 CPU cores). A tokenizer variant trains its own transformers on its own
 # tokens; the memory variant shares the tokenizer.
 data: {clips: 1600, sequences: 60}
 run_root: runs/sweeps/humanml3d_tiny   # shared by the tiny Tables 1-4: the full model and its data are made once
